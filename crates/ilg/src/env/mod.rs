@@ -1,0 +1,153 @@
+//! Environments with Gymnasium semantics. The planner and learners use only [`Env`]; an env
+//! knows nothing of landmarks except through the teacher.
+
+pub mod spec;
+
+use crate::spec::Landmark;
+use spec::{EnvSpec, MazeLayout, MazeLocation};
+
+/// What a step reports besides the observation (Gymnasium's `terminated` / `truncated`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Outcome {
+    /// The episode reached a terminal state of the MDP.
+    pub terminated: bool,
+    /// The episode was cut by a time limit or similar.
+    pub truncated: bool,
+}
+
+/// A reinforcement-learning environment. Observations and actions are f64 slices written into
+/// caller-owned buffers, so stepping allocates nothing.
+pub trait Env {
+    /// Length of an observation.
+    fn obs_dim(&self) -> usize;
+    /// Length of an action.
+    fn act_dim(&self) -> usize;
+    /// Starts an episode from the reset distribution, drawn with `seed`; writes the observation.
+    fn reset(&mut self, seed: u64, obs: &mut [f64]);
+    /// Applies `action` (clipped by the env to its bounds); writes the next observation.
+    fn step(&mut self, action: &[f64], obs: &mut [f64]) -> Outcome;
+}
+
+/// Checks that `landmark` makes sense in `env` (kind, and indices within the layout).
+pub fn check_landmark(env: &EnvSpec, landmark: &Landmark) -> Result<(), String> {
+    match (env, landmark) {
+        (EnvSpec::PointMaze(m), l) if l.is_maze() => match (l, &m.layout) {
+            (Landmark::Room(rc), MazeLayout::Diagonal(n) | MazeLayout::RoomGrid(n)) => {
+                check_room(rc, *n)
+            }
+            (Landmark::Room(_), MazeLayout::Map(_)) => {
+                Err("`room` needs a generated layout; use `cell` with a text map".into())
+            }
+            (Landmark::Cell(ij), layout) => check_cell(ij, layout),
+            (Landmark::Disk { radius, .. }, _) if !(*radius > 0.0 && radius.is_finite()) => {
+                Err(format!("disk radius must be > 0, got {radius}"))
+            }
+            _ => Ok(()),
+        },
+        (EnvSpec::RobosuiteStack(_), Landmark::Grasp(_) | Landmark::Stack(_)) => Ok(()),
+        (EnvSpec::PointMaze(_), _) => {
+            Err("a point-maze task takes `room`, `cell` or `disk` landmarks".into())
+        }
+        (EnvSpec::RobosuiteStack(_), _) => {
+            Err("a robosuite-stack task takes `grasp` or `stack` landmarks".into())
+        }
+    }
+}
+
+/// Checks the env settings on their own.
+pub fn check_env(env: &EnvSpec) -> Result<(), String> {
+    match env {
+        EnvSpec::PointMaze(m) => {
+            if !(m.maze_size_scaling > 0.0 && m.maze_size_scaling.is_finite()) {
+                return Err(format!(
+                    "maze_size_scaling must be > 0, got {}",
+                    m.maze_size_scaling
+                ));
+            }
+            if !(m.landmark_radius > 0.0 && m.landmark_radius.is_finite()) {
+                return Err(format!(
+                    "landmark_radius must be > 0, got {}",
+                    m.landmark_radius
+                ));
+            }
+            if !(m.reset_noise >= 0.0 && m.reset_noise <= 0.5) {
+                return Err(format!(
+                    "reset_noise must be in [0, 0.5], got {}",
+                    m.reset_noise
+                ));
+            }
+            match &m.layout {
+                MazeLayout::Diagonal(n) | MazeLayout::RoomGrid(n) if *n == 0 => {
+                    return Err("a generated layout needs at least 1 room per side".into());
+                }
+                MazeLayout::Map(rows) => {
+                    let w = rows.first().map_or(0, |r| r.chars().count());
+                    if rows.is_empty() || w == 0 {
+                        return Err("the map is empty".into());
+                    }
+                    for (i, r) in rows.iter().enumerate() {
+                        if r.chars().count() != w {
+                            return Err(format!(
+                                "map row {i} has {} cells, row 0 has {w}",
+                                r.chars().count()
+                            ));
+                        }
+                        if let Some(c) = r.chars().find(|c| *c != '#' && *c != '.') {
+                            return Err(format!(
+                                "map row {i} has {c:?}: use '#' (wall) or '.' (free)"
+                            ));
+                        }
+                    }
+                }
+                _ => {}
+            }
+            match (&m.start, &m.layout) {
+                (MazeLocation::Room(rc), MazeLayout::Diagonal(n) | MazeLayout::RoomGrid(n)) => {
+                    check_room(rc, *n).map_err(|e| format!("start: {e}"))
+                }
+                (MazeLocation::Room(_), MazeLayout::Map(_)) => {
+                    Err("start: `room` needs a generated layout; use `cell` with a text map".into())
+                }
+                (MazeLocation::Cell(ij), layout) => {
+                    check_cell(ij, layout).map_err(|e| format!("start: {e}"))
+                }
+            }
+        }
+        EnvSpec::RobosuiteStack(s) => {
+            if !(s.cube_size > 0.0 && s.x_range > 0.0 && s.min_separation >= 0.0) {
+                return Err("cube_size and x_range must be > 0, min_separation ≥ 0".into());
+            }
+            if s.min_separation >= 2.0 * s.x_range {
+                return Err(format!(
+                    "min_separation {} cannot be met inside ±x_range {}",
+                    s.min_separation, s.x_range
+                ));
+            }
+            Ok(())
+        }
+    }
+}
+
+fn check_room(rc: &[usize; 2], n: usize) -> Result<(), String> {
+    if rc[0] >= n || rc[1] >= n {
+        return Err(format!(
+            "room [{}, {}] is outside the {n}×{n} room grid",
+            rc[0], rc[1]
+        ));
+    }
+    Ok(())
+}
+
+fn check_cell(ij: &[usize; 2], layout: &MazeLayout) -> Result<(), String> {
+    let (rows, cols) = match layout {
+        MazeLayout::Diagonal(n) | MazeLayout::RoomGrid(n) => (6 * n + 1, 6 * n + 1),
+        MazeLayout::Map(r) => (r.len(), r.first().map_or(0, |r| r.chars().count())),
+    };
+    if ij[0] >= rows || ij[1] >= cols {
+        return Err(format!(
+            "cell [{}, {}] is outside the {rows}×{cols} map",
+            ij[0], ij[1]
+        ));
+    }
+    Ok(())
+}

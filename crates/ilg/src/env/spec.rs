@@ -1,0 +1,98 @@
+//! The `[env]` section of a task file: which environment, with what settings. Tagged by kind:
+//! `[env.point-maze]` or `[env.robosuite-stack]`.
+
+use serde::{Deserialize, Serialize};
+
+/// Which environment a task runs in, and its settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields)]
+pub enum EnvSpec {
+    /// Gymnasium-Robotics' PointMaze, simulated in Rust (`point-maze.md`).
+    PointMaze(MazeSpec),
+    /// robosuite's Stack as the paper modified it (`stack.md`), through the Python bridge.
+    RobosuiteStack(StackSpec),
+}
+
+/// Settings of a point-mass maze.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MazeSpec {
+    /// The map: generated (`diagonal`, `room-grid`) or given as text rows.
+    pub layout: MazeLayout,
+    /// Side length of one map cell in metres (the paper: 0.6, so a 5-cell room is 3 m wide).
+    #[serde(default = "MazeSpec::default_scaling")]
+    pub maze_size_scaling: f64,
+    /// Where each episode starts: a room of a generated map or a cell of a text map.
+    pub start: MazeLocation,
+    /// Radius of a landmark disk in metres (the paper: 0.5).
+    #[serde(default = "MazeSpec::default_radius")]
+    pub landmark_radius: f64,
+    /// Reset noise, uniform ± this fraction of `maze_size_scaling` per axis (Gymnasium: 0.25).
+    #[serde(default = "MazeSpec::default_noise")]
+    pub reset_noise: f64,
+}
+
+impl MazeSpec {
+    fn default_scaling() -> f64 {
+        0.6
+    }
+    fn default_radius() -> f64 {
+        0.5
+    }
+    fn default_noise() -> f64 {
+        0.25
+    }
+}
+
+/// How the maze map is made.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields)]
+pub enum MazeLayout {
+    /// N×N rooms, those with |r + c − (N − 1)| ≤ 1 (the paper's DiagonalMaze).
+    Diagonal(usize),
+    /// N×N rooms, every pair of 4-adjacent rooms joined by a door (the paper's Maze4x4).
+    RoomGrid(usize),
+    /// Text rows, `#` wall and `.` free, row 0 at the top (+y).
+    Map(Vec<String>),
+}
+
+/// A place in a maze.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case", deny_unknown_fields)]
+pub enum MazeLocation {
+    /// The centre of room `[row, column]` of a generated map.
+    Room([usize; 2]),
+    /// The centre of cell `[row, column]` of the map.
+    Cell([usize; 2]),
+}
+
+/// Settings of the Stack family (`stack.md`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StackSpec {
+    /// Mask a cube's observation components with −2 while the outward camera cannot see it
+    /// (the `-Outwardview` variants).
+    #[serde(default)]
+    pub outward_view: bool,
+    /// Cube side length in metres (the paper: both 0.04).
+    #[serde(default = "StackSpec::default_cube")]
+    pub cube_size: f64,
+    /// Least x distance between the cubes at reset, metres (App. E.1: 0.05).
+    #[serde(default = "StackSpec::default_sep")]
+    pub min_separation: f64,
+    /// Half-width of the x range the cubes are drawn from, metres (App. E.1: 0.2).
+    #[serde(default = "StackSpec::default_range")]
+    pub x_range: f64,
+}
+
+impl StackSpec {
+    fn default_cube() -> f64 {
+        0.04
+    }
+    fn default_sep() -> f64 {
+        0.05
+    }
+    fn default_range() -> f64 {
+        0.2
+    }
+}

@@ -1,0 +1,3 @@
+//! Learners: networks, optimiser, replay, SAC and RCE. So far: their configuration.
+
+pub mod config;

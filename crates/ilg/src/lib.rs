@@ -1,0 +1,9 @@
+//! ilg: teach an agent long-horizon tasks with Illustrated Landmark Graphs and learn them with
+//! ILG-Learn (Watson et al.). Data flows one way: task file ([`spec`]) → planner
+//! ([`planner`]) → teacher, learner and environment ([`teacher`], [`env`]) → run records.
+
+pub mod env;
+pub mod learn;
+pub mod planner;
+pub mod spec;
+pub mod teacher;

@@ -1,0 +1,284 @@
+//! The real interval runner: request illustrations, train the edge learner from the start
+//! states that the frozen prefix policy reaches, sequence, estimate with teacher queries
+//! (Algorithm 1, lines 9–12; `planner.md` §2, §4, §5).
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::{
+    Budget, IntervalResult, IntervalRunner, PathPolicy, PlanError, PlannerConfig, PlannerState,
+    Policy, StepCounts, StepKind, path_vertices,
+};
+use crate::env::{Env, Outcome};
+use crate::spec::{EdgeId, Ilg};
+use crate::teacher::{Rollout, Teacher, TeacherLog};
+
+/// Why an edge learner failed.
+#[derive(Debug, thiserror::Error)]
+pub enum LearnError {
+    /// Training diverged (a NaN or infinity in a loss or a weight).
+    #[error("training diverged: {0}")]
+    Diverged(String),
+    /// Anything else the learner reports.
+    #[error("{0}")]
+    Other(String),
+}
+
+/// Learns edge policies. Each edge keeps its own learner state (networks, optimiser, replay
+/// buffer) across all the intervals dovetailed onto it (`planner.md` §2).
+pub trait EdgeLearner<E: Env> {
+    /// The frozen, deterministic edge policy this learner hands out.
+    type Policy: Policy + Clone;
+
+    /// Trains `edge` for one interval: call `job.start_episode()` for each training episode
+    /// and `job.step()` for each action, until either returns `None`.
+    fn train_interval(
+        &mut self,
+        edge: EdgeId,
+        job: &mut IntervalJob<'_, E, Self::Policy>,
+    ) -> Result<(), LearnError>;
+
+    /// A frozen snapshot of `edge`'s current deterministic policy.
+    fn policy(&self, edge: EdgeId) -> Self::Policy;
+}
+
+/// One learning interval as the learner sees it: start states behind the frozen prefix, a
+/// step function that counts edge steps against intervalLength and the global budget.
+pub struct IntervalJob<'a, E: Env, P: Policy> {
+    env: &'a mut E,
+    prefix: &'a PathPolicy<P>,
+    illustrations: &'a [Vec<f64>],
+    episode_length: usize,
+    left: u64,
+    budget: &'a mut Budget,
+    rng: &'a mut ChaCha8Rng,
+    obs: Vec<f64>,
+    act: Vec<f64>,
+    t: usize,
+    over: bool,
+}
+
+impl<E: Env, P: Policy> IntervalJob<'_, E, P> {
+    /// The landmark's illustrations: the learner's success examples.
+    pub fn illustrations(&self) -> &[Vec<f64>] {
+        self.illustrations
+    }
+    /// Edge steps per training episode.
+    pub fn episode_length(&self) -> usize {
+        self.episode_length
+    }
+    /// Observation length.
+    pub fn obs_dim(&self) -> usize {
+        self.env.obs_dim()
+    }
+    /// Action length.
+    pub fn act_dim(&self) -> usize {
+        self.env.act_dim()
+    }
+    /// Edge steps left in this interval (the budget may end it sooner).
+    pub fn steps_left(&self) -> u64 {
+        if self.over {
+            0
+        } else {
+            self.left.min(self.budget.remaining())
+        }
+    }
+
+    /// Starts a training episode: reset, then the frozen prefix for its horizon. Returns the
+    /// edge segment's first observation, or `None` once the interval or the budget is over.
+    pub fn start_episode(&mut self) -> Option<&[f64]> {
+        if self.steps_left() == 0 {
+            return None;
+        }
+        let seed = self.rng.next_u64();
+        self.env.reset(seed, &mut self.obs);
+        for t in 0..self.prefix.horizon() {
+            if self.budget.take(StepKind::Prefix, 1) == 0 {
+                self.over = true;
+                return None;
+            }
+            self.prefix.act(t, &self.obs, &mut self.act);
+            let out = self.env.step(&self.act, &mut self.obs);
+            if out.terminated {
+                break;
+            }
+        }
+        if self.budget.remaining() == 0 {
+            self.over = true;
+            return None;
+        }
+        self.t = 0;
+        Some(&self.obs)
+    }
+
+    /// Takes one edge step. Returns the next observation and the outcome, with `truncated` set
+    /// at the end of the episode's episode_length steps; `None` if no step could be taken.
+    pub fn step(&mut self, action: &[f64]) -> Option<(&[f64], Outcome)> {
+        if self.steps_left() == 0 {
+            self.over = true;
+            return None;
+        }
+        self.budget.take(StepKind::Edge, 1);
+        self.left -= 1;
+        let mut out = self.env.step(action, &mut self.obs);
+        self.t += 1;
+        out.truncated |= self.t >= self.episode_length;
+        Some((&self.obs, out))
+    }
+}
+
+/// Runs intervals in a real environment with a real (or simulated) teacher.
+pub struct EnvRunner<E: Env, L: EdgeLearner<E>, T: Teacher> {
+    /// The environment.
+    pub env: E,
+    /// The edge learner.
+    pub learner: L,
+    /// The teacher, counted.
+    pub teacher: TeacherLog<T>,
+    /// policy[v]: the adopted path policy of every vertex reached so far.
+    pub policies: Vec<Option<PathPolicy<L::Policy>>>,
+    rng: ChaCha8Rng,
+    pending: Option<(EdgeId, L::Policy)>,
+}
+
+impl<E: Env, L: EdgeLearner<E>, T: Teacher> EnvRunner<E, L, T> {
+    /// A runner whose reset seeds come from `seed`.
+    pub fn new(ilg: &Ilg, env: E, learner: L, teacher: T, seed: u64) -> Self {
+        let mut policies = vec![None; ilg.len()];
+        policies[ilg.source] = Some(PathPolicy::default());
+        EnvRunner {
+            env,
+            learner,
+            teacher: TeacherLog::new(teacher),
+            policies,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            pending: None,
+        }
+    }
+
+    /// estimateProbability: `queries` rollouts of `prefix` then `edge_policy` for
+    /// `episode_length` steps from reset, one success query at the last step of each. Returns
+    /// the success fraction and the latest successful entry step (counted from the start of
+    /// the edge segment).
+    fn estimate(
+        &mut self,
+        cfg: &PlannerConfig,
+        v: usize,
+        prefix: &PathPolicy<L::Policy>,
+        edge_policy: &L::Policy,
+        budget: &mut Budget,
+    ) -> Result<(f64, Option<usize>), PlanError> {
+        let (od, ad) = (self.env.obs_dim(), self.env.act_dim());
+        let mut obs = vec![0.0; od];
+        let mut act = vec![0.0; ad];
+        let mut rollout = Rollout::new(od);
+        let mut successes = 0;
+        let mut latest: Option<usize> = None;
+        for _ in 0..cfg.estimation_queries {
+            self.env.reset(self.rng.next_u64(), &mut obs);
+            let h = prefix.horizon();
+            budget.take(StepKind::Estimation, h as u64);
+            for t in 0..h {
+                prefix.act(t, &obs, &mut act);
+                self.env.step(&act, &mut obs);
+            }
+            rollout.obs.clear();
+            rollout.push(&obs);
+            budget.take(StepKind::Estimation, cfg.episode_length as u64);
+            for _ in 0..cfg.episode_length {
+                edge_policy.act(&obs, &mut act);
+                self.env.step(&act, &mut obs);
+                rollout.push(&obs);
+            }
+            let verdict = self.teacher.query_success(v, &rollout)?;
+            if verdict.success {
+                successes += 1;
+                latest = latest.max(verdict.entry_step);
+            }
+        }
+        Ok((successes as f64 / cfg.estimation_queries as f64, latest))
+    }
+}
+
+impl<E: Env, L: EdgeLearner<E>, T: Teacher> IntervalRunner for EnvRunner<E, L, T> {
+    fn run_interval(
+        &mut self,
+        ilg: &Ilg,
+        cfg: &PlannerConfig,
+        state: &PlannerState,
+        edge: EdgeId,
+        budget: &mut Budget,
+    ) -> Result<IntervalResult, PlanError> {
+        let e = ilg.edges[edge];
+        let before = budget.used;
+        let prefix = self.policies[e.from].clone().expect(
+            "invariant: edges are only selected out of explored vertices, which have a policy",
+        );
+        let path = state.path[e.from]
+            .as_deref()
+            .expect("invariant: explored vertices have a path");
+        let illustrations = self.teacher.request_illustration(
+            e.to,
+            &path_vertices(ilg, path),
+            cfg.illustration_count,
+        )?;
+        let (od, ad) = (self.env.obs_dim(), self.env.act_dim());
+        let mut job = IntervalJob {
+            env: &mut self.env,
+            prefix: &prefix,
+            illustrations: &illustrations,
+            episode_length: cfg.episode_length,
+            left: cfg.interval_length,
+            budget,
+            rng: &mut self.rng,
+            obs: vec![0.0; od],
+            act: vec![0.0; ad],
+            t: 0,
+            over: false,
+        };
+        self.learner
+            .train_interval(edge, &mut job)
+            .map_err(|source| PlanError::Learn {
+                edge: ilg.edge_label(edge),
+                source,
+            })?;
+        // Cut short by the budget (a learner may also end an interval early on its own).
+        let cut = job.left > 0 && job.budget.remaining() == 0;
+        let snapshot = self.learner.policy(edge);
+        // Estimate only if the interval ran in full and every rollout fits the budget: queries
+        // are the teacher's time, and a partial estimate is not an estimate.
+        let cost = cfg.estimation_queries as u64 * (prefix.horizon() + cfg.episode_length) as u64;
+        let (estimate, latest) = if !cut && budget.remaining() >= cost {
+            let (p, latest) = self.estimate(cfg, e.to, &prefix, &snapshot, budget)?;
+            (Some(p), latest)
+        } else {
+            (None, None)
+        };
+        // App. D.1: the edge's horizon is the latest successful entry step + slack.
+        let horizon = latest.map_or(cfg.episode_length, |t| t + cfg.horizon_slack);
+        self.pending = Some((edge, snapshot));
+        let used = budget.used;
+        Ok(IntervalResult {
+            estimate,
+            horizon,
+            steps: StepCounts {
+                edge: used.edge - before.edge,
+                prefix: used.prefix - before.prefix,
+                estimation: used.estimation - before.estimation,
+            },
+        })
+    }
+
+    fn adopt(&mut self, ilg: &Ilg, edge: EdgeId, horizon: usize) {
+        let e = ilg.edges[edge];
+        let (pending_edge, snapshot) = self
+            .pending
+            .take()
+            .expect("invariant: adopt follows run_interval");
+        debug_assert_eq!(pending_edge, edge);
+        let prefix = self.policies[e.from]
+            .as_ref()
+            .expect("invariant: the edge's source has a policy");
+        self.policies[e.to] = Some(prefix.then(snapshot, horizon));
+    }
+}

@@ -1,0 +1,97 @@
+//! Policies as the planner sees them, and Algorithm 3's sequencing of edge policies into path
+//! policies that switch segments by elapsed time.
+
+/// A deterministic policy: the edge policy's mean action (tanh of the mean for RCE), as used
+/// inside frozen prefixes, estimation and evaluation (`planner.md` §4).
+pub trait Policy {
+    /// Writes the action for `obs` into `action`.
+    fn act(&self, obs: &[f64], action: &mut [f64]);
+}
+
+/// A path policy: edge policies run one after another, each for its horizon (Algorithm 3).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PathPolicy<P> {
+    /// (edge policy, horizon in steps), from the source onwards.
+    pub segments: Vec<(P, usize)>,
+}
+
+impl<P> Default for PathPolicy<P> {
+    fn default() -> Self {
+        PathPolicy {
+            segments: Vec::new(),
+        }
+    }
+}
+
+impl<P: Clone> PathPolicy<P> {
+    /// sequencePolicies(π_u, π_uv): π_u for its horizon, then π_uv; horizon_v = horizon_u + horizon_uv.
+    pub fn then(&self, edge_policy: P, horizon: usize) -> Self {
+        let mut segments = self.segments.clone();
+        segments.push((edge_policy, horizon));
+        PathPolicy { segments }
+    }
+}
+
+impl<P> PathPolicy<P> {
+    /// horizon[π]: the sum of the segments' horizons.
+    pub fn horizon(&self) -> usize {
+        self.segments.iter().map(|(_, h)| h).sum()
+    }
+
+    /// The segment in charge at step `t`, and t relative to that segment's start; `None` past
+    /// the horizon.
+    pub fn segment_at(&self, t: usize) -> Option<(&P, usize)> {
+        let mut start = 0;
+        for (p, h) in &self.segments {
+            if t < start + h {
+                return Some((p, t - start));
+            }
+            start += h;
+        }
+        None
+    }
+}
+
+impl<P: Policy> PathPolicy<P> {
+    /// π_v(t): the action of the segment in charge at step `t`. Past the horizon the last segment
+    /// keeps acting (an evaluation may run longer than the path's horizon).
+    pub fn act(&self, t: usize, obs: &[f64], action: &mut [f64]) {
+        match self.segment_at(t) {
+            Some((p, _)) => p.act(obs, action),
+            None => match self.segments.last() {
+                Some((p, _)) => p.act(obs, action),
+                None => action.fill(0.0),
+            },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[derive(Clone, Debug, PartialEq)]
+    struct Const(f64);
+    impl Policy for Const {
+        fn act(&self, _: &[f64], a: &mut [f64]) {
+            a.fill(self.0);
+        }
+    }
+
+    #[test]
+    fn sequencing_switches_by_elapsed_time() {
+        let p = PathPolicy::default()
+            .then(Const(1.0), 3)
+            .then(Const(2.0), 2);
+        assert_eq!(p.horizon(), 5);
+        let mut a = [0.0];
+        let seen: Vec<f64> = (0..7)
+            .map(|t| {
+                p.act(t, &[], &mut a);
+                a[0]
+            })
+            .collect();
+        assert_eq!(seen, vec![1.0, 1.0, 1.0, 2.0, 2.0, 2.0, 2.0]);
+        assert_eq!(p.segment_at(4).map(|(c, t)| (c.0, t)), Some((2.0, 1)));
+    }
+}

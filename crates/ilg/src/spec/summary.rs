@@ -1,0 +1,92 @@
+//! The summary `ilg check` prints: vertices, edges, source→final paths, diameter.
+
+use super::Task;
+use crate::env::spec::{EnvSpec, MazeLayout};
+
+/// How many source→final paths the summary lists by name before it only counts.
+const LISTED_PATHS: usize = 8;
+/// How many paths are counted at most.
+const COUNTED_PATHS: usize = 100_000;
+
+impl Task {
+    /// A human summary of the task, several lines.
+    pub fn summary(&self) -> String {
+        let g = &self.ilg;
+        let mut s = self.name.to_string();
+        if !self.description.is_empty() {
+            s += &format!(": {}", self.description);
+        }
+        s += "\n";
+        let env = match &self.env {
+            None => "none (dry runs only)".to_string(),
+            Some(EnvSpec::PointMaze(m)) => {
+                let layout = match &m.layout {
+                    MazeLayout::Diagonal(n) => format!("diagonal {n}x{n} rooms"),
+                    MazeLayout::RoomGrid(n) => format!("room grid {n}x{n}"),
+                    MazeLayout::Map(rows) => format!(
+                        "text map {}x{} cells",
+                        rows.len(),
+                        rows.first().map_or(0, |r| r.chars().count())
+                    ),
+                };
+                format!("point-maze ({layout}, {} m per cell)", m.maze_size_scaling)
+            }
+            Some(EnvSpec::RobosuiteStack(st)) => {
+                format!("robosuite-stack (outward_view {})", st.outward_view)
+            }
+        };
+        s += &format!("  env       {env}\n");
+        let names: Vec<String> = (0..g.len())
+            .map(|v| {
+                let mut n = g.name(v).to_string();
+                if v == g.source {
+                    n += " (source)";
+                }
+                if g.is_final(v) {
+                    n += " (final)";
+                }
+                n
+            })
+            .collect();
+        s += &format!("  vertices  {}: {}\n", g.len(), names.join(", "));
+        let edges: Vec<String> = (0..g.edges.len()).map(|e| g.edge_label(e)).collect();
+        s += &format!("  edges     {}: {}\n", g.edges.len(), edges.join(", "));
+        let (paths, more) = g.source_final_paths(COUNTED_PATHS);
+        let count = if more {
+            format!("more than {COUNTED_PATHS}")
+        } else {
+            paths.len().to_string()
+        };
+        s += &format!("  paths     {count} source->final\n");
+        for p in paths.iter().take(LISTED_PATHS) {
+            let n: Vec<&str> = p.iter().map(|&v| g.name(v)).collect();
+            s += &format!("            {}\n", n.join(" -> "));
+        }
+        if paths.len() > LISTED_PATHS {
+            s += &format!("            ... and {} more\n", paths.len() - LISTED_PATHS);
+        }
+        s += &format!("  diameter  {}\n", g.diameter());
+        let p = &self.planner;
+        s += &format!(
+            "  planner   illustrations {}, episode_length {}, interval_length {}, intervals_limit {}, \
+             success_threshold {}, estimation_queries {}, budget_steps {}\n",
+            p.illustration_count,
+            p.episode_length,
+            p.interval_length,
+            p.intervals_limit,
+            p.success_threshold,
+            p.estimation_queries,
+            p.budget_steps
+        );
+        let bound = p.intervals_limit as f64 + g.diameter() as f64 * p.edge_extension_penalty;
+        if p.exploitation_bonus <= bound {
+            s += &format!(
+                "  note      exploitation_bonus {} is not above intervals_limit + diameter * \
+                 edge_extension_penalty = {bound}, Appendix B's advice for a strictly best-first \
+                 search (the paper's own Table 3 value, 101, is not either)\n",
+                p.exploitation_bonus
+            );
+        }
+        s
+    }
+}

@@ -1,0 +1,179 @@
+//! The teacher interface (Section 3.3): illustrations of a landmark and success queries on a
+//! rollout. [`TeacherLog`] wraps any teacher and counts and records everything it serves.
+
+use serde::{Deserialize, Serialize};
+
+use crate::spec::VertexId;
+
+/// The observations of one rollout segment, flat: step t is `obs[t*dim..(t+1)*dim]`, t = 0 the
+/// state before the segment's first action.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Rollout {
+    /// Length of one observation.
+    pub dim: usize,
+    /// All observations, one after another.
+    pub obs: Vec<f64>,
+}
+
+impl Rollout {
+    /// An empty rollout of observations of length `dim`.
+    pub fn new(dim: usize) -> Self {
+        Rollout {
+            dim,
+            obs: Vec::new(),
+        }
+    }
+    /// Number of observations.
+    pub fn len(&self) -> usize {
+        self.obs.len().checked_div(self.dim).unwrap_or(0)
+    }
+    /// True if the rollout holds no observation.
+    pub fn is_empty(&self) -> bool {
+        self.obs.is_empty()
+    }
+    /// Observation t.
+    pub fn at(&self, t: usize) -> &[f64] {
+        &self.obs[t * self.dim..(t + 1) * self.dim]
+    }
+    /// Appends one observation.
+    pub fn push(&mut self, obs: &[f64]) {
+        debug_assert_eq!(obs.len(), self.dim);
+        self.obs.extend_from_slice(obs);
+    }
+}
+
+/// The teacher's answer to a success query.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Verdict {
+    /// Is the last state of the rollout in the landmark?
+    pub success: bool,
+    /// On success, the first step at which the rollout was in the landmark (the
+    /// success-timestep enrichment of App. D.1).
+    pub entry_step: Option<usize>,
+}
+
+/// Why a teacher could not answer.
+#[derive(Debug, thiserror::Error)]
+pub enum TeacherError {
+    /// The teacher has no definition of this vertex's landmark.
+    #[error("the teacher cannot illustrate or judge vertex \"{vertex}\": {reason}")]
+    Unknown {
+        /// The vertex's name.
+        vertex: String,
+        /// What is missing.
+        reason: String,
+    },
+    /// A human or remote teacher went away.
+    #[error("the teacher did not answer: {0}")]
+    Unavailable(String),
+}
+
+/// A source of illustrations and success judgements for landmarks.
+pub trait Teacher {
+    /// `count` observations inside vertex `v`'s landmark; `path` is the vertex sequence from the
+    /// source to the edge's source (it matters: StackChoice's `stack` depends on the cube held).
+    /// The same request must get the same answer.
+    fn request_illustration(
+        &mut self,
+        v: VertexId,
+        path: &[VertexId],
+        count: usize,
+    ) -> Result<Vec<Vec<f64>>, TeacherError>;
+
+    /// Judges the last observation of `rollout` against vertex `v`'s landmark.
+    fn query_success(&mut self, v: VertexId, rollout: &Rollout) -> Result<Verdict, TeacherError>;
+}
+
+/// How much the teacher was asked: the human burden, part of every result.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct TeacherCounts {
+    /// Illustration requests served.
+    pub illustration_requests: u64,
+    /// Observations handed out over all requests.
+    pub illustrations: u64,
+    /// Success queries answered.
+    pub queries: u64,
+    /// Queries answered "success".
+    pub successes: u64,
+}
+
+/// One thing the teacher served, for the run's teacher log.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum TeacherEvent {
+    /// An illustration request.
+    Illustration {
+        /// Vertex illustrated.
+        vertex: VertexId,
+        /// Path the request came with.
+        path: Vec<VertexId>,
+        /// Observations served.
+        count: usize,
+    },
+    /// A success query.
+    Query {
+        /// Vertex judged.
+        vertex: VertexId,
+        /// The answer.
+        verdict: Verdict,
+    },
+}
+
+/// Wraps a teacher; counts and records every illustration and query it serves.
+pub struct TeacherLog<T> {
+    inner: T,
+    counts: TeacherCounts,
+    events: Vec<TeacherEvent>,
+}
+
+impl<T: Teacher> TeacherLog<T> {
+    /// Starts counting from zero.
+    pub fn new(inner: T) -> Self {
+        TeacherLog {
+            inner,
+            counts: TeacherCounts::default(),
+            events: Vec::new(),
+        }
+    }
+    /// The counts so far.
+    pub fn counts(&self) -> TeacherCounts {
+        self.counts
+    }
+    /// Every event so far, in order.
+    pub fn events(&self) -> &[TeacherEvent] {
+        &self.events
+    }
+    /// The wrapped teacher.
+    pub fn inner(&self) -> &T {
+        &self.inner
+    }
+    /// Asks for an illustration and counts it.
+    pub fn request_illustration(
+        &mut self,
+        v: VertexId,
+        path: &[VertexId],
+        count: usize,
+    ) -> Result<Vec<Vec<f64>>, TeacherError> {
+        let obs = self.inner.request_illustration(v, path, count)?;
+        self.counts.illustration_requests += 1;
+        self.counts.illustrations += obs.len() as u64;
+        self.events.push(TeacherEvent::Illustration {
+            vertex: v,
+            path: path.to_vec(),
+            count: obs.len(),
+        });
+        Ok(obs)
+    }
+    /// Asks a success query and counts it.
+    pub fn query_success(
+        &mut self,
+        v: VertexId,
+        rollout: &Rollout,
+    ) -> Result<Verdict, TeacherError> {
+        let verdict = self.inner.query_success(v, rollout)?;
+        self.counts.queries += 1;
+        self.counts.successes += verdict.success as u64;
+        self.events.push(TeacherEvent::Query { vertex: v, verdict });
+        Ok(verdict)
+    }
+}
