@@ -1,0 +1,171 @@
+//! The `ilg` command end to end: exit codes, messages, the dry-run trace.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn ilg(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_ilg"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("runs")
+}
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn text(o: &[u8]) -> String {
+    String::from_utf8_lossy(o).into_owned()
+}
+
+#[test]
+fn check_passes_on_all_nine_task_files() {
+    let mut n = 0;
+    for entry in std::fs::read_dir(root().join("tasks")).unwrap() {
+        let path = entry.unwrap().path();
+        let o = ilg(&["check", path.to_str().unwrap()]);
+        assert!(
+            o.status.success(),
+            "{}: {}",
+            path.display(),
+            text(&o.stderr)
+        );
+        let out = text(&o.stdout);
+        assert!(out.starts_with("ok: "), "{out}");
+        assert!(out.contains("diameter"), "{out}");
+        n += 1;
+    }
+    assert_eq!(n, 9);
+}
+
+#[test]
+fn check_summarises_the_graph() {
+    let o = ilg(&["check", "stack-choice-outwardview"]);
+    let out = text(&o.stdout);
+    assert!(
+        out.contains("vertices  4: start (source), grasp A, grasp B, stack (final)"),
+        "{out}"
+    );
+    assert!(out.contains("paths     2 source->final"), "{out}");
+    assert!(out.contains("start -> grasp A -> stack"), "{out}");
+    assert!(out.contains("start -> grasp B -> stack"), "{out}");
+    assert!(out.contains("diameter  2"), "{out}");
+}
+
+#[test]
+fn check_reports_errors_with_file_and_line_and_exits_2() {
+    let dir = std::env::temp_dir().join(format!("ilg-cli-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = dir.join("bad.toml");
+    let good = std::fs::read_to_string(root().join("tasks/diagonal-maze-3x3.toml")).unwrap();
+    std::fs::write(&bad, good.replacen("to = \"G\"", "to = \"H\"", 1)).unwrap();
+    let o = ilg(&["check", bad.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = text(&o.stderr);
+    let line = good.lines().position(|l| l == "to = \"G\"").unwrap() + 1;
+    assert!(
+        err.contains(&format!(
+            "bad.toml:{line}:6: edge `to` names unknown vertex \"H\""
+        )),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_missing_file_or_unknown_task_exits_2() {
+    let o = ilg(&["check", "no/such/task.toml"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o.stderr).contains("no/such/task.toml"));
+    let o = ilg(&["check", "diagonal-maze-4x4"]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = text(&o.stderr);
+    assert!(
+        err.contains("diagonal-maze-4x4") && err.contains("diagonal-maze-3x3"),
+        "{err}"
+    );
+}
+
+#[test]
+fn plan_simulate_prints_the_figure4_trace() {
+    let o = ilg(&[
+        "plan",
+        "stack-choice-outwardview",
+        "--simulate",
+        "examples/stack-choice-figure4.script.toml",
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let out = text(&o.stdout);
+    let chosen: Vec<&str> = out
+        .lines()
+        .filter(|l| l.starts_with("interval"))
+        .map(|l| {
+            l.split("edge ")
+                .nth(1)
+                .unwrap()
+                .split("  estimate")
+                .next()
+                .unwrap()
+        })
+        .collect();
+    let (sa, sb, ast) = ("start -> grasp A", "start -> grasp B", "grasp A -> stack");
+    assert_eq!(chosen, vec![sa, sb, sa, sb, sa, ast, ast, ast]);
+    assert!(
+        out.contains("scores    start -> grasp B = 96 | grasp A -> stack = 101"),
+        "{out}"
+    );
+    assert!(out.contains("stopped after 8 intervals"), "{out}");
+    assert!(
+        out.contains("final \"stack\" reached with estimate 0.860 > success_threshold 0.8"),
+        "{out}"
+    );
+    assert!(
+        out.contains("path: start -> grasp A -> stack (estimate 0.860)"),
+        "{out}"
+    );
+}
+
+#[test]
+fn plan_json_gives_one_record_per_interval_then_the_outcome() {
+    let o = ilg(&[
+        "plan",
+        "stack-choice-outwardview",
+        "--simulate",
+        "examples/stack-choice-figure4.script.toml",
+        "--json",
+    ]);
+    assert!(o.status.success());
+    let lines: Vec<serde_json::Value> = text(&o.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(lines.len(), 9);
+    assert_eq!(lines[7]["estimate"], 0.86);
+    assert_eq!(lines[8]["stop"]["reason"], "final_reached");
+}
+
+#[test]
+fn a_script_naming_a_missing_edge_is_an_error_with_its_line() {
+    let dir = std::env::temp_dir().join(format!("ilg-cli-script-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let s = dir.join("s.toml");
+    std::fs::write(
+        &s,
+        "[[edge]]\nfrom = \"grasp B\"\nto = \"grasp A\"\nestimates = [0.5]\n",
+    )
+    .unwrap();
+    let o = ilg(&[
+        "plan",
+        "stack-choice-outwardview",
+        "--simulate",
+        s.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = text(&o.stderr);
+    assert!(
+        err.contains("s.toml:2:") && err.contains("no edge \"grasp B\" -> \"grasp A\""),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -1,0 +1,5 @@
+//! The library's integration tests, compiled into one binary.
+
+mod env_runner;
+mod planner;
+mod spec_errors;

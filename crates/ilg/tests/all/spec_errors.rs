@@ -1,0 +1,265 @@
+//! Every invalid-task case gives an error naming the line and the offending name or field.
+
+use ilg::spec::{SpecErrors, Task};
+use std::path::Path;
+
+const GOOD: &str = r#"name = "t"
+
+[ilg]
+source = "S"
+
+[[ilg.vertex]]
+name = "S"
+
+[[ilg.vertex]]
+name = "A"
+
+[[ilg.vertex]]
+name = "G"
+
+[[ilg.edge]]
+from = "S"
+to = "A"
+
+[[ilg.edge]]
+from = "A"
+to = "G"
+"#;
+
+fn errors(src: &str) -> SpecErrors {
+    match Task::parse(Path::new("bad.toml"), src) {
+        Ok(_) => panic!("accepted an invalid task:\n{src}"),
+        Err(e) => e,
+    }
+}
+
+/// Asserts there is exactly one error, on `line`, whose message contains every one of `names`.
+fn assert_one(src: &str, line: usize, names: &[&str]) {
+    let e = errors(src);
+    assert_eq!(e.0.len(), 1, "expected one error, got: {e}");
+    let d = &e.0[0];
+    assert_eq!(d.line, Some(line), "wrong line in: {d}");
+    let shown = d.to_string();
+    assert!(shown.starts_with(&format!("bad.toml:{line}:")), "{shown}");
+    for n in names {
+        assert!(shown.contains(n), "{shown:?} does not name {n:?}");
+    }
+}
+
+fn line_of(src: &str, needle: &str) -> usize {
+    src.lines()
+        .position(|l| l.contains(needle))
+        .expect("needle in source")
+        + 1
+}
+
+#[test]
+fn the_good_task_parses() {
+    let t = Task::parse(Path::new("good.toml"), GOOD).expect("valid");
+    assert_eq!(t.ilg.len(), 3);
+    assert_eq!(t.ilg.finals, vec![2], "the sink G is the default final");
+    assert_eq!(t.ilg.diameter(), 2);
+}
+
+#[test]
+fn toml_syntax_error() {
+    let src = GOOD.replace("to = \"G\"", "to = \"G");
+    assert_one(&src, line_of(&src, "to = \"G"), &["string"]);
+}
+
+#[test]
+fn unknown_field_at_top_level() {
+    let src = format!("colour = 3\n{GOOD}");
+    assert_one(&src, 1, &["colour"]);
+}
+
+#[test]
+fn unknown_field_in_a_vertex() {
+    let src = GOOD.replace("name = \"A\"", "name = \"A\"\nlandmrk = 1");
+    assert_one(&src, line_of(&src, "landmrk"), &["landmrk"]);
+}
+
+#[test]
+fn unknown_field_in_an_edge() {
+    let src = GOOD.replace("from = \"A\"", "from = \"A\"\nweight = 2");
+    assert_one(&src, line_of(&src, "weight"), &["weight"]);
+}
+
+#[test]
+fn unknown_field_in_the_planner() {
+    let src = format!("{GOOD}\n[planner]\nsuccess_treshold = 0.5\n");
+    assert_one(
+        &src,
+        line_of(&src, "success_treshold"),
+        &["success_treshold"],
+    );
+}
+
+#[test]
+fn unknown_field_in_a_landmark() {
+    let src = format!(
+        "{}\n[env.point-maze]\nlayout = {{ diagonal = 3 }}\nstart = {{ room = [2, 0] }}\n",
+        GOOD.replace(
+            "name = \"A\"",
+            "name = \"A\"\nlandmark = { rooom = [1, 1] }"
+        )
+    );
+    assert_one(&src, line_of(&src, "rooom"), &["rooom"]);
+}
+
+#[test]
+fn duplicate_vertex() {
+    let src = GOOD.replace(
+        "[[ilg.vertex]]\nname = \"G\"",
+        "[[ilg.vertex]]\nname = \"G\"\n\n[[ilg.vertex]]\nname = \"A\"",
+    );
+    let line = src
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| *l == "name = \"A\"")
+        .nth(1)
+        .expect("second A")
+        .0
+        + 1;
+    assert_one(&src, line, &["duplicate vertex", "\"A\"", "line 10"]);
+}
+
+#[test]
+fn edge_naming_an_unknown_vertex() {
+    let src = GOOD.replace("to = \"G\"", "to = \"Q\"");
+    assert_one(
+        &src,
+        line_of(&src, "to = \"Q\""),
+        &["unknown vertex", "\"Q\"", "`to`"],
+    );
+    let src = GOOD.replace("from = \"A\"", "from = \"Z\"");
+    assert_one(
+        &src,
+        line_of(&src, "from = \"Z\""),
+        &["unknown vertex", "\"Z\"", "`from`"],
+    );
+}
+
+#[test]
+fn source_naming_an_unknown_vertex() {
+    let src = GOOD.replace("source = \"S\"", "source = \"X\"");
+    assert_one(&src, 4, &["`source`", "\"X\""]);
+}
+
+#[test]
+fn final_naming_an_unknown_vertex() {
+    let src = GOOD.replace("source = \"S\"", "source = \"S\"\nfinals = [\"G\", \"H\"]");
+    assert_one(&src, 5, &["`finals`", "\"H\""]);
+}
+
+#[test]
+fn self_loop() {
+    let src = format!("{GOOD}\n[[ilg.edge]]\nfrom = \"A\"\nto = \"A\"\n");
+    assert_one(&src, src.lines().count(), &["self-loop", "\"A\""]);
+}
+
+#[test]
+fn duplicate_edge() {
+    let src = format!("{GOOD}\n[[ilg.edge]]\nfrom = \"A\"\nto = \"G\"\n");
+    assert_one(
+        &src,
+        src.lines().count(),
+        &["duplicate edge", "\"A\" -> \"G\""],
+    );
+}
+
+#[test]
+fn no_final_reachable_from_the_source() {
+    // G is named final, but the only edges run S -> A and A -> S.
+    let src = GOOD
+        .replace("source = \"S\"", "source = \"S\"\nfinals = [\"G\"]")
+        .replace("from = \"A\"\nto = \"G\"", "from = \"A\"\nto = \"S\"");
+    assert_one(&src, 4, &["no final", "\"G\"", "reachable", "\"S\""]);
+}
+
+#[test]
+fn no_final_at_all_in_a_cycle() {
+    let src = GOOD.replace("from = \"A\"\nto = \"G\"", "from = \"A\"\nto = \"S\"");
+    // G is now a sink (a final by default) but unreachable.
+    assert_one(&src, 4, &["no final", "\"G\""]);
+    let src = format!("{src}\n[[ilg.edge]]\nfrom = \"G\"\nto = \"S\"\n");
+    assert_one(&src, 4, &["no final vertex", "finals"]);
+}
+
+#[test]
+fn success_threshold_out_of_range() {
+    for bad in ["0.0", "1.5", "-0.2", "nan"] {
+        let src = format!("{GOOD}\n[planner]\nsuccess_threshold = {bad}\n");
+        assert_one(&src, src.lines().count(), &["success_threshold", "(0, 1]"]);
+    }
+    let src = format!("{GOOD}\n[planner]\nsuccess_threshold = 1.0\n");
+    assert!(
+        Task::parse(Path::new("ok.toml"), &src).is_ok(),
+        "1.0 is allowed"
+    );
+}
+
+#[test]
+fn zero_interval_length() {
+    let src = format!("{GOOD}\n[planner]\ninterval_length = 0\n");
+    assert_one(
+        &src,
+        src.lines().count(),
+        &["interval_length", "at least 1"],
+    );
+}
+
+#[test]
+fn learner_parameter_out_of_range() {
+    let src = format!("{GOOD}\n[learner]\ngamma = 1.0\n");
+    assert_one(&src, src.lines().count(), &["gamma", "(0, 1)"]);
+}
+
+#[test]
+fn landmark_of_the_wrong_environment() {
+    let src = format!(
+        "{}\n[env.point-maze]\nlayout = {{ diagonal = 3 }}\nstart = {{ room = [2, 0] }}\n",
+        GOOD.replace("name = \"A\"", "name = \"A\"\nlandmark = { grasp = \"A\" }")
+    );
+    assert_one(&src, line_of(&src, "grasp"), &["\"A\"", "point-maze"]);
+}
+
+#[test]
+fn room_outside_the_maze() {
+    let src = format!(
+        "{}\n[env.point-maze]\nlayout = {{ diagonal = 3 }}\nstart = {{ room = [2, 0] }}\n",
+        GOOD.replace("name = \"A\"", "name = \"A\"\nlandmark = { room = [3, 1] }")
+    );
+    assert_one(
+        &src,
+        line_of(&src, "room = [3, 1]"),
+        &["\"A\"", "[3, 1]", "3×3"],
+    );
+}
+
+#[test]
+fn several_errors_are_all_reported() {
+    let src = GOOD
+        .replace("to = \"G\"", "to = \"Q\"")
+        .replace("source = \"S\"", "source = \"X\"");
+    let e = errors(&src);
+    assert_eq!(e.0.len(), 2, "{e}");
+}
+
+#[test]
+fn every_builtin_task_is_valid() {
+    for (name, text) in ilg::spec::BUILTIN {
+        let t = Task::parse(Path::new(name), text).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert!(t.env.is_some(), "{name} names its environment");
+        for (v, vertex) in t.ilg.vertices.iter().enumerate() {
+            assert!(
+                v == t.ilg.source || vertex.landmark.is_some(),
+                "{name}: vertex {} has no landmark",
+                vertex.name
+            );
+        }
+    }
+    let fine = Task::resolve("Maze4x4-Fine").expect("paper spelling resolves");
+    assert_eq!((fine.ilg.len(), fine.ilg.edges.len()), (16, 48));
+    assert_eq!(fine.ilg.source_final_paths(1000).0.len(), 184);
+}
