@@ -6,6 +6,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
+use ilg::env::maze::replay::Recording;
 use ilg::planner::{Planner, Script, ScriptRunner, TraceView};
 use ilg::spec::{LoadError, Task};
 
@@ -35,7 +36,29 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Environment tools.
+    Env {
+        #[command(subcommand)]
+        command: EnvCommand,
+    },
 }
+
+#[derive(Subcommand)]
+enum EnvCommand {
+    /// Replay a trajectory file recorded from MuJoCo's PointMaze and report the deviations:
+    /// exit 0 within 1e-12 per step (re-synced) and 1e-6 open loop over the first 200 steps.
+    Replay {
+        /// The recording (JSON; schema in crates/ilg/tests/data/pointmaze/README.md).
+        fixture: PathBuf,
+    },
+}
+
+/// Per-step (re-synced) tolerance of `ilg env replay`.
+const REPLAY_PER_STEP_TOL: f64 = 1e-12;
+/// Open-loop tolerance of `ilg env replay`, over the first [`REPLAY_OPEN_LOOP_STEPS`] steps.
+const REPLAY_OPEN_LOOP_TOL: f64 = 1e-6;
+/// Open-loop steps compared by `ilg env replay`.
+const REPLAY_OPEN_LOOP_STEPS: usize = 200;
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
@@ -88,7 +111,42 @@ fn run(cli: Cli) -> Result<ExitCode> {
             }
             Ok(ExitCode::SUCCESS)
         }
+        Command::Env {
+            command: EnvCommand::Replay { fixture },
+        } => replay(&fixture),
     }
+}
+
+fn replay(fixture: &Path) -> Result<ExitCode> {
+    let rec = Recording::load(fixture).map_err(anyhow::Error::msg)?;
+    println!(
+        "{} ({}), {} episodes",
+        fixture.display(),
+        rec.source,
+        rec.episodes.len()
+    );
+    let mut ok = true;
+    for (k, d) in rec.replay(REPLAY_OPEN_LOOP_STEPS).iter().enumerate() {
+        let pass = d.per_step <= REPLAY_PER_STEP_TOL && d.open_loop <= REPLAY_OPEN_LOOP_TOL;
+        ok &= pass;
+        println!(
+            "episode {k}: {} steps  per-step (re-synced) max {:.3e}  open-loop max over {} steps {:.3e}  {}",
+            d.steps,
+            d.per_step,
+            d.open_loop_steps,
+            d.open_loop,
+            if pass { "ok" } else { "FAIL" }
+        );
+    }
+    println!(
+        "{}: tolerances {REPLAY_PER_STEP_TOL:e} per step, {REPLAY_OPEN_LOOP_TOL:e} open loop",
+        if ok { "ok" } else { "FAIL" }
+    );
+    Ok(if ok {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
 }
 
 fn load_script(path: &Path, task: &Task) -> Result<Script> {

@@ -1,0 +1,9 @@
+//! The point-mass maze family (DiagonalMaze, Maze4x4): Gymnasium-Robotics' PointMaze in pure
+//! Rust, equal to MuJoCo 3.x step for step (`reference/point-maze.md`).
+
+pub mod map;
+pub mod physics;
+pub mod replay;
+
+pub use map::MazeMap;
+pub use physics::{State, Walls};
