@@ -226,10 +226,11 @@ fn solve_sub(
             return false;
         }
         m.swap(col, piv);
-        for r in col + 1..k {
-            let factor = m[r][col] / m[col][col];
-            for c in col..=k {
-                m[r][c] -= factor * m[col][c];
+        let pivot_row = m[col];
+        for row in m.iter_mut().take(k).skip(col + 1) {
+            let factor = row[col] / pivot_row[col];
+            for (x, p) in row.iter_mut().zip(pivot_row.iter()).take(k + 1).skip(col) {
+                *x -= factor * p;
             }
         }
     }
