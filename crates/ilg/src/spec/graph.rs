@@ -153,6 +153,33 @@ impl Ilg {
             .collect()
     }
 
+    /// A shortest source→final path (fewest edges; ties by file order of edges), as vertices.
+    pub fn shortest_path_to_final(&self) -> Option<Vec<VertexId>> {
+        let mut parent: Vec<Option<VertexId>> = vec![None; self.vertices.len()];
+        let mut seen = vec![false; self.vertices.len()];
+        let mut queue = VecDeque::from([self.source]);
+        seen[self.source] = true;
+        while let Some(u) = queue.pop_front() {
+            if self.is_final(u) {
+                let mut path = vec![u];
+                while let Some(p) = parent[*path.last().expect("non-empty")] {
+                    path.push(p);
+                }
+                path.reverse();
+                return Some(path);
+            }
+            for e in self.out_edges(u) {
+                let v = self.edges[e].to;
+                if !seen[v] {
+                    seen[v] = true;
+                    parent[v] = Some(u);
+                    queue.push_back(v);
+                }
+            }
+        }
+        None
+    }
+
     /// The diameter: the longest shortest path (in edges) between any two vertices where the
     /// second is reachable from the first (Appendix B uses it to bound exploitation_bonus).
     pub fn diameter(&self) -> usize {

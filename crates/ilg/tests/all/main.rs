@@ -1,5 +1,6 @@
 //! The library's integration tests, compiled into one binary.
 
 mod env_runner;
+mod maze;
 mod planner;
 mod spec_errors;

@@ -1,9 +1,17 @@
 //! The point-mass maze family (DiagonalMaze, Maze4x4): Gymnasium-Robotics' PointMaze in pure
 //! Rust, equal to MuJoCo 3.x step for step (`reference/point-maze.md`).
 
+pub mod demo;
+pub mod env;
 pub mod map;
 pub mod physics;
 pub mod replay;
+pub mod task;
+pub mod teacher;
 
+pub use demo::{Demo, Demonstrator};
+pub use env::PointMaze;
 pub use map::MazeMap;
 pub use physics::{State, Walls};
+pub use task::MazeTask;
+pub use teacher::{Disk, MazeTeacher, landmark_disks};

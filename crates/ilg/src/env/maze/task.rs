@@ -1,0 +1,63 @@
+//! A maze task assembled from a task file: the env, the landmark disks, the simulated teacher,
+//! and the demonstrator along the ILG's shortest source→final route.
+
+use super::{Demonstrator, Disk, MazeTeacher, PointMaze, landmark_disks};
+use crate::env::spec::EnvSpec;
+use crate::spec::{Task, VertexId};
+
+/// Everything a maze task needs at run time.
+#[derive(Debug, Clone)]
+pub struct MazeTask {
+    /// The environment.
+    pub env: PointMaze,
+    /// The landmark disk of each vertex.
+    pub disks: Vec<Option<Disk>>,
+    /// The ILG's shortest source→final path, as vertices.
+    pub route: Vec<VertexId>,
+    /// Steps a whole-task rollout gets: route edges × episode_length.
+    pub horizon: usize,
+}
+
+impl MazeTask {
+    /// Builds the maze task of `task`, which must use `[env.point-maze]`.
+    pub fn new(task: &Task) -> Result<Self, String> {
+        let Some(EnvSpec::PointMaze(spec)) = &task.env else {
+            return Err(format!("task \"{}\" is not a point-maze task", task.name));
+        };
+        let env = PointMaze::from_spec(spec)?;
+        let disks = landmark_disks(&task.ilg, spec)?;
+        let route = task
+            .ilg
+            .shortest_path_to_final()
+            .ok_or("no final is reachable from the source")?;
+        for &v in &route[1..] {
+            if disks[v].is_none() {
+                return Err(format!("vertex \"{}\" has no landmark", task.ilg.name(v)));
+            }
+        }
+        let horizon = (route.len() - 1) * task.planner.episode_length;
+        Ok(MazeTask {
+            env,
+            disks,
+            route,
+            horizon,
+        })
+    }
+
+    /// The simulated teacher, with illustrations drawn from `seed`.
+    pub fn teacher(&self, task: &Task, seed: u64) -> Result<MazeTeacher, String> {
+        let Some(EnvSpec::PointMaze(spec)) = &task.env else {
+            return Err(format!("task \"{}\" is not a point-maze task", task.name));
+        };
+        MazeTeacher::new(&task.ilg, spec, seed)
+    }
+
+    /// The demonstrator along [`MazeTask::route`].
+    pub fn demonstrator(&self) -> Demonstrator {
+        let route = self.route[1..]
+            .iter()
+            .map(|&v| self.disks[v].expect("invariant: route vertices have disks"))
+            .collect();
+        Demonstrator::new(&self.env, route)
+    }
+}

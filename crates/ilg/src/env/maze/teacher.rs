@@ -1,0 +1,153 @@
+//! The simulated maze teacher: landmarks are disks judged on position only. Illustrations are
+//! one observation at the centre plus uniform draws in the disk, velocity 0, the same set for
+//! the same request (`point-maze.md`).
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::MazeMap;
+use crate::env::spec::{MazeLocation, MazeSpec};
+use crate::spec::{Ilg, Landmark, VertexId};
+use crate::teacher::{Rollout, Teacher, TeacherError, Verdict};
+
+/// A landmark disk (metres).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Disk {
+    /// Centre (x, y).
+    pub center: [f64; 2],
+    /// Radius.
+    pub radius: f64,
+}
+
+impl Disk {
+    /// True if position (x, y) is in the disk.
+    pub fn contains(&self, p: &[f64]) -> bool {
+        let (dx, dy) = (p[0] - self.center[0], p[1] - self.center[1]);
+        (dx * dx + dy * dy).sqrt() <= self.radius
+    }
+}
+
+/// The disk of every vertex that has a maze landmark.
+pub fn landmark_disks(ilg: &Ilg, spec: &MazeSpec) -> Result<Vec<Option<Disk>>, String> {
+    let map = MazeMap::from_layout(&spec.layout)?;
+    let s = spec.maze_size_scaling;
+    ilg.vertices
+        .iter()
+        .map(|v| {
+            let at = |loc| {
+                map.locate(&loc, s)
+                    .map_err(|e| format!("vertex \"{}\": {e}", v.name))
+            };
+            Ok(match &v.landmark {
+                None => None,
+                Some(Landmark::Room(rc)) => Some(Disk {
+                    center: at(MazeLocation::Room(*rc))?,
+                    radius: spec.landmark_radius,
+                }),
+                Some(Landmark::Cell(ij)) => Some(Disk {
+                    center: at(MazeLocation::Cell(*ij))?,
+                    radius: spec.landmark_radius,
+                }),
+                Some(Landmark::Disk { center, radius }) => Some(Disk {
+                    center: *center,
+                    radius: *radius,
+                }),
+                Some(other) => {
+                    return Err(format!(
+                        "vertex \"{}\": {other:?} is not a maze landmark",
+                        v.name
+                    ));
+                }
+            })
+        })
+        .collect()
+}
+
+/// Answers illustration requests and success queries from the landmark disks.
+#[derive(Debug, Clone)]
+pub struct MazeTeacher {
+    names: Vec<String>,
+    disks: Vec<Option<Disk>>,
+    seed: u64,
+}
+
+impl MazeTeacher {
+    /// A teacher for `ilg` in the maze `spec`; `seed` fixes the illustrations.
+    pub fn new(ilg: &Ilg, spec: &MazeSpec, seed: u64) -> Result<Self, String> {
+        Ok(MazeTeacher {
+            names: ilg.vertices.iter().map(|v| v.name.clone()).collect(),
+            disks: landmark_disks(ilg, spec)?,
+            seed,
+        })
+    }
+
+    /// The disks, per vertex.
+    pub fn disks(&self) -> &[Option<Disk>] {
+        &self.disks
+    }
+
+    fn disk(&self, v: VertexId) -> Result<Disk, TeacherError> {
+        self.disks[v].ok_or_else(|| TeacherError::Unknown {
+            vertex: self.names[v].clone(),
+            reason: "it has no landmark in the task file".into(),
+        })
+    }
+}
+
+impl Teacher for MazeTeacher {
+    fn request_illustration(
+        &mut self,
+        v: VertexId,
+        path: &[VertexId],
+        count: usize,
+    ) -> Result<Vec<Vec<f64>>, TeacherError> {
+        let d = self.disk(v)?;
+        // The same request gets the same answer: seed from (teacher seed, vertex, path).
+        let key = path
+            .iter()
+            .fold(splitmix64(self.seed ^ splitmix64(v as u64)), |acc, &u| {
+                splitmix64(acc ^ splitmix64(u as u64 + 1))
+            });
+        let mut rng = ChaCha8Rng::seed_from_u64(key);
+        Ok((0..count)
+            .map(|k| {
+                if k == 0 {
+                    vec![d.center[0], d.center[1], 0.0, 0.0]
+                } else {
+                    // Uniform in the disk: radius ∝ √u.
+                    let r = d.radius * rng.random::<f64>().sqrt();
+                    let a = rng.random_range(0.0..std::f64::consts::TAU);
+                    vec![
+                        d.center[0] + r * a.cos(),
+                        d.center[1] + r * a.sin(),
+                        0.0,
+                        0.0,
+                    ]
+                }
+            })
+            .collect())
+    }
+
+    fn query_success(&mut self, v: VertexId, rollout: &Rollout) -> Result<Verdict, TeacherError> {
+        let d = self.disk(v)?;
+        let n = rollout.len();
+        let success = n > 0 && d.contains(rollout.at(n - 1));
+        Ok(Verdict {
+            success,
+            entry_step: if success {
+                (0..n).find(|&t| d.contains(rollout.at(t)))
+            } else {
+                None
+            },
+        })
+    }
+}
+
+/// SplitMix64's finaliser: a fixed, well-mixing map from u64 to u64 (stable across Rust
+/// versions, unlike `DefaultHasher`), to derive the seed of an illustration request.
+fn splitmix64(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
