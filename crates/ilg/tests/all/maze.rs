@@ -87,8 +87,8 @@ fn reset_noise_is_uniform_within_a_quarter_cell_and_seeded() {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for seed in 0..2000 {
         mt.env.reset(seed, &mut obs);
-        for k in 0..2 {
-            let d = obs[k] + 3.6;
+        for x in &obs[..2] {
+            let d = x + 3.6;
             lo = lo.min(d);
             hi = hi.max(d);
         }
