@@ -152,3 +152,60 @@ fn check_cell(ij: &[usize; 2], layout: &MazeLayout) -> Result<(), String> {
     }
     Ok(())
 }
+
+/// N copies of an env stepped together, observations and actions laid out row after row, so a
+/// policy can act on the whole batch at once.
+#[derive(Debug, Clone)]
+pub struct VecEnv<E> {
+    /// The environments.
+    pub envs: Vec<E>,
+}
+
+impl<E: Env> VecEnv<E> {
+    /// A batch of `envs` (at least one, all of the same dimensions).
+    pub fn new(envs: Vec<E>) -> Self {
+        assert!(!envs.is_empty(), "a VecEnv needs at least one env");
+        VecEnv { envs }
+    }
+    /// Number of envs.
+    pub fn len(&self) -> usize {
+        self.envs.len()
+    }
+    /// Always false: a VecEnv holds at least one env.
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+    /// Observation length of one env.
+    pub fn obs_dim(&self) -> usize {
+        self.envs[0].obs_dim()
+    }
+    /// Action length of one env.
+    pub fn act_dim(&self) -> usize {
+        self.envs[0].act_dim()
+    }
+    /// Resets env k with `seeds[k]`; observations into `obs` (len × obs_dim).
+    pub fn reset(&mut self, seeds: &[u64], obs: &mut [f64]) {
+        let od = self.obs_dim();
+        for ((e, &s), o) in self
+            .envs
+            .iter_mut()
+            .zip(seeds)
+            .zip(obs.chunks_exact_mut(od))
+        {
+            e.reset(s, o);
+        }
+    }
+    /// Steps env k with action row k; observations into `obs`, outcomes into `out`.
+    pub fn step(&mut self, actions: &[f64], obs: &mut [f64], out: &mut [Outcome]) {
+        let (od, ad) = (self.obs_dim(), self.act_dim());
+        for (((e, a), o), r) in self
+            .envs
+            .iter_mut()
+            .zip(actions.chunks_exact(ad))
+            .zip(obs.chunks_exact_mut(od))
+            .zip(out.iter_mut())
+        {
+            *r = e.step(a, o);
+        }
+    }
+}

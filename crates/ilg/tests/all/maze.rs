@@ -103,3 +103,29 @@ fn reset_noise_is_uniform_within_a_quarter_cell_and_seeded() {
     mt.env.reset(7, &mut again);
     assert_eq!(obs, again);
 }
+
+#[test]
+fn a_batch_of_envs_steps_like_each_env_alone() {
+    use ilg::env::{Outcome, VecEnv};
+    let task = Task::resolve("diagonal-maze-3x3").unwrap();
+    let mt = MazeTask::new(&task).unwrap();
+    let mut batch = VecEnv::new(vec![mt.env.clone(); 3]);
+    let mut alone: Vec<_> = vec![mt.env.clone(); 3];
+    let (mut obs, mut out) = (vec![0.0; 12], vec![Outcome::default(); 3]);
+    batch.reset(&[1, 2, 3], &mut obs);
+    let mut single = [0.0; 4];
+    for (k, e) in alone.iter_mut().enumerate() {
+        e.reset(k as u64 + 1, &mut single);
+        assert_eq!(&obs[4 * k..4 * k + 4], &single);
+    }
+    for t in 0..300 {
+        let acts: Vec<f64> = (0..6)
+            .map(|i| ((t * 7 + i * 3) % 11) as f64 / 5.0 - 1.0)
+            .collect();
+        batch.step(&acts, &mut obs, &mut out);
+        for (k, e) in alone.iter_mut().enumerate() {
+            e.step(&acts[2 * k..2 * k + 2], &mut single);
+            assert_eq!(&obs[4 * k..4 * k + 4], &single, "env {k} step {t}");
+        }
+    }
+}
