@@ -6,6 +6,8 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
+use ilg::env::maze::MazeTask;
+use ilg::env::maze::render::render_svg;
 use ilg::env::maze::replay::Recording;
 use ilg::planner::{Planner, Script, ScriptRunner, TraceView};
 use ilg::spec::{LoadError, Task};
@@ -35,6 +37,21 @@ enum Command {
         /// Print the trace as JSON lines (one record per interval, then the outcome).
         #[arg(long)]
         json: bool,
+    },
+    /// Draw a maze task as SVG: walls, landmark disks, the ILG's edges, and trajectories.
+    Render {
+        /// A built-in maze task name or a path to a task file.
+        task: String,
+        /// Where to write the SVG.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Trajectories to draw: JSON, a list of rollouts, each a list of observations whose
+        /// first two components are (x, y).
+        #[arg(long)]
+        rollouts: Option<PathBuf>,
+        /// Also draw this many rollouts of the scripted noisy demonstrator.
+        #[arg(long, default_value_t = 0)]
+        demos: u64,
     },
     /// Environment tools.
     Env {
@@ -114,6 +131,12 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Command::Env {
             command: EnvCommand::Replay { fixture },
         } => replay(&fixture),
+        Command::Render {
+            task,
+            output,
+            rollouts,
+            demos,
+        } => render(&task, &output, rollouts.as_deref(), demos),
     }
 }
 
@@ -147,6 +170,53 @@ fn replay(fixture: &Path) -> Result<ExitCode> {
     } else {
         ExitCode::from(1)
     })
+}
+
+fn render(task: &str, output: &Path, rollouts: Option<&Path>, demos: u64) -> Result<ExitCode> {
+    let t = Task::resolve(task)?;
+    let mut mt = MazeTask::new(&t).map_err(anyhow::Error::msg)?;
+    let mut paths: Vec<Vec<[f64; 2]>> = Vec::new();
+    if let Some(file) = rollouts {
+        let text = std::fs::read_to_string(file)
+            .with_context(|| format!("cannot read rollouts {}", file.display()))?;
+        let raw: Vec<Vec<Vec<f64>>> = serde_json::from_str(&text).with_context(|| {
+            format!(
+                "{}: expected a list of rollouts, each a list of observations",
+                file.display()
+            )
+        })?;
+        for (k, r) in raw.iter().enumerate() {
+            let mut path = Vec::with_capacity(r.len());
+            for (t, o) in r.iter().enumerate() {
+                anyhow::ensure!(
+                    o.len() >= 2,
+                    "{}: rollout {k}, step {t} has {} components, need (x, y)",
+                    file.display(),
+                    o.len()
+                );
+                path.push([o[0], o[1]]);
+            }
+            paths.push(path);
+        }
+    }
+    let demo = mt.demonstrator();
+    for seed in 0..demos {
+        let d = demo.run(&mut mt.env, seed, mt.horizon);
+        paths.push(d.obs.iter().map(|o| [o[0], o[1]]).collect());
+    }
+    let svg = render_svg(&t, &mt, &paths).map_err(anyhow::Error::msg)?;
+    write_atomic(output, svg.as_bytes())?;
+    println!("wrote {} ({} trajectories)", output.display(), paths.len());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Writes `bytes` to `path` through a temporary file and a rename, so a reader never sees a
+/// half-written file.
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, bytes).with_context(|| format!("cannot write {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
 }
 
 fn load_script(path: &Path, task: &Task) -> Result<Script> {

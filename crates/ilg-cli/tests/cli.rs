@@ -169,3 +169,72 @@ fn a_script_naming_a_missing_edge_is_an_error_with_its_line() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn env_replay_passes_on_both_fixtures() {
+    for f in ["A1_diagonal3x3_s0.6.json", "A2_umaze_s1.json"] {
+        let path = root().join("crates/ilg/tests/data/pointmaze").join(f);
+        let o = ilg(&["env", "replay", path.to_str().unwrap()]);
+        assert!(o.status.success(), "{f}: {}", text(&o.stdout));
+        let out = text(&o.stdout);
+        assert_eq!(out.matches(" ok\n").count(), 4, "{out}");
+    }
+}
+
+#[test]
+fn render_draws_walls_landmarks_and_trajectories() {
+    let dir = std::env::temp_dir().join(format!("ilg-cli-render-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let rollouts = dir.join("r.json");
+    std::fs::write(
+        &rollouts,
+        "[[[-3.6, -3.6, 0, 0], [-3.0, -3.6, 0, 0], [-2.4, -3.0, 0, 0]]]",
+    )
+    .unwrap();
+    let svg = dir.join("m.svg");
+    let o = ilg(&[
+        "render",
+        "diagonal-maze-3x3",
+        "-o",
+        svg.to_str().unwrap(),
+        "--rollouts",
+        rollouts.to_str().unwrap(),
+        "--demos",
+        "2",
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(text(&o.stdout).contains("3 trajectories"));
+    let s = std::fs::read_to_string(&svg).unwrap();
+    assert!(s.starts_with("<svg"), "{}", &s[..50]);
+    for name in ["S", "1", "G"] {
+        assert!(
+            s.contains(&format!(">\n{name}\n</text>")),
+            "landmark label {name}"
+        );
+    }
+    // One background plus one rectangle per wall cell: 19x19 cells minus 7 rooms of 25 cells
+    // and 8 doors.
+    assert_eq!(s.matches("<rect").count(), 1 + 19 * 19 - 7 * 25 - 8);
+    assert_eq!(
+        s.matches("<polyline").count(),
+        3 + 2,
+        "3 trajectories + 2 ILG edges"
+    );
+    let bad = dir.join("bad.json");
+    std::fs::write(&bad, "[[[1.0]]]").unwrap();
+    let o = ilg(&[
+        "render",
+        "diagonal-maze-3x3",
+        "-o",
+        svg.to_str().unwrap(),
+        "--rollouts",
+        bad.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o.stderr).contains("rollout 0, step 0"),
+        "{}",
+        text(&o.stderr)
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

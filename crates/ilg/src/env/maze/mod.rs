@@ -5,6 +5,7 @@ pub mod demo;
 pub mod env;
 pub mod map;
 pub mod physics;
+pub mod render;
 pub mod replay;
 pub mod task;
 pub mod teacher;
