@@ -29,22 +29,23 @@ pub trait Env {
     fn step(&mut self, action: &[f64], obs: &mut [f64]) -> Outcome;
 }
 
-/// Checks that `landmark` makes sense in `env` (kind, and indices within the layout).
+/// Checks that `landmark` makes sense in `env`: its kind, and for mazes that it names a room
+/// or free cell of the map.
 pub fn check_landmark(env: &EnvSpec, landmark: &Landmark) -> Result<(), String> {
     match (env, landmark) {
-        (EnvSpec::PointMaze(m), l) if l.is_maze() => match (l, &m.layout) {
-            (Landmark::Room(rc), MazeLayout::Diagonal(n) | MazeLayout::RoomGrid(n)) => {
-                check_room(rc, *n)
-            }
-            (Landmark::Room(_), MazeLayout::Map(_)) => {
-                Err("`room` needs a generated layout; use `cell` with a text map".into())
-            }
-            (Landmark::Cell(ij), layout) => check_cell(ij, layout),
-            (Landmark::Disk { radius, .. }, _) if !(*radius > 0.0 && radius.is_finite()) => {
+        (EnvSpec::PointMaze(m), Landmark::Room(rc)) => maze_map(m)
+            .and_then(|map| map.locate(&MazeLocation::Room(*rc), m.maze_size_scaling))
+            .map(drop),
+        (EnvSpec::PointMaze(m), Landmark::Cell(ij)) => maze_map(m)
+            .and_then(|map| map.locate(&MazeLocation::Cell(*ij), m.maze_size_scaling))
+            .map(drop),
+        (EnvSpec::PointMaze(_), Landmark::Disk { radius, .. }) => {
+            if *radius > 0.0 && radius.is_finite() {
+                Ok(())
+            } else {
                 Err(format!("disk radius must be > 0, got {radius}"))
             }
-            _ => Ok(()),
-        },
+        }
         (EnvSpec::RobosuiteStack(_), Landmark::Grasp(_) | Landmark::Stack(_)) => Ok(()),
         (EnvSpec::PointMaze(_), _) => {
             Err("a point-maze task takes `room`, `cell` or `disk` landmarks".into())
@@ -53,6 +54,17 @@ pub fn check_landmark(env: &EnvSpec, landmark: &Landmark) -> Result<(), String> 
             Err("a robosuite-stack task takes `grasp` or `stack` landmarks".into())
         }
     }
+}
+
+fn maze_map(m: &spec::MazeSpec) -> Result<maze::MazeMap, String> {
+    if let MazeLayout::Diagonal(0) | MazeLayout::RoomGrid(0) = m.layout {
+        return Err("a generated layout needs at least 1 room per side".into());
+    }
+    let map = maze::MazeMap::from_layout(&m.layout)?;
+    if map.rows == 0 || map.cols == 0 {
+        return Err("the map is empty".into());
+    }
+    Ok(map)
 }
 
 /// Checks the env settings on their own.
@@ -77,42 +89,10 @@ pub fn check_env(env: &EnvSpec) -> Result<(), String> {
                     m.reset_noise
                 ));
             }
-            match &m.layout {
-                MazeLayout::Diagonal(n) | MazeLayout::RoomGrid(n) if *n == 0 => {
-                    return Err("a generated layout needs at least 1 room per side".into());
-                }
-                MazeLayout::Map(rows) => {
-                    let w = rows.first().map_or(0, |r| r.chars().count());
-                    if rows.is_empty() || w == 0 {
-                        return Err("the map is empty".into());
-                    }
-                    for (i, r) in rows.iter().enumerate() {
-                        if r.chars().count() != w {
-                            return Err(format!(
-                                "map row {i} has {} cells, row 0 has {w}",
-                                r.chars().count()
-                            ));
-                        }
-                        if let Some(c) = r.chars().find(|c| *c != '#' && *c != '.') {
-                            return Err(format!(
-                                "map row {i} has {c:?}: use '#' (wall) or '.' (free)"
-                            ));
-                        }
-                    }
-                }
-                _ => {}
-            }
-            match (&m.start, &m.layout) {
-                (MazeLocation::Room(rc), MazeLayout::Diagonal(n) | MazeLayout::RoomGrid(n)) => {
-                    check_room(rc, *n).map_err(|e| format!("start: {e}"))
-                }
-                (MazeLocation::Room(_), MazeLayout::Map(_)) => {
-                    Err("start: `room` needs a generated layout; use `cell` with a text map".into())
-                }
-                (MazeLocation::Cell(ij), layout) => {
-                    check_cell(ij, layout).map_err(|e| format!("start: {e}"))
-                }
-            }
+            maze_map(m)?
+                .locate(&m.start, m.maze_size_scaling)
+                .map(drop)
+                .map_err(|e| format!("start: {e}"))
         }
         EnvSpec::RobosuiteStack(s) => {
             if !(s.cube_size > 0.0 && s.x_range > 0.0 && s.min_separation >= 0.0) {
@@ -127,30 +107,6 @@ pub fn check_env(env: &EnvSpec) -> Result<(), String> {
             Ok(())
         }
     }
-}
-
-fn check_room(rc: &[usize; 2], n: usize) -> Result<(), String> {
-    if rc[0] >= n || rc[1] >= n {
-        return Err(format!(
-            "room [{}, {}] is outside the {n}×{n} room grid",
-            rc[0], rc[1]
-        ));
-    }
-    Ok(())
-}
-
-fn check_cell(ij: &[usize; 2], layout: &MazeLayout) -> Result<(), String> {
-    let (rows, cols) = match layout {
-        MazeLayout::Diagonal(n) | MazeLayout::RoomGrid(n) => (6 * n + 1, 6 * n + 1),
-        MazeLayout::Map(r) => (r.len(), r.first().map_or(0, |r| r.chars().count())),
-    };
-    if ij[0] >= rows || ij[1] >= cols {
-        return Err(format!(
-            "cell [{}, {}] is outside the {rows}×{cols} map",
-            ij[0], ij[1]
-        ));
-    }
-    Ok(())
 }
 
 /// N copies of an env stepped together, observations and actions laid out row after row, so a

@@ -7,7 +7,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::{
     Budget, IntervalResult, IntervalRunner, PathPolicy, PlanError, PlannerConfig, PlannerState,
-    Policy, StepCounts, StepKind, path_vertices,
+    Policy, StepKind, path_vertices,
 };
 use crate::env::{Env, Outcome};
 use crate::spec::{EdgeId, Ilg};
@@ -257,15 +257,10 @@ impl<E: Env, L: EdgeLearner<E>, T: Teacher> IntervalRunner for EnvRunner<E, L, T
         // App. D.1: the edge's horizon is the latest successful entry step + slack.
         let horizon = latest.map_or(cfg.episode_length, |t| t + cfg.horizon_slack);
         self.pending = Some((edge, snapshot));
-        let used = budget.used;
         Ok(IntervalResult {
             estimate,
             horizon,
-            steps: StepCounts {
-                edge: used.edge - before.edge,
-                prefix: used.prefix - before.prefix,
-                estimation: used.estimation - before.estimation,
-            },
+            steps: budget.used.since(&before),
         })
     }
 

@@ -40,6 +40,14 @@ impl StepCounts {
     pub fn total(&self) -> u64 {
         self.edge + self.prefix + self.estimation
     }
+    /// The steps spent since `before` was taken.
+    pub fn since(&self, before: &StepCounts) -> StepCounts {
+        StepCounts {
+            edge: self.edge - before.edge,
+            prefix: self.prefix - before.prefix,
+            estimation: self.estimation - before.estimation,
+        }
+    }
     /// Adds another count into this one.
     pub fn accumulate(&mut self, o: &StepCounts) {
         self.edge += o.edge;

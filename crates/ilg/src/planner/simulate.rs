@@ -17,8 +17,7 @@ use std::path::Path;
 use toml::Spanned;
 
 use super::{
-    Budget, IntervalResult, IntervalRunner, PlanError, PlannerConfig, PlannerState, StepCounts,
-    StepKind,
+    Budget, IntervalResult, IntervalRunner, PlanError, PlannerConfig, PlannerState, StepKind,
 };
 use crate::spec::{Diagnostic, EdgeId, Ilg, SpecErrors};
 
@@ -163,15 +162,10 @@ impl IntervalRunner for ScriptRunner {
             (Some(t), Some(p)) if p > 0.0 => t + cfg.horizon_slack,
             _ => cfg.episode_length,
         };
-        let used = budget.used;
         Ok(IntervalResult {
             estimate,
             horizon,
-            steps: StepCounts {
-                edge: used.edge - before.edge,
-                prefix: used.prefix - before.prefix,
-                estimation: used.estimation - before.estimation,
-            },
+            steps: budget.used.since(&before),
         })
     }
 

@@ -134,17 +134,38 @@ impl MazeMap {
     /// The position (metres) of a location, or an error if it is a wall or not a room.
     pub fn locate(&self, loc: &MazeLocation, s: f64) -> Result<[f64; 2], String> {
         let (i, j) = match *loc {
-            MazeLocation::Room([r, c]) => {
-                if self.rooms.is_none_or(|n| r >= n || c >= n) {
-                    return Err(format!("room [{r}, {c}] is not a room of this map"));
+            MazeLocation::Room([r, c]) => match self.rooms {
+                None => {
+                    return Err(format!(
+                        "room [{r}, {c}]: a text map has no rooms; use `cell`"
+                    ));
                 }
-                Self::room_cell(r, c)
+                Some(n) if r >= n || c >= n => {
+                    return Err(format!("room [{r}, {c}] is outside the {n}×{n} room grid"));
+                }
+                Some(_) => {
+                    let (i, j) = Self::room_cell(r, c);
+                    if self.is_wall(i, j) {
+                        return Err(format!(
+                            "room [{r}, {c}] is not a room of this maze (all wall)"
+                        ));
+                    }
+                    (i, j)
+                }
+            },
+            MazeLocation::Cell([i, j]) => {
+                if i >= self.rows || j >= self.cols {
+                    return Err(format!(
+                        "cell [{i}, {j}] is outside the {}×{} map",
+                        self.rows, self.cols
+                    ));
+                }
+                if self.is_wall(i, j) {
+                    return Err(format!("cell [{i}, {j}] is a wall"));
+                }
+                (i, j)
             }
-            MazeLocation::Cell([i, j]) => (i, j),
         };
-        if self.is_wall(i, j) {
-            return Err(format!("cell [{i}, {j}] is a wall"));
-        }
         Ok(self.cell_center(i, j, s))
     }
 
