@@ -2,14 +2,18 @@
 //! knows nothing of landmarks except through the teacher.
 
 pub mod maze;
+pub mod pendulum;
 pub mod spec;
 
 use crate::spec::Landmark;
 use spec::{EnvSpec, MazeLayout, MazeLocation};
 
-/// What a step reports besides the observation (Gymnasium's `terminated` / `truncated`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+/// What a step reports besides the observation (Gymnasium's reward, `terminated`,
+/// `truncated`). ILG tasks have no reward (0); it serves the SAC validation envs.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Outcome {
+    /// The env's own reward, if it has one.
+    pub reward: f64,
     /// The episode reached a terminal state of the MDP.
     pub terminated: bool,
     /// The episode was cut by a time limit or similar.

@@ -1,3 +1,10 @@
 //! Learners: networks, optimiser, replay, SAC and RCE. So far: their configuration.
 
+pub mod actor;
+pub mod adam;
+pub mod agent;
 pub mod config;
+pub mod gemm;
+pub mod mlp;
+pub mod replay;
+pub mod sac;

@@ -1,0 +1,532 @@
+//! Single-precision matrix multiply for the small MLPs of SAC/RCE: C = [C +] op(A)·op(B), with an
+//! optional fused bias / bias+ReLU epilogue. Packed panels and an 8×32 AVX-512 micro-kernel (with
+//! a portable fallback); skinny outputs (n < 8) take a dot-product path. Single-threaded and
+//! deterministic: the summation order depends only on the shapes.
+
+/// A read-only matrix view: element (i, j) is `data[i * rs + j * cs]`.
+#[derive(Clone, Copy)]
+pub struct MatRef<'a> {
+    /// The elements.
+    pub data: &'a [f32],
+    /// Row stride.
+    pub rs: usize,
+    /// Column stride.
+    pub cs: usize,
+}
+
+impl<'a> MatRef<'a> {
+    /// A row-major `rows × cols` matrix.
+    pub fn rows(data: &'a [f32], cols: usize) -> Self {
+        MatRef {
+            data,
+            rs: cols,
+            cs: 1,
+        }
+    }
+    /// The transpose of a row-major matrix with `cols` columns.
+    pub fn t(data: &'a [f32], cols: usize) -> Self {
+        MatRef {
+            data,
+            rs: 1,
+            cs: cols,
+        }
+    }
+    #[inline(always)]
+    fn at(&self, i: usize, j: usize) -> f32 {
+        self.data[i * self.rs + j * self.cs]
+    }
+}
+
+/// What to do to each output element after the product.
+#[derive(Clone, Copy)]
+pub enum Epilogue<'a> {
+    /// Nothing.
+    None,
+    /// Add `bias[j]` to column j.
+    Bias(&'a [f32]),
+    /// Add `bias[j]`, then max(·, 0).
+    BiasRelu(&'a [f32]),
+    /// Zero element (i, j) where `mask[i·n + j]` ≤ 0 (ReLU backward, fused).
+    MaskBy(&'a [f32]),
+}
+
+const MR: usize = 8;
+const NR: usize = 32;
+
+/// Scratch space for packed panels, reused across calls (no allocation in the hot loop).
+#[derive(Default, Debug, Clone)]
+pub struct Workspace {
+    a: Vec<f32>,
+    b: Vec<f32>,
+}
+
+/// C (row-major m×n) = (accumulate ? C : 0) + A·B, then the epilogue; A is m×k, B is k×n.
+#[allow(clippy::too_many_arguments)]
+pub fn gemm(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: MatRef,
+    b: MatRef,
+    c: &mut [f32],
+    accumulate: bool,
+    epi: Epilogue,
+    ws: &mut Workspace,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx512() {
+        // SAFETY: the CPU supports AVX-512F (checked at run time).
+        return unsafe { gemm_avx512(m, n, k, a, b, c, accumulate, epi, ws) };
+    }
+    gemm_impl::<false>(m, n, k, a, b, c, accumulate, epi, ws)
+}
+
+/// The whole product compiled for AVX-512, so that the packing, the thin paths and the
+/// epilogue vectorise 16 wide too.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn gemm_avx512(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: MatRef,
+    b: MatRef,
+    c: &mut [f32],
+    accumulate: bool,
+    epi: Epilogue,
+    ws: &mut Workspace,
+) {
+    gemm_impl::<true>(m, n, k, a, b, c, accumulate, epi, ws)
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn gemm_impl<const AVX512: bool>(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: MatRef,
+    b: MatRef,
+    c: &mut [f32],
+    accumulate: bool,
+    epi: Epilogue,
+    ws: &mut Workspace,
+) {
+    debug_assert!(c.len() >= m * n);
+    if m == 0 || n == 0 {
+        return;
+    }
+    if n < 8 || k == 0 {
+        return skinny(m, n, k, a, b, c, accumulate, epi);
+    }
+    if m < MR && b.cs == 1 {
+        return short(m, n, k, a, b, c, accumulate, epi);
+    }
+    let (mp, np) = (m.div_ceil(MR), n.div_ceil(NR));
+    // Full panels are read in place when their layout allows (A always: any strides; B when its
+    // rows are contiguous); the rest is packed into zero-padded panels.
+    let b_direct = b.cs == 1;
+    if b_direct {
+        if !n.is_multiple_of(NR) {
+            ws.b.resize(NR * k, 0.0);
+            pack_b_panel(k, n, np - 1, b, &mut ws.b);
+        }
+    } else {
+        ws.b.resize(np * NR * k, 0.0);
+        for q in 0..np {
+            pack_b_panel(k, n, q, b, &mut ws.b[q * NR * k..(q + 1) * NR * k]);
+        }
+    }
+    if !m.is_multiple_of(MR) {
+        ws.a.resize(MR * k, 0.0);
+        pack_a_panel(m, k, mp - 1, a, &mut ws.a);
+    }
+    let mut tile = [0.0f32; MR * NR];
+    for q in 0..np {
+        let (bp, b_rs) = if b_direct && (q + 1) * NR <= n {
+            (&b.data[q * NR..], b.rs)
+        } else if b_direct {
+            (&ws.b[..], NR)
+        } else {
+            (&ws.b[q * NR * k..], NR)
+        };
+        for p in 0..mp {
+            let (ap, a_rs, a_cs) = if (p + 1) * MR <= m {
+                (&a.data[p * MR * a.rs..], a.rs, a.cs)
+            } else {
+                (&ws.a[..], 1, MR)
+            };
+            #[cfg(target_arch = "x86_64")]
+            if AVX512 {
+                // SAFETY: AVX512 is only true inside gemm_avx512, reached after the CPU check;
+                // the panels cover k steps of MR rows and NR columns at these strides.
+                unsafe { kernel_avx512(k, ap, a_rs, a_cs, bp, b_rs, &mut tile) };
+            } else {
+                kernel_generic(k, ap, a_rs, a_cs, bp, b_rs, &mut tile);
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            kernel_generic(k, ap, a_rs, a_cs, bp, b_rs, &mut tile);
+            store(m, n, p, q, &tile, c, accumulate, epi);
+        }
+    }
+}
+
+fn has_avx512() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::is_x86_feature_detected!("avx512f")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+/// Packs rows p·MR.. of A (zero-padded past m) as panel[kk·MR + r].
+#[inline(always)]
+fn pack_a_panel(m: usize, k: usize, p: usize, a: MatRef, panel: &mut [f32]) {
+    for kk in 0..k {
+        for r in 0..MR {
+            let i = p * MR + r;
+            panel[kk * MR + r] = if i < m { a.at(i, kk) } else { 0.0 };
+        }
+    }
+}
+
+/// Packs columns q·NR.. of B (zero-padded past n) as panel[kk·NR + c].
+#[inline(always)]
+fn pack_b_panel(k: usize, n: usize, q: usize, b: MatRef, panel: &mut [f32]) {
+    let j0 = q * NR;
+    let cols = NR.min(n - j0);
+    if b.rs == 1 {
+        // Transposed B: walk each column's contiguous run of k.
+        for cc in 0..NR {
+            if cc < cols {
+                let col = &b.data[(j0 + cc) * b.cs..(j0 + cc) * b.cs + k];
+                for (kk, &v) in col.iter().enumerate() {
+                    panel[kk * NR + cc] = v;
+                }
+            } else {
+                for kk in 0..k {
+                    panel[kk * NR + cc] = 0.0;
+                }
+            }
+        }
+    } else {
+        for kk in 0..k {
+            for cc in 0..NR {
+                panel[kk * NR + cc] = if cc < cols { b.at(kk, j0 + cc) } else { 0.0 };
+            }
+        }
+    }
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn store(
+    m: usize,
+    n: usize,
+    p: usize,
+    q: usize,
+    tile: &[f32; MR * NR],
+    c: &mut [f32],
+    accumulate: bool,
+    epi: Epilogue,
+) {
+    let (i0, j0) = (p * MR, q * NR);
+    let rows = MR.min(m - i0);
+    let cols = NR.min(n - j0);
+    for r in 0..rows {
+        let dst = &mut c[(i0 + r) * n + j0..(i0 + r) * n + j0 + cols];
+        let src = &tile[r * NR..r * NR + cols];
+        match epi {
+            Epilogue::None => {
+                if accumulate {
+                    dst.iter_mut().zip(src).for_each(|(d, s)| *d += s);
+                } else {
+                    dst.copy_from_slice(src);
+                }
+            }
+            Epilogue::MaskBy(mask) => {
+                let mask = &mask[(i0 + r) * n + j0..(i0 + r) * n + j0 + cols];
+                for ((d, s), mm) in dst.iter_mut().zip(src).zip(mask) {
+                    let v = if accumulate { *d + s } else { *s };
+                    *d = if *mm > 0.0 { v } else { 0.0 };
+                }
+            }
+            Epilogue::Bias(bias) | Epilogue::BiasRelu(bias) => {
+                let relu = matches!(epi, Epilogue::BiasRelu(_));
+                let bias = &bias[j0..j0 + cols];
+                for ((d, s), bb) in dst.iter_mut().zip(src).zip(bias) {
+                    let v = if accumulate { *d + s + bb } else { s + bb };
+                    *d = if relu { v.max(0.0) } else { v };
+                }
+            }
+        }
+    }
+}
+
+#[inline(always)]
+fn kernel_generic(
+    k: usize,
+    a: &[f32],
+    a_rs: usize,
+    a_cs: usize,
+    b: &[f32],
+    b_rs: usize,
+    tile: &mut [f32; MR * NR],
+) {
+    let mut acc = [[0.0f32; NR]; MR];
+    for kk in 0..k {
+        let brow = &b[kk * b_rs..kk * b_rs + NR];
+        for (r, acc_r) in acc.iter_mut().enumerate() {
+            let av = a[r * a_rs + kk * a_cs];
+            for (x, &bv) in acc_r.iter_mut().zip(brow) {
+                *x += av * bv;
+            }
+        }
+    }
+    for r in 0..MR {
+        tile[r * NR..(r + 1) * NR].copy_from_slice(&acc[r]);
+    }
+}
+
+/// The 8×32 tile: 16 zmm accumulators, two B loads and eight broadcasts of A per k step.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn kernel_avx512(
+    k: usize,
+    a: &[f32],
+    a_rs: usize,
+    a_cs: usize,
+    b: &[f32],
+    b_rs: usize,
+    tile: &mut [f32; MR * NR],
+) {
+    use std::arch::x86_64::*;
+    debug_assert!(k == 0 || a.len() > (MR - 1) * a_rs + (k - 1) * a_cs);
+    debug_assert!(k == 0 || b.len() >= (k - 1) * b_rs + NR);
+    let mut c = [_mm512_setzero_ps(); 2 * MR];
+    let rows: [*const f32; MR] = std::array::from_fn(|r| a[r * a_rs..].as_ptr());
+    let mut bp = b.as_ptr();
+    for kk in 0..k {
+        let off = kk * a_cs;
+        // SAFETY: the debug-asserted extents above bound every read.
+        unsafe {
+            let b0 = _mm512_loadu_ps(bp);
+            let b1 = _mm512_loadu_ps(bp.add(16));
+            for r in 0..MR {
+                let av = _mm512_set1_ps(*rows[r].add(off));
+                c[2 * r] = _mm512_fmadd_ps(av, b0, c[2 * r]);
+                c[2 * r + 1] = _mm512_fmadd_ps(av, b1, c[2 * r + 1]);
+            }
+            bp = bp.add(b_rs);
+        }
+    }
+    let t = tile.as_mut_ptr();
+    for r in 0..MR {
+        // SAFETY: the tile holds MR·NR floats.
+        unsafe {
+            _mm512_storeu_ps(t.add(r * NR), c[2 * r]);
+            _mm512_storeu_ps(t.add(r * NR + 16), c[2 * r + 1]);
+        }
+    }
+}
+
+/// m < 8 with row-major B (one-observation inference): rows of C as sums of scaled rows of B,
+/// with no packing of B.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn short(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: MatRef,
+    b: MatRef,
+    c: &mut [f32],
+    accumulate: bool,
+    epi: Epilogue,
+) {
+    for i in 0..m {
+        let row = &mut c[i * n..(i + 1) * n];
+        if !accumulate {
+            row.fill(0.0);
+        }
+        for kk in 0..k {
+            let av = a.at(i, kk);
+            let brow = &b.data[kk * b.rs..kk * b.rs + n];
+            row.iter_mut().zip(brow).for_each(|(x, &bv)| *x += av * bv);
+        }
+        match epi {
+            Epilogue::None => {}
+            Epilogue::Bias(bias) => row.iter_mut().zip(bias).for_each(|(x, b)| *x += b),
+            Epilogue::BiasRelu(bias) => row
+                .iter_mut()
+                .zip(bias)
+                .for_each(|(x, b)| *x = (*x + b).max(0.0)),
+            Epilogue::MaskBy(mask) => row
+                .iter_mut()
+                .zip(&mask[i * n..(i + 1) * n])
+                .for_each(|(x, mm)| *x = if *mm > 0.0 { *x } else { 0.0 }),
+        }
+    }
+}
+
+/// n < 8: each output is a dot product over k (A rows are contiguous when A is row-major).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn skinny(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: MatRef,
+    b: MatRef,
+    c: &mut [f32],
+    accumulate: bool,
+    epi: Epilogue,
+) {
+    let mut col = [0.0f32; 4096];
+    let use_col = k <= col.len();
+    for j in 0..n {
+        if use_col {
+            for (kk, x) in col[..k].iter_mut().enumerate() {
+                *x = b.at(kk, j);
+            }
+        }
+        for i in 0..m {
+            let s: f32 = if use_col && a.cs == 1 {
+                let row = &a.data[i * a.rs..i * a.rs + k];
+                dot(row, &col[..k])
+            } else {
+                (0..k).map(|kk| a.at(i, kk) * b.at(kk, j)).sum()
+            };
+            let d = &mut c[i * n + j];
+            let v = if accumulate { *d + s } else { s };
+            *d = match epi {
+                Epilogue::None => v,
+                Epilogue::Bias(bias) => v + bias[j],
+                Epilogue::BiasRelu(bias) => (v + bias[j]).max(0.0),
+                Epilogue::MaskBy(mask) => {
+                    if mask[i * n + j] > 0.0 {
+                        v
+                    } else {
+                        0.0
+                    }
+                }
+            };
+        }
+    }
+}
+
+/// Dot product in 16 independent lanes (vectorises; fixed order, so deterministic).
+#[inline(always)]
+fn dot(x: &[f32], y: &[f32]) -> f32 {
+    let mut acc = [0.0f32; 16];
+    let (xc, yc) = (x.chunks_exact(16), y.chunks_exact(16));
+    let (xr, yr) = (xc.remainder(), yc.remainder());
+    for (a, b) in xc.zip(yc) {
+        for l in 0..16 {
+            acc[l] += a[l] * b[l];
+        }
+    }
+    let mut s: f32 = acc.iter().sum();
+    for (a, b) in xr.iter().zip(yr) {
+        s += a * b;
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn naive(m: usize, n: usize, k: usize, a: MatRef, b: MatRef) -> Vec<f64> {
+        let mut c = vec![0.0; m * n];
+        for i in 0..m {
+            for j in 0..n {
+                c[i * n + j] = (0..k)
+                    .map(|kk| a.at(i, kk) as f64 * b.at(kk, j) as f64)
+                    .sum();
+            }
+        }
+        c
+    }
+
+    #[test]
+    fn matches_a_naive_product_for_every_layout_and_odd_shapes() {
+        let mut seed = 1u32;
+        let mut rnd = || {
+            seed = seed.wrapping_mul(1664525).wrapping_add(1013904223);
+            (seed >> 8) as f32 / (1u32 << 24) as f32 - 0.5
+        };
+        let mut ws = Workspace::default();
+        for &(m, n, k) in &[
+            (1, 1, 1),
+            (5, 3, 7),
+            (3, 40, 17),
+            (1, 256, 6),
+            (8, 32, 16),
+            (13, 37, 5),
+            (33, 70, 129),
+            (256, 256, 6),
+            (9, 8, 300),
+        ] {
+            let a: Vec<f32> = (0..m * k).map(|_| rnd()).collect();
+            let b: Vec<f32> = (0..k * n).map(|_| rnd()).collect();
+            let bias: Vec<f32> = (0..n).map(|_| rnd()).collect();
+            for (ta, tb) in [(false, false), (true, false), (false, true), (true, true)] {
+                let am = if ta {
+                    MatRef::t(&a, m)
+                } else {
+                    MatRef::rows(&a, k)
+                };
+                let bm = if tb {
+                    MatRef::t(&b, k)
+                } else {
+                    MatRef::rows(&b, n)
+                };
+                let want = naive(m, n, k, am, bm);
+                let mut c = vec![0.25f32; m * n];
+                gemm(
+                    m,
+                    n,
+                    k,
+                    am,
+                    bm,
+                    &mut c,
+                    true,
+                    Epilogue::BiasRelu(&bias),
+                    &mut ws,
+                );
+                for i in 0..m * n {
+                    let w = (want[i] + 0.25 + bias[i % n] as f64).max(0.0);
+                    assert!(
+                        (c[i] as f64 - w).abs() < 1e-4,
+                        "{m}x{n}x{k} {ta} {tb} at {i}: {} vs {w}",
+                        c[i]
+                    );
+                }
+                let mask: Vec<f32> = (0..m * n).map(|i| (i % 3) as f32 - 0.5).collect();
+                gemm(
+                    m,
+                    n,
+                    k,
+                    am,
+                    bm,
+                    &mut c,
+                    false,
+                    Epilogue::MaskBy(&mask),
+                    &mut ws,
+                );
+                for i in 0..m * n {
+                    let w = if mask[i] > 0.0 { want[i] } else { 0.0 };
+                    assert!(
+                        (c[i] as f64 - w).abs() < 1e-4,
+                        "mask {m}x{n}x{k} {ta} {tb} at {i}"
+                    );
+                }
+            }
+        }
+    }
+}
