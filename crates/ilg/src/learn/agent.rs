@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use super::actor::{self, ActorSample};
 use super::adam::Adam;
+use super::denormal::FlushDenormals;
 use super::gemm::Workspace;
 use super::mlp::{Mlp, MlpCache};
 use super::replay::Replay;
@@ -194,6 +195,7 @@ impl ActorCritic {
     /// SAC's critic step: y = r + γ(1 − terminal)(min Q̄(s', a') − α log π(a'|s')),
     /// loss = mean (Q1 − y)² + mean (Q2 − y)².
     pub fn sac_critic(&mut self, replay: &Replay, idx: &[usize]) -> Metrics {
+        let _ftz = FlushDenormals::new();
         let (od, ad, b) = (self.cfg.obs_dim, self.cfg.act_dim, idx.len());
         let alpha = self.log_alpha.exp();
         self.fill_noise(b * ad);
@@ -254,6 +256,7 @@ impl ActorCritic {
         combine: Combine,
         examples: &[Vec<f32>],
     ) -> Metrics {
+        let _ftz = FlushDenormals::new();
         let (od, ad, b) = (self.cfg.obs_dim, self.cfg.act_dim, idx.len());
         let gamma = self.cfg.gamma;
         // Rows: s_{t+1} (b), s_{t+k} (b), examples s* (b).
@@ -370,6 +373,7 @@ impl ActorCritic {
         combine: Combine,
         classifier: bool,
     ) -> Metrics {
+        let _ftz = FlushDenormals::new();
         let (od, ad, b) = (self.cfg.obs_dim, self.cfg.act_dim, idx.len());
         self.fill_noise(b * ad);
         let s = &mut self.s;
@@ -440,6 +444,7 @@ impl ActorCritic {
 
     /// SAC's temperature step towards the target entropy, from the last actor step's log π.
     pub fn temperature_step(&mut self, target_entropy: f32) -> Metrics {
+        let _ftz = FlushDenormals::new();
         let lp = &self.s.sample.log_prob;
         let mean_lp = lp.iter().sum::<f32>() / lp.len() as f32;
         let alpha = self.log_alpha.exp();
@@ -453,6 +458,7 @@ impl ActorCritic {
 
     /// Polyak-averages the targets towards the critics.
     pub fn soft_update(&mut self) {
+        let _ftz = FlushDenormals::new();
         for k in 0..2 {
             self.target[k].soft_update(&self.critic[k], self.cfg.tau);
         }

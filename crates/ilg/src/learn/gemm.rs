@@ -52,6 +52,8 @@ pub enum Epilogue<'a> {
 
 const MR: usize = 8;
 const NR: usize = 32;
+/// K block: a packed B panel of KC × NR floats is 32 KB.
+const KC: usize = 256;
 
 /// Scratch space for packed panels, reused across calls (no allocation in the hot loop).
 #[derive(Default, Debug, Clone)]
@@ -117,16 +119,40 @@ fn gemm_impl<const AVX512: bool>(
     if m == 0 || n == 0 {
         return;
     }
+    // Long products in K blocks, so that a packed B panel (KC × NR floats) stays in L1; the
+    // epilogue applies once, after the last block.
+    if k > KC && n >= 8 && m >= MR {
+        let mut kb = 0;
+        while kb < k {
+            let kc = KC.min(k - kb);
+            let last = kb + kc == k;
+            let sa = MatRef {
+                data: &a.data[kb * a.cs..],
+                rs: a.rs,
+                cs: a.cs,
+            };
+            let sb = MatRef {
+                data: &b.data[kb * b.rs..],
+                rs: b.rs,
+                cs: b.cs,
+            };
+            let epi_b = if last { epi } else { Epilogue::None };
+            gemm_impl::<AVX512>(m, n, kc, sa, sb, c, accumulate || kb > 0, epi_b, ws);
+            kb += kc;
+        }
+        return;
+    }
     if n < 8 || k == 0 {
         return skinny(m, n, k, a, b, c, accumulate, epi);
     }
-    if m < MR && b.cs == 1 {
+    if m <= 2 && b.cs == 1 {
         return short(m, n, k, a, b, c, accumulate, epi);
     }
     let (mp, np) = (m.div_ceil(MR), n.div_ceil(NR));
     // Full panels are read in place when their layout allows (A always: any strides; B when its
     // rows are contiguous); the rest is packed into zero-padded panels.
-    let b_direct = b.cs == 1;
+    // B is always packed: read in place, a panel of rows 1 KB apart thrashes a few L1 sets.
+    let b_direct = false;
     if b_direct {
         if !n.is_multiple_of(NR) {
             ws.b.resize(NR * k, 0.0);
@@ -138,9 +164,19 @@ fn gemm_impl<const AVX512: bool>(
             pack_b_panel(k, n, q, b, &mut ws.b[q * NR * k..(q + 1) * NR * k]);
         }
     }
-    if !m.is_multiple_of(MR) {
-        ws.a.resize(MR * k, 0.0);
-        pack_a_panel(m, k, mp - 1, a, &mut ws.a);
+    // A is read in place when its rows are contiguous; a transposed A (rows 1 KB apart per
+    // k step) is packed, for the same L1 reason as B.
+    let a_direct = a.cs == 1;
+    if a_direct {
+        if !m.is_multiple_of(MR) {
+            ws.a.resize(MR * k, 0.0);
+            pack_a_panel(m, k, mp - 1, a, &mut ws.a);
+        }
+    } else {
+        ws.a.resize(mp * MR * k, 0.0);
+        for p in 0..mp {
+            pack_a_panel(m, k, p, a, &mut ws.a[p * MR * k..(p + 1) * MR * k]);
+        }
     }
     let mut tile = [0.0f32; MR * NR];
     for q in 0..np {
@@ -152,22 +188,44 @@ fn gemm_impl<const AVX512: bool>(
             (&ws.b[q * NR * k..], NR)
         };
         for p in 0..mp {
-            let (ap, a_rs, a_cs) = if (p + 1) * MR <= m {
+            let (ap, a_rs, a_cs) = if a_direct && (p + 1) * MR <= m {
                 (&a.data[p * MR * a.rs..], a.rs, a.cs)
-            } else {
+            } else if a_direct {
                 (&ws.a[..], 1, MR)
+            } else {
+                (&ws.a[p * MR * k..], 1, MR)
             };
             #[cfg(target_arch = "x86_64")]
             if AVX512 {
+                let full = (p + 1) * MR <= m && (q + 1) * NR <= n;
+                let (i0, j0) = (p * MR, q * NR);
+                let direct = full.then(|| Direct {
+                    c: c[i0 * n + j0..].as_mut_ptr(),
+                    ldc: n,
+                    accumulate,
+                    epi: match epi {
+                        Epilogue::None => DirectEpi::None,
+                        Epilogue::Bias(bias) => DirectEpi::Bias(bias[j0..].as_ptr()),
+                        Epilogue::BiasRelu(bias) => DirectEpi::BiasRelu(bias[j0..].as_ptr()),
+                        Epilogue::MaskBy(mask) => DirectEpi::MaskBy(mask[i0 * n + j0..].as_ptr()),
+                    },
+                });
                 // SAFETY: AVX512 is only true inside gemm_avx512, reached after the CPU check;
-                // the panels cover k steps of MR rows and NR columns at these strides.
-                unsafe { kernel_avx512(k, ap, a_rs, a_cs, bp, b_rs, &mut tile) };
+                // the panels cover k steps of MR rows and NR columns at these strides, and a
+                // direct tile lies inside C (and the mask) since it is full.
+                unsafe { kernel_avx512(k, ap, a_rs, a_cs, bp, b_rs, &mut tile, direct) };
+                if !full {
+                    store(m, n, p, q, &tile, c, accumulate, epi);
+                }
             } else {
                 kernel_generic(k, ap, a_rs, a_cs, bp, b_rs, &mut tile);
+                store(m, n, p, q, &tile, c, accumulate, epi);
             }
             #[cfg(not(target_arch = "x86_64"))]
-            kernel_generic(k, ap, a_rs, a_cs, bp, b_rs, &mut tile);
-            store(m, n, p, q, &tile, c, accumulate, epi);
+            {
+                kernel_generic(k, ap, a_rs, a_cs, bp, b_rs, &mut tile);
+                store(m, n, p, q, &tile, c, accumulate, epi);
+            }
         }
     }
 }
@@ -186,6 +244,14 @@ fn has_avx512() -> bool {
 /// Packs rows p·MR.. of A (zero-padded past m) as panel[kk·MR + r].
 #[inline(always)]
 fn pack_a_panel(m: usize, k: usize, p: usize, a: MatRef, panel: &mut [f32]) {
+    let i0 = p * MR;
+    if a.rs == 1 && i0 + MR <= m {
+        // Transposed A: the MR values of each k step are contiguous.
+        for (kk, dst) in panel.chunks_exact_mut(MR).take(k).enumerate() {
+            dst.copy_from_slice(&a.data[kk * a.cs + i0..kk * a.cs + i0 + MR]);
+        }
+        return;
+    }
     for kk in 0..k {
         for r in 0..MR {
             let i = p * MR + r;
@@ -212,6 +278,10 @@ fn pack_b_panel(k: usize, n: usize, q: usize, b: MatRef, panel: &mut [f32]) {
                     panel[kk * NR + cc] = 0.0;
                 }
             }
+        }
+    } else if b.cs == 1 && cols == NR {
+        for (kk, dst) in panel.chunks_exact_mut(NR).take(k).enumerate() {
+            dst.copy_from_slice(&b.data[kk * b.rs + j0..kk * b.rs + j0 + NR]);
         }
     } else {
         for kk in 0..k {
@@ -295,6 +365,7 @@ fn kernel_generic(
 /// The 8×32 tile: 16 zmm accumulators, two B loads and eight broadcasts of A per k step.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f")]
+#[allow(clippy::too_many_arguments)]
 unsafe fn kernel_avx512(
     k: usize,
     a: &[f32],
@@ -303,6 +374,7 @@ unsafe fn kernel_avx512(
     b: &[f32],
     b_rs: usize,
     tile: &mut [f32; MR * NR],
+    direct: Option<Direct>,
 ) {
     use std::arch::x86_64::*;
     debug_assert!(k == 0 || a.len() > (MR - 1) * a_rs + (k - 1) * a_cs);
@@ -324,6 +396,39 @@ unsafe fn kernel_avx512(
             bp = bp.add(b_rs);
         }
     }
+    if let Some(d) = direct {
+        // A full tile: accumulate, epilogue and store straight from the registers.
+        for r in 0..MR {
+            for h in 0..2 {
+                // SAFETY: `Direct` points at a full MR×NR tile of C (and of the mask) with
+                // row stride ldc, and at NR bias values.
+                unsafe {
+                    let dst = d.c.add(r * d.ldc + 16 * h);
+                    let mut v = c[2 * r + h];
+                    if d.accumulate {
+                        v = _mm512_add_ps(v, _mm512_loadu_ps(dst));
+                    }
+                    match d.epi {
+                        DirectEpi::None => {}
+                        DirectEpi::Bias(bias) => {
+                            v = _mm512_add_ps(v, _mm512_loadu_ps(bias.add(16 * h)))
+                        }
+                        DirectEpi::BiasRelu(bias) => {
+                            v = _mm512_add_ps(v, _mm512_loadu_ps(bias.add(16 * h)));
+                            v = _mm512_max_ps(v, _mm512_setzero_ps());
+                        }
+                        DirectEpi::MaskBy(mask) => {
+                            let mv = _mm512_loadu_ps(mask.add(r * d.ldc + 16 * h));
+                            let keep = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(mv, _mm512_setzero_ps());
+                            v = _mm512_maskz_mov_ps(keep, v);
+                        }
+                    }
+                    _mm512_storeu_ps(dst, v);
+                }
+            }
+        }
+        return;
+    }
     let t = tile.as_mut_ptr();
     for r in 0..MR {
         // SAFETY: the tile holds MR·NR floats.
@@ -332,6 +437,24 @@ unsafe fn kernel_avx512(
             _mm512_storeu_ps(t.add(r * NR + 16), c[2 * r + 1]);
         }
     }
+}
+
+/// Where a full tile goes when the kernel stores it itself.
+#[derive(Clone, Copy)]
+struct Direct {
+    c: *mut f32,
+    ldc: usize,
+    accumulate: bool,
+    epi: DirectEpi,
+}
+
+/// The epilogue as raw pointers, already offset to the tile.
+#[derive(Clone, Copy)]
+enum DirectEpi {
+    None,
+    Bias(*const f32),
+    BiasRelu(*const f32),
+    MaskBy(*const f32),
 }
 
 /// m < 8 with row-major B (one-observation inference): rows of C as sums of scaled rows of B,
@@ -386,21 +509,71 @@ fn skinny(
     accumulate: bool,
     epi: Epilogue,
 ) {
-    let mut col = [0.0f32; 4096];
-    let use_col = k <= col.len();
-    for j in 0..n {
-        if use_col {
-            for (kk, x) in col[..k].iter_mut().enumerate() {
-                *x = b.at(kk, j);
+    if a.rs == 1 && m <= 4096 {
+        // Transposed A (a weight gradient hᵀ·δ): accumulate contiguous rows of h, scaled by
+        // δ, into one column of C at a time.
+        let mut acc = [0.0f32; 4096];
+        for j in 0..n {
+            let acc = &mut acc[..m];
+            acc.fill(0.0);
+            for kk in 0..k {
+                let bv = b.at(kk, j);
+                let row = &a.data[kk * a.cs..kk * a.cs + m];
+                acc.iter_mut().zip(row).for_each(|(x, &h)| *x += h * bv);
+            }
+            for (i, &s) in acc.iter().enumerate() {
+                let d = &mut c[i * n + j];
+                let v = if accumulate { *d + s } else { s };
+                *d = match epi {
+                    Epilogue::None => v,
+                    Epilogue::Bias(bias) => v + bias[j],
+                    Epilogue::BiasRelu(bias) => (v + bias[j]).max(0.0),
+                    Epilogue::MaskBy(mask) => {
+                        if mask[i * n + j] > 0.0 {
+                            v
+                        } else {
+                            0.0
+                        }
+                    }
+                };
+            }
+        }
+        return;
+    }
+    // Row-major A: B's n columns packed contiguously once, then every row of A (read once,
+    // kept in L1) against all of them.
+    let mut cols = [0.0f32; 8 * 1024];
+    if a.cs == 1 && k <= 1024 {
+        for j in 0..n {
+            for kk in 0..k {
+                cols[j * k + kk] = b.at(kk, j);
             }
         }
         for i in 0..m {
-            let s: f32 = if use_col && a.cs == 1 {
-                let row = &a.data[i * a.rs..i * a.rs + k];
-                dot(row, &col[..k])
-            } else {
-                (0..k).map(|kk| a.at(i, kk) * b.at(kk, j)).sum()
-            };
+            let row = &a.data[i * a.rs..i * a.rs + k];
+            for j in 0..n {
+                let s = dot(row, &cols[j * k..(j + 1) * k]);
+                let d = &mut c[i * n + j];
+                let v = if accumulate { *d + s } else { s };
+                *d = match epi {
+                    Epilogue::None => v,
+                    Epilogue::Bias(bias) => v + bias[j],
+                    Epilogue::BiasRelu(bias) => (v + bias[j]).max(0.0),
+                    Epilogue::MaskBy(mask) => {
+                        if mask[i * n + j] > 0.0 {
+                            v
+                        } else {
+                            0.0
+                        }
+                    }
+                };
+            }
+        }
+        return;
+    }
+    for j in 0..n {
+        for i in 0..m {
+            let s: f32 = (0..k).map(|kk| a.at(i, kk) * b.at(kk, j)).sum();
             let d = &mut c[i * n + j];
             let v = if accumulate { *d + s } else { s };
             *d = match epi {

@@ -4,6 +4,7 @@ pub mod actor;
 pub mod adam;
 pub mod agent;
 pub mod config;
+pub mod denormal;
 pub mod gemm;
 pub mod mlp;
 pub mod replay;
