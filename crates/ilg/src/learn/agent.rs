@@ -98,6 +98,7 @@ struct Scratch {
     cache: [MlpCache; 2],
     tcache: MlpCache,
     grads: Vec<f32>,
+    critic_grads: [Vec<f32>; 2],
     dy: Vec<f32>,
     dx: Vec<f32>,
     da: Vec<f32>,
@@ -107,6 +108,8 @@ struct Scratch {
     label: Vec<f32>,
     q: [Vec<f32>; 2],
     gamma_k: Vec<f32>,
+    which: Vec<usize>,
+    dv: Vec<f32>,
 }
 
 fn sigmoid(x: f32) -> f32 {
@@ -257,6 +260,22 @@ impl ActorCritic {
         examples: &[Vec<f32>],
     ) -> Metrics {
         let _ftz = FlushDenormals::new();
+        let metrics = self.rce_critic_grads(replay, idx, n_step, combine, examples);
+        for k in 0..2 {
+            self.critic_opt[k].step(&mut self.critic[k].params, &self.s.critic_grads[k]);
+        }
+        metrics
+    }
+
+    /// RCE's critic loss and its gradients (left in the scratch space), without the step.
+    pub fn rce_critic_grads(
+        &mut self,
+        replay: &Replay,
+        idx: &[usize],
+        n_step: usize,
+        combine: Combine,
+        examples: &[Vec<f32>],
+    ) -> Metrics {
         let (od, ad, b) = (self.cfg.obs_dim, self.cfg.act_dim, idx.len());
         let gamma = self.cfg.gamma;
         // Rows: s_{t+1} (b), s_{t+k} (b), examples s* (b).
@@ -350,10 +369,10 @@ impl ActorCritic {
                 }
                 s.dy.push(scale * w * (c - y));
             }
-            s.grads.clear();
-            s.grads.resize(net.params.len(), 0.0);
-            net.backward(&mut s.cache[k], &s.dy, Some(&mut s.grads), None, &mut s.ws);
-            self.critic_opt[k].step(&mut self.critic[k].params, &s.grads);
+            let g = &mut s.critic_grads[k];
+            g.clear();
+            g.resize(net.params.len(), 0.0);
+            net.backward(&mut s.cache[k], &s.dy, Some(g), None, &mut s.ws);
         }
         vec![
             ("critic_loss", loss),
@@ -374,6 +393,20 @@ impl ActorCritic {
         classifier: bool,
     ) -> Metrics {
         let _ftz = FlushDenormals::new();
+        let metrics = self.actor_grads(replay, idx, alpha, combine, classifier);
+        self.actor_opt.step(&mut self.actor.params, &self.s.grads);
+        metrics
+    }
+
+    /// The actor loss and its gradient (left in the scratch space), without the step.
+    pub fn actor_grads(
+        &mut self,
+        replay: &Replay,
+        idx: &[usize],
+        alpha: f32,
+        combine: Combine,
+        classifier: bool,
+    ) -> Metrics {
         let (od, ad, b) = (self.cfg.obs_dim, self.cfg.act_dim, idx.len());
         self.fill_noise(b * ad);
         let s = &mut self.s;
@@ -387,8 +420,12 @@ impl ActorCritic {
             self.critic[k].forward(&s.x, b, &mut s.cache[k], &mut s.ws);
         }
         // Which critic each row's objective comes from, and d(objective)/d(critic output).
-        let mut which = vec![0usize; b];
-        let mut dv = vec![0.0f32; b];
+        let mut which = std::mem::take(&mut s.which);
+        let mut dv = std::mem::take(&mut s.dv);
+        which.clear();
+        which.resize(b, 0);
+        dv.clear();
+        dv.resize(b, 0.0);
         let mut value = 0.0;
         for r in 0..b {
             let (z0, z1) = (s.cache[0].output()[r], s.cache[1].output()[r]);
@@ -422,6 +459,8 @@ impl ActorCritic {
                 }
             }
         }
+        s.which = which;
+        s.dv = dv;
         s.dlp.clear();
         s.dlp.resize(b, alpha / b as f32);
         s.grads.clear();
@@ -435,7 +474,6 @@ impl ActorCritic {
             &mut s.grads,
             &mut s.ws,
         );
-        self.actor_opt.step(&mut self.actor.params, &s.grads);
         vec![
             ("actor_loss", alpha as f64 * mean_lp - value),
             ("entropy", -mean_lp),
@@ -454,6 +492,11 @@ impl ActorCritic {
         self.alpha_opt.step(&mut p, &g);
         self.log_alpha = p[0];
         vec![("alpha", self.log_alpha.exp() as f64)]
+    }
+
+    /// The gradients of the last `rce_critic_grads` (per critic) and `actor_grads` calls.
+    pub fn last_grads(&self) -> (&[Vec<f32>; 2], &[f32]) {
+        (&self.s.critic_grads, &self.s.grads)
     }
 
     /// Polyak-averages the targets towards the critics.

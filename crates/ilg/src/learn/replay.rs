@@ -15,17 +15,17 @@ pub struct Replay {
     pub act_dim: usize,
     /// Transitions held at most.
     pub capacity: usize,
-    obs: Vec<f32>,
-    act: Vec<f32>,
-    next_obs: Vec<f32>,
-    reward: Vec<f32>,
-    terminal: Vec<bool>,
-    episode: Vec<u64>,
+    pub(crate) obs: Vec<f32>,
+    pub(crate) act: Vec<f32>,
+    pub(crate) next_obs: Vec<f32>,
+    pub(crate) reward: Vec<f32>,
+    pub(crate) terminal: Vec<bool>,
+    pub(crate) episode: Vec<u64>,
     /// Transitions stored (≤ capacity).
-    len: usize,
+    pub(crate) len: usize,
     /// Ring position of the next write.
-    head: usize,
-    current_episode: u64,
+    pub(crate) head: usize,
+    pub(crate) current_episode: u64,
 }
 
 impl Replay {

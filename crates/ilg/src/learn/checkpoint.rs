@@ -1,0 +1,349 @@
+//! Checkpoints of the edge learner: every tensor (network weights, Adam moments, replay
+//! buffer) in one safetensors file, every scalar (counters, RNG states, Adam steps) in its
+//! metadata. Written atomically (temporary file, then rename); a loaded learner continues
+//! bit-identically (`SB3`-style save → load → compare test).
+
+use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use super::adam::Adam;
+use super::agent::{AcConfig, ActorCritic};
+use super::edge::{EdgeState, RceEdgeLearner};
+use super::replay::Replay;
+
+/// Why a checkpoint could not be written or read.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    /// File system error.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// Not a valid checkpoint.
+    #[error("{path}: not a valid ilg checkpoint: {what}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        what: String,
+    },
+}
+
+/// Tensors and metadata being assembled for one file.
+#[derive(Default)]
+pub struct TensorFile {
+    tensors: Vec<(String, Dtype, Vec<usize>, Vec<u8>)>,
+    meta: HashMap<String, String>,
+}
+
+impl TensorFile {
+    /// Adds an f32 tensor.
+    pub fn f32(&mut self, name: String, data: &[f32]) {
+        let bytes = data.iter().flat_map(|x| x.to_le_bytes()).collect();
+        self.tensors
+            .push((name, Dtype::F32, vec![data.len()], bytes));
+    }
+    /// Adds a u64 tensor.
+    pub fn u64(&mut self, name: String, data: &[u64]) {
+        let bytes = data.iter().flat_map(|x| x.to_le_bytes()).collect();
+        self.tensors
+            .push((name, Dtype::U64, vec![data.len()], bytes));
+    }
+    /// Adds a u8 tensor.
+    pub fn u8(&mut self, name: String, data: &[u8]) {
+        self.tensors
+            .push((name, Dtype::U8, vec![data.len()], data.to_vec()));
+    }
+    /// Adds a scalar (any serde value, stored as JSON).
+    pub fn meta(&mut self, key: String, value: &impl serde::Serialize) {
+        let v = serde_json::to_string(value).expect("invariant: plain data serialises");
+        self.meta.insert(key, v);
+    }
+
+    /// Writes the file atomically.
+    pub fn write(&self, path: &Path) -> Result<(), CheckpointError> {
+        let io = |source| CheckpointError::Io {
+            path: path.to_path_buf(),
+            source,
+        };
+        let views: Vec<(String, TensorView)> = self
+            .tensors
+            .iter()
+            .map(|(n, d, s, b)| {
+                let v = TensorView::new(*d, s.clone(), b).expect("invariant: sizes match");
+                (n.clone(), v)
+            })
+            .collect();
+        let bytes = safetensors::serialize(views, Some(self.meta.clone())).map_err(|e| {
+            CheckpointError::Invalid {
+                path: path.to_path_buf(),
+                what: e.to_string(),
+            }
+        })?;
+        let tmp = path.with_extension("tmp");
+        std::fs::write(&tmp, bytes).map_err(io)?;
+        std::fs::rename(&tmp, path).map_err(io)
+    }
+}
+
+/// A checkpoint file read back.
+pub struct Loaded {
+    path: PathBuf,
+    bytes: Vec<u8>,
+    meta: HashMap<String, String>,
+}
+
+impl Loaded {
+    /// Reads `path`.
+    pub fn read(path: &Path) -> Result<Self, CheckpointError> {
+        let bytes = std::fs::read(path).map_err(|source| CheckpointError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        let (_, m) = SafeTensors::read_metadata(&bytes).map_err(|e| CheckpointError::Invalid {
+            path: path.to_path_buf(),
+            what: e.to_string(),
+        })?;
+        let meta = m.metadata().clone().unwrap_or_default();
+        Ok(Loaded {
+            path: path.to_path_buf(),
+            bytes,
+            meta,
+        })
+    }
+
+    fn invalid(&self, what: String) -> CheckpointError {
+        CheckpointError::Invalid {
+            path: self.path.clone(),
+            what,
+        }
+    }
+
+    fn raw(&self, name: &str, dtype: Dtype) -> Result<Vec<u8>, CheckpointError> {
+        let st = SafeTensors::deserialize(&self.bytes).map_err(|e| self.invalid(e.to_string()))?;
+        let t = st
+            .tensor(name)
+            .map_err(|_| self.invalid(format!("tensor {name} is missing")))?;
+        if t.dtype() != dtype {
+            return Err(self.invalid(format!(
+                "tensor {name} is {:?}, expected {dtype:?}",
+                t.dtype()
+            )));
+        }
+        Ok(t.data().to_vec())
+    }
+    /// An f32 tensor.
+    pub fn f32(&self, name: &str) -> Result<Vec<f32>, CheckpointError> {
+        let b = self.raw(name, Dtype::F32)?;
+        Ok(b.chunks_exact(4)
+            .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
+            .collect())
+    }
+    /// A u64 tensor.
+    pub fn u64(&self, name: &str) -> Result<Vec<u64>, CheckpointError> {
+        let b = self.raw(name, Dtype::U64)?;
+        Ok(b.chunks_exact(8)
+            .map(|c| u64::from_le_bytes(c.try_into().expect("8 bytes")))
+            .collect())
+    }
+    /// A u8 tensor.
+    pub fn u8(&self, name: &str) -> Result<Vec<u8>, CheckpointError> {
+        self.raw(name, Dtype::U8)
+    }
+    /// A scalar.
+    pub fn meta<T: serde::de::DeserializeOwned>(&self, key: &str) -> Result<T, CheckpointError> {
+        let v = self
+            .meta
+            .get(key)
+            .ok_or_else(|| self.invalid(format!("metadata {key} is missing")))?;
+        serde_json::from_str(v).map_err(|e| self.invalid(format!("metadata {key}: {e}")))
+    }
+    /// An f32 tensor of exactly `len` values.
+    fn f32_len(&self, name: &str, len: usize) -> Result<Vec<f32>, CheckpointError> {
+        let v = self.f32(name)?;
+        if v.len() != len {
+            return Err(self.invalid(format!(
+                "tensor {name} has {} values, expected {len}",
+                v.len()
+            )));
+        }
+        Ok(v)
+    }
+}
+
+fn save_adam(tf: &mut TensorFile, p: &str, a: &Adam) {
+    tf.f32(format!("{p}.m"), &a.m);
+    tf.f32(format!("{p}.v"), &a.v);
+    tf.meta(format!("{p}.t"), &a.t);
+}
+
+fn load_adam(l: &Loaded, p: &str, a: &mut Adam) -> Result<(), CheckpointError> {
+    a.m = l.f32_len(&format!("{p}.m"), a.m.len())?;
+    a.v = l.f32_len(&format!("{p}.v"), a.v.len())?;
+    a.t = l.meta(&format!("{p}.t"))?;
+    Ok(())
+}
+
+/// Adds an actor-critic under the name prefix `p`.
+pub fn save_ac(tf: &mut TensorFile, p: &str, ac: &ActorCritic) {
+    tf.f32(format!("{p}.actor"), &ac.actor.params);
+    for k in 0..2 {
+        tf.f32(format!("{p}.critic{k}"), &ac.critic[k].params);
+        tf.f32(format!("{p}.target{k}"), &ac.target[k].params);
+        save_adam(tf, &format!("{p}.critic_opt{k}"), &ac.critic_opt[k]);
+    }
+    save_adam(tf, &format!("{p}.actor_opt"), &ac.actor_opt);
+    save_adam(tf, &format!("{p}.alpha_opt"), &ac.alpha_opt);
+    tf.meta(format!("{p}.log_alpha"), &ac.log_alpha);
+    tf.meta(format!("{p}.rng"), &ac.rng);
+}
+
+/// Reads an actor-critic of configuration `cfg` saved under `p`.
+pub fn load_ac(l: &Loaded, p: &str, cfg: AcConfig) -> Result<ActorCritic, CheckpointError> {
+    let mut ac = ActorCritic::new(cfg, 0);
+    ac.actor.params = l.f32_len(&format!("{p}.actor"), ac.actor.params.len())?;
+    for k in 0..2 {
+        ac.critic[k].params = l.f32_len(&format!("{p}.critic{k}"), ac.critic[k].params.len())?;
+        ac.target[k].params = l.f32_len(&format!("{p}.target{k}"), ac.target[k].params.len())?;
+        load_adam(l, &format!("{p}.critic_opt{k}"), &mut ac.critic_opt[k])?;
+    }
+    load_adam(l, &format!("{p}.actor_opt"), &mut ac.actor_opt)?;
+    load_adam(l, &format!("{p}.alpha_opt"), &mut ac.alpha_opt)?;
+    ac.log_alpha = l.meta(&format!("{p}.log_alpha"))?;
+    ac.rng = l.meta(&format!("{p}.rng"))?;
+    Ok(ac)
+}
+
+fn save_replay(tf: &mut TensorFile, p: &str, r: &Replay) {
+    tf.f32(format!("{p}.obs"), &r.obs);
+    tf.f32(format!("{p}.act"), &r.act);
+    tf.f32(format!("{p}.next_obs"), &r.next_obs);
+    tf.f32(format!("{p}.reward"), &r.reward);
+    let term: Vec<u8> = r.terminal.iter().map(|&t| t as u8).collect();
+    tf.u8(format!("{p}.terminal"), &term);
+    tf.u64(format!("{p}.episode"), &r.episode);
+    tf.meta(
+        format!("{p}.state"),
+        &(
+            r.obs_dim,
+            r.act_dim,
+            r.capacity,
+            r.len,
+            r.head,
+            r.current_episode,
+        ),
+    );
+}
+
+fn load_replay(l: &Loaded, p: &str) -> Result<Replay, CheckpointError> {
+    let (obs_dim, act_dim, capacity, len, head, current_episode): (
+        usize,
+        usize,
+        usize,
+        usize,
+        usize,
+        u64,
+    ) = l.meta(&format!("{p}.state"))?;
+    let mut r = Replay::new(obs_dim, act_dim, capacity);
+    let stored = l.f32(&format!("{p}.reward"))?.len();
+    r.obs = l.f32_len(&format!("{p}.obs"), stored * obs_dim)?;
+    r.act = l.f32_len(&format!("{p}.act"), stored * act_dim)?;
+    r.next_obs = l.f32_len(&format!("{p}.next_obs"), stored * obs_dim)?;
+    r.reward = l.f32(&format!("{p}.reward"))?;
+    r.terminal = l
+        .u8(&format!("{p}.terminal"))?
+        .iter()
+        .map(|&t| t != 0)
+        .collect();
+    r.episode = l.u64(&format!("{p}.episode"))?;
+    if r.terminal.len() != stored
+        || r.episode.len() != stored
+        || len > stored
+        || head >= capacity.max(1)
+    {
+        return Err(l.invalid(format!("replay {p} is inconsistent")));
+    }
+    r.len = len;
+    r.head = head;
+    r.current_episode = current_episode;
+    Ok(r)
+}
+
+impl RceEdgeLearner {
+    /// Writes every edge's learner state to `path` (atomically).
+    pub fn save(&self, path: &Path) -> Result<(), CheckpointError> {
+        let mut tf = TensorFile::default();
+        let edges: Vec<usize> = self.edges.keys().copied().collect();
+        tf.meta("edges".into(), &edges);
+        tf.meta("seed".into(), &self.seed);
+        for (e, st) in &self.edges {
+            let p = format!("edge{e}");
+            save_ac(&mut tf, &p, &st.ac);
+            save_replay(&mut tf, &format!("{p}.replay"), &st.replay);
+            let ex: Vec<f32> = st.examples.iter().flatten().copied().collect();
+            tf.f32(format!("{p}.examples"), &ex);
+            tf.meta(
+                format!("{p}.counters"),
+                &(st.steps, st.updates, st.debt, st.examples.len()),
+            );
+            tf.meta(format!("{p}.explore_rng"), &st.rng);
+            tf.meta(format!("{p}.dims"), &(st.ac.cfg.obs_dim, st.ac.cfg.act_dim));
+        }
+        tf.write(path)
+    }
+
+    /// Reads a learner saved by [`RceEdgeLearner::save`], with settings `cfg`.
+    pub fn load(path: &Path, cfg: super::config::RceConfig) -> Result<Self, CheckpointError> {
+        let l = Loaded::read(path)?;
+        let seed: u64 = l.meta("seed")?;
+        let mut learner = RceEdgeLearner::new(cfg, seed);
+        let edges: Vec<usize> = l.meta("edges")?;
+        for e in edges {
+            let p = format!("edge{e}");
+            let (od, ad): (usize, usize) = l.meta(&format!("{p}.dims"))?;
+            let c = &learner.cfg;
+            let ac_cfg = super::edge::ac_config(c, od, ad);
+            let (steps, updates, debt, n_ex): (u64, u64, f64, usize) =
+                l.meta(&format!("{p}.counters"))?;
+            let ex = l.f32_len(&format!("{p}.examples"), n_ex * od)?;
+            let st = EdgeState {
+                ac: load_ac(&l, &p, ac_cfg)?,
+                replay: load_replay(&l, &format!("{p}.replay"))?,
+                examples: ex.chunks_exact(od.max(1)).map(<[f32]>::to_vec).collect(),
+                steps,
+                updates,
+                debt,
+                last: Vec::new(),
+                rng: l.meta(&format!("{p}.explore_rng"))?,
+            };
+            learner.edges.insert(e, st);
+        }
+        Ok(learner)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn rng_round_trips_through_json() {
+        let mut r = ChaCha8Rng::seed_from_u64(3);
+        for k in 0..1001 {
+            if k % 3 == 0 {
+                r.next_u64();
+            } else {
+                r.next_u32();
+            }
+        }
+        let j = serde_json::to_string(&r).unwrap();
+        let mut b: ChaCha8Rng = serde_json::from_str(&j).unwrap();
+        println!("{j}");
+        assert_eq!(r.next_u64(), b.next_u64());
+    }
+}

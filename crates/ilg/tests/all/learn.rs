@@ -1,0 +1,204 @@
+//! Learner checks: RCE's critic and actor losses against finite differences, determinism.
+
+use ilg::learn::agent::{AcConfig, ActorCritic, Combine};
+use ilg::learn::replay::Replay;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn small(od: usize, ad: usize, seed: u64) -> ActorCritic {
+    ActorCritic::new(
+        AcConfig {
+            obs_dim: od,
+            act_dim: ad,
+            hidden: 16,
+            actor_lr: 3e-4,
+            critic_lr: 3e-4,
+            alpha_lr: 3e-4,
+            init_alpha: 1.0,
+            gamma: 0.99,
+            tau: 0.005,
+            batch: 8,
+        },
+        seed,
+    )
+}
+
+fn replay(od: usize, ad: usize, rng: &mut ChaCha8Rng) -> Replay {
+    let mut r = Replay::new(od, ad, 1000);
+    for t in 0..300 {
+        let o: Vec<f64> = (0..od).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let n: Vec<f64> = (0..od).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let a: Vec<f64> = (0..ad).map(|_| rng.random_range(-1.0..1.0)).collect();
+        r.push(&o, &a, rng.random_range(-1.0..0.0), &n, false);
+        if t % 37 == 36 {
+            r.end_episode();
+        }
+    }
+    r
+}
+
+/// Central differences of `loss` over a spread of parameters, against `grads`.
+fn check(name: &str, params: usize, grads: &[f32], mut loss: impl FnMut(usize, f32) -> f64) {
+    let h = 2e-3f32;
+    let mut worst: f64 = 0.0;
+    for p in (0..params).step_by(params / 60 + 1) {
+        let fd = (loss(p, h) - loss(p, -h)) / (2.0 * h as f64);
+        let g = grads[p] as f64;
+        let err = (fd - g).abs() / (1e-2 + g.abs());
+        worst = worst.max(err);
+        assert!(
+            (fd - g).abs() <= 2e-3 + 2e-2 * g.abs(),
+            "{name} param {p}: finite difference {fd} vs gradient {g}"
+        );
+    }
+    println!("{name}: worst relative error {worst:.2e}");
+}
+
+#[test]
+fn rce_critic_loss_gradient_matches_finite_differences() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let (od, ad) = (4, 2);
+    let r = replay(od, ad, &mut rng);
+    let examples: Vec<Vec<f32>> = (0..5)
+        .map(|_| (0..od).map(|_| rng.random_range(-1.0..1.0)).collect())
+        .collect();
+    let mut base = small(od, ad, 1);
+    // Make the targets differ from the critics, as after some training.
+    base.target[0].params.iter_mut().for_each(|x| *x *= 0.7);
+    let idx = base.sample_batch(&r, 8);
+    for combine in [Combine::Max, Combine::Min] {
+        for k in 0..2 {
+            let mut ac = base.clone();
+            ac.rce_critic_grads(&r, &idx, 10, combine, &examples);
+            let grads = ac.last_grads().0[k].clone();
+            let n = base.critic[k].params.len();
+            check(&format!("rce critic {k} {combine:?}"), n, &grads, |p, h| {
+                let mut c = base.clone();
+                c.critic[k].params[p] += h;
+                let m = c.rce_critic_grads(&r, &idx, 10, combine, &examples);
+                m[0].1
+            });
+        }
+    }
+}
+
+#[test]
+fn actor_loss_gradient_matches_finite_differences() {
+    let mut rng = ChaCha8Rng::seed_from_u64(6);
+    let (od, ad) = (4, 2);
+    let r = replay(od, ad, &mut rng);
+    let base = small(od, ad, 2);
+    let mut probe = base.clone();
+    let idx = probe.sample_batch(&r, 8);
+    for (classifier, combine, alpha) in [(true, Combine::Max, 1e-4f32), (false, Combine::Min, 0.2)]
+    {
+        let mut ac = base.clone();
+        ac.actor_grads(&r, &idx, alpha, combine, classifier);
+        let grads = ac.last_grads().1.to_vec();
+        check(
+            &format!("actor classifier={classifier}"),
+            base.actor.params.len(),
+            &grads,
+            |p, h| {
+                let mut c = base.clone();
+                c.actor.params[p] += h;
+                c.actor_grads(&r, &idx, alpha, combine, classifier)[0].1
+            },
+        );
+    }
+}
+
+#[test]
+fn same_seed_gives_bit_identical_losses() {
+    let run = |seed: u64| -> Vec<f64> {
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        let r = replay(4, 2, &mut rng);
+        let examples: Vec<Vec<f32>> = vec![vec![0.5, 0.5, 0.0, 0.0]; 3];
+        let mut ac = small(4, 2, seed);
+        let mut out = Vec::new();
+        for _ in 0..20 {
+            let idx = ac.sample_batch(&r, 8);
+            out.push(ac.rce_critic(&r, &idx, 10, Combine::Max, &examples)[0].1);
+            out.push(ac.actor_step(&r, &idx, 1e-4, Combine::Max, true)[0].1);
+            ac.soft_update();
+        }
+        out
+    };
+    let (a, b) = (run(3), run(3));
+    assert_eq!(a, b);
+    assert_ne!(a, run(4));
+}
+
+mod checkpoint {
+    use ilg::env::maze::MazeTask;
+    use ilg::learn::edge::{RceEdgeLearner, rce_update};
+    use ilg::planner::{EnvRunner, Planner};
+    use ilg::spec::Task;
+    use std::path::Path;
+
+    fn tiny_task() -> Task {
+        let src = "name = \"room\"\n[env.point-maze]\nlayout = { map = [\"######\", \"#....#\", \"#....#\", \"######\"] }\n\
+                   maze_size_scaling = 1.0\nstart = { cell = [1, 1] }\n[ilg]\nsource = \"S\"\n\
+                   [[ilg.vertex]]\nname = \"S\"\nlandmark = { cell = [1, 1] }\n[[ilg.vertex]]\nname = \"G\"\nlandmark = { cell = [2, 4] }\n\
+                   [[ilg.edge]]\nfrom = \"S\"\nto = \"G\"\n\
+                   [planner]\nepisode_length = 50\ninterval_length = 400\nestimation_queries = 2\n\
+                   [learner]\nhidden = 16\nbatch_size = 16\nrandom_steps = 100\n";
+        Task::parse(Path::new("room.toml"), src).unwrap()
+    }
+
+    #[test]
+    fn save_load_continue_equals_an_uninterrupted_learner() {
+        let task = tiny_task();
+        let mt = MazeTask::new(&task).unwrap();
+        let teacher = mt.teacher(&task, 0).unwrap();
+        let learner = RceEdgeLearner::new(task.learner.clone(), 7);
+        let mut runner = EnvRunner::new(&task.ilg, mt.env.clone(), learner, teacher, 7);
+        let mut planner = Planner::new(&task.ilg, &task.planner);
+        planner.step(&task.ilg, &task.planner, &mut runner).unwrap();
+        let dir = std::env::temp_dir().join(format!("ilg-ckpt-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("learner.safetensors");
+        runner.learner.save(&path).unwrap();
+        let mut loaded = RceEdgeLearner::load(&path, task.learner.clone()).unwrap();
+        let mut original = runner.learner.clone();
+        let (a, b) = (
+            original.edges.get_mut(&0).unwrap(),
+            loaded.edges.get_mut(&0).unwrap(),
+        );
+        assert_eq!(a.replay, b.replay);
+        assert_eq!(a.steps, b.steps);
+        assert!(a.updates > 0);
+        assert_eq!(a.ac.actor.params, b.ac.actor.params, "actor");
+        assert_eq!(a.ac.critic[0].params, b.ac.critic[0].params, "critic");
+        assert_eq!(a.ac.actor_opt, b.ac.actor_opt, "adam");
+        assert_eq!(a.ac.critic_opt, b.ac.critic_opt, "adam c");
+        assert_eq!(a.examples, b.examples, "examples");
+        assert_eq!(a.ac.log_alpha, b.ac.log_alpha, "alpha");
+        for _ in 0..25 {
+            rce_update(a, &task.learner).unwrap();
+            rce_update(b, &task.learner).unwrap();
+            assert_eq!(a.last, b.last, "same losses after loading");
+        }
+        assert_eq!(a.ac.actor.params, b.ac.actor.params);
+        assert_eq!(a.ac.critic[1].params, b.ac.critic[1].params);
+        assert_eq!(a.ac.target[0].params, b.ac.target[0].params);
+        let (mut x, mut y) = ([0.0; 2], [0.0; 2]);
+        a.ac.act_sample(&[0.1, 0.2, 0.0, 0.0], &mut x);
+        b.ac.act_sample(&[0.1, 0.2, 0.0, 0.0], &mut y);
+        assert_eq!(x, y, "the RNG state was restored too");
+        use rand::Rng;
+        assert_eq!(
+            a.rng.next_u64(),
+            b.rng.next_u64(),
+            "and the exploration RNG"
+        );
+        // A truncated file is an error naming the file, not a panic.
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
+        let err = RceEdgeLearner::load(&path, task.learner.clone())
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("learner.safetensors"), "{err}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}
