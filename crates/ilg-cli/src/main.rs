@@ -10,7 +10,9 @@ use ilg::env::maze::MazeTask;
 use ilg::env::maze::render::render_svg;
 use ilg::env::maze::replay::Recording;
 use ilg::planner::{Planner, Script, ScriptRunner, TraceView};
+use ilg::run::{MazeRun, RunInfo};
 use ilg::spec::{LoadError, Task};
+use indicatif::{ProgressBar, ProgressStyle};
 
 /// Teach long-horizon tasks with Illustrated Landmark Graphs; learn them with ILG-Learn.
 #[derive(Parser)]
@@ -37,6 +39,43 @@ enum Command {
         /// Print the trace as JSON lines (one record per interval, then the outcome).
         #[arg(long)]
         json: bool,
+    },
+    /// Train ILG-Learn on a task: writes a run directory (metrics, trace, teacher log,
+    /// checkpoints, final policy) and prints the success rate.
+    Train {
+        /// A built-in task name (e.g. diagonal-maze-3x3) or a path to a task file.
+        task: String,
+        /// The run's seed (weights, resets, illustrations, exploration).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Override a parameter: section.key=value, e.g. planner.interval_length=20000.
+        #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+        overrides: Vec<String>,
+        /// The run directory (default runs/<task>-seed<N>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Rollouts of the whole-task evaluation after each interval.
+        #[arg(long, default_value_t = 100)]
+        eval_episodes: usize,
+        /// No progress display; only the final summary.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Continue a killed or stopped run from its last checkpoint.
+    Resume {
+        /// The run directory.
+        run: PathBuf,
+        /// No progress display; only the final summary.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Evaluate a run's final path policy: any-time whole-task success and per-landmark reach.
+    Eval {
+        /// The run directory.
+        run: PathBuf,
+        /// Rollouts.
+        #[arg(long, default_value_t = 1000)]
+        episodes: usize,
     },
     /// Draw a maze task as SVG: walls, landmark disks, the ILG's edges, and trajectories.
     Render {
@@ -137,7 +176,134 @@ fn run(cli: Cli) -> Result<ExitCode> {
             rollouts,
             demos,
         } => render(&task, &output, rollouts.as_deref(), demos),
+        Command::Train {
+            task,
+            seed,
+            overrides,
+            out,
+            eval_episodes,
+            quiet,
+        } => {
+            let (path, text) = Task::resolve_text(&task)?;
+            let mut t = Task::parse(&path, &text).map_err(LoadError::Invalid)?;
+            for o in &overrides {
+                t.apply_override(o).map_err(anyhow::Error::msg)?;
+            }
+            let dir = out.unwrap_or_else(|| {
+                PathBuf::from("runs").join(format!("{}-seed{seed}", t.name.to_lowercase()))
+            });
+            let info = RunInfo {
+                version: env!("CARGO_PKG_VERSION").to_string(),
+                command: std::env::args().collect(),
+                seed,
+                task: t.name.clone(),
+                overrides,
+                eval_episodes,
+                planner: t.planner.clone(),
+                learner: t.learner.clone(),
+            };
+            let run = MazeRun::create(t, &text, info, &dir)?;
+            drive(run, quiet)
+        }
+        Command::Resume { run, quiet } => {
+            let r = MazeRun::open(&run)?;
+            if r.planner.stop.is_some() {
+                eprintln!(
+                    "{}: the run had already finished; writing its result again",
+                    run.display()
+                );
+            }
+            drive(r, quiet)
+        }
+        Command::Eval { run, episodes } => eval(&run, episodes),
     }
+}
+
+/// Runs to the end with a progress display, then prints the summary.
+fn drive(mut run: MazeRun, quiet: bool) -> Result<ExitCode> {
+    let cfg = run.task.planner.clone();
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(cfg.interval_length)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{prefix} [{bar:30}] {pos}/{len} edge steps, ETA {eta} | {msg}",
+        )
+        .expect("invariant: valid template")
+        .progress_chars("=> "),
+    );
+    bar.set_prefix(format!("interval {}", run.planner.trace.len() + 1));
+    let b = bar.clone();
+    let (interval_length, budget_steps) = (cfg.interval_length, cfg.budget_steps);
+    run.on_progress(Box::new(move |left, budget| {
+        b.set_position(interval_length - left);
+        b.set_message(format!("env steps {}/{budget_steps}", budget.used.total()));
+    }));
+    let summary = run.run(|row| {
+        let line = format!(
+            "interval {:>3}  {}  estimate {}  whole-task success {:.2}  env steps {}  queries {}",
+            row.interval,
+            row.edge,
+            row.estimate.map_or("-".into(), |p| format!("{p:.3}")),
+            row.success_rate,
+            row.env_steps,
+            row.queries
+        );
+        if !quiet {
+            bar.suspend(|| println!("{line}"));
+        }
+        bar.set_prefix(format!("interval {}", row.interval + 1));
+        bar.set_position(0);
+    })?;
+    bar.finish_and_clear();
+    let path = summary
+        .path
+        .as_ref()
+        .map_or("none".to_string(), |p| p.join(" -> "));
+    let success = summary.eval.as_ref().map_or(0.0, |e| e.success_rate);
+    let n = summary.eval.as_ref().map_or(0, |e| e.episodes);
+    println!(
+        "{} seed {}: whole-task success {success:.3} ({n} rollouts); path {path}; {} intervals, {} env steps, {} teacher queries, {:.0} s",
+        summary.task,
+        summary.seed,
+        summary.outcome.intervals,
+        summary.outcome.steps.total(),
+        summary.teacher.queries,
+        summary.wall_s
+    );
+    println!(
+        "run directory: {} (ilg eval {} for 1000 rollouts)",
+        run.dir.display(),
+        run.dir.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+fn eval(dir: &Path, episodes: usize) -> Result<ExitCode> {
+    let run = MazeRun::open(dir)?;
+    let Some(result) = run.evaluate(episodes) else {
+        println!(
+            "{}: no final landmark has been reached yet: success 0",
+            dir.display()
+        );
+        return Ok(ExitCode::SUCCESS);
+    };
+    let g = &run.task.ilg;
+    println!(
+        "{}: whole-task any-time success {:.3} over {} rollouts of {} steps",
+        dir.display(),
+        result.success_rate,
+        result.episodes,
+        result.horizon
+    );
+    for (v, r) in &result.reach {
+        println!("  reach {:>10} {r:.3}", g.name(*v));
+    }
+    let json = serde_json::to_vec_pretty(&result)?;
+    ilg::run::write_atomic(&dir.join("eval.json"), &json)?;
+    Ok(ExitCode::SUCCESS)
 }
 
 fn replay(fixture: &Path) -> Result<ExitCode> {
@@ -205,18 +371,9 @@ fn render(task: &str, output: &Path, rollouts: Option<&Path>, demos: u64) -> Res
         paths.push(d.obs.iter().map(|o| [o[0], o[1]]).collect());
     }
     let svg = render_svg(&t, &mt, &paths).map_err(anyhow::Error::msg)?;
-    write_atomic(output, svg.as_bytes())?;
+    ilg::run::write_atomic(output, svg.as_bytes())?;
     println!("wrote {} ({} trajectories)", output.display(), paths.len());
     Ok(ExitCode::SUCCESS)
-}
-
-/// Writes `bytes` to `path` through a temporary file and a rename, so a reader never sees a
-/// half-written file.
-fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, bytes).with_context(|| format!("cannot write {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))?;
-    Ok(())
 }
 
 fn load_script(path: &Path, task: &Task) -> Result<Script> {

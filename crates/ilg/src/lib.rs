@@ -5,5 +5,6 @@
 pub mod env;
 pub mod learn;
 pub mod planner;
+pub mod run;
 pub mod spec;
 pub mod teacher;

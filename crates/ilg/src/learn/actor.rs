@@ -69,7 +69,7 @@ pub fn sample(
     }
 }
 
-/// Backward from dL/da (batch × A) and dL/dlogπ (batch): adds dL/dparams into `grads`.
+/// Backward from dL/da (batch × A) and dL/dlogπ (batch): writes dL/dparams into `grads`.
 pub fn backward(
     net: &Mlp,
     s: &mut ActorSample,

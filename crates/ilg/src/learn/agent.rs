@@ -110,6 +110,7 @@ struct Scratch {
     gamma_k: Vec<f32>,
     which: Vec<usize>,
     dv: Vec<f32>,
+    rows: Vec<usize>,
 }
 
 fn sigmoid(x: f32) -> f32 {
@@ -239,7 +240,6 @@ impl ActorCritic {
                 mean_q += *q as f64 / (2 * b) as f64;
                 s.dy.push(2.0 * (q - y) / b as f32);
             }
-            s.grads.clear();
             s.grads.resize(net.params.len(), 0.0);
             net.backward(&mut s.cache[k], &s.dy, Some(&mut s.grads), None, &mut s.ws);
             self.critic_opt[k].step(&mut self.critic[k].params, &s.grads);
@@ -370,7 +370,6 @@ impl ActorCritic {
                 s.dy.push(scale * w * (c - y));
             }
             let g = &mut s.critic_grads[k];
-            g.clear();
             g.resize(net.params.len(), 0.0);
             net.backward(&mut s.cache[k], &s.dy, Some(g), None, &mut s.ws);
         }
@@ -439,23 +438,24 @@ impl ActorCritic {
             value += v as f64 / b as f64;
             dv[r] = if classifier { v * (1.0 - v) } else { 1.0 };
         }
-        // dL/da through the chosen critic: L has −V/b per row.
+        // dL/da through the chosen critic only: L has −V/b per row. Each critic's backward runs
+        // over just the rows it was chosen for.
         s.da.clear();
         s.da.resize(b * ad, 0.0);
         for k in 0..2 {
+            s.rows.clear();
+            s.rows.extend((0..b).filter(|&r| which[r] == k));
+            if s.rows.is_empty() {
+                continue;
+            }
+            s.cache[k].gather(&s.rows, &mut s.tcache);
             s.dy.clear();
-            s.dy.extend((0..b).map(|r| {
-                if which[r] == k {
-                    -dv[r] / b as f32
-                } else {
-                    0.0
-                }
-            }));
-            s.dx.resize(b * (od + ad), 0.0);
-            self.critic[k].backward(&mut s.cache[k], &s.dy, None, Some(&mut s.dx), &mut s.ws);
-            for r in 0..b {
+            s.dy.extend(s.rows.iter().map(|&r| -dv[r] / b as f32));
+            s.dx.resize(s.rows.len() * (od + ad), 0.0);
+            self.critic[k].backward(&mut s.tcache, &s.dy, None, Some(&mut s.dx), &mut s.ws);
+            for (j, &r) in s.rows.iter().enumerate() {
                 for i in 0..ad {
-                    s.da[r * ad + i] += s.dx[r * (od + ad) + od + i];
+                    s.da[r * ad + i] = s.dx[j * (od + ad) + od + i];
                 }
             }
         }
@@ -463,7 +463,6 @@ impl ActorCritic {
         s.dv = dv;
         s.dlp.clear();
         s.dlp.resize(b, alpha / b as f32);
-        s.grads.clear();
         s.grads.resize(self.actor.params.len(), 0.0);
         let mean_lp = s.sample.log_prob.iter().map(|&x| x as f64).sum::<f64>() / b as f64;
         actor::backward(

@@ -31,6 +31,20 @@ impl MlpCache {
     pub fn output(&self) -> &[f32] {
         self.acts.last().map_or(&[], |v| &v[..])
     }
+
+    /// The activations of only `rows` of the last forward pass, as if those rows alone had
+    /// been the batch (for a backward pass over a subset).
+    pub fn gather(&self, rows: &[usize], out: &mut MlpCache) {
+        out.acts.resize(self.acts.len(), Vec::new());
+        out.batch = rows.len();
+        for (src, dst) in self.acts.iter().zip(out.acts.iter_mut()) {
+            let w = src.len() / self.batch.max(1);
+            dst.clear();
+            for &r in rows {
+                dst.extend_from_slice(&src[r * w..(r + 1) * w]);
+            }
+        }
+    }
 }
 
 impl Mlp {
@@ -105,8 +119,9 @@ impl Mlp {
         }
     }
 
-    /// Backward pass from `dy` = dL/d(output) (batch × out) of the last forward pass. Adds
-    /// dL/dparams into `grads` if given (same layout as `params`); writes dL/dx into `dx` if given.
+    /// Backward pass from `dy` = dL/d(output) (batch × out) of the last forward pass. Writes
+    /// dL/dparams into `grads` if given (same layout as `params`, overwritten); writes dL/dx
+    /// into `dx` if given.
     pub fn backward(
         &self,
         cache: &mut MlpCache,
@@ -127,7 +142,7 @@ impl Mlp {
             let (wo, bo) = self.offsets(l);
             let d = &delta[cur];
             if let Some(g) = grads.as_deref_mut() {
-                // dW += hᵀ·δ, db += Σ_rows δ.
+                // dW = hᵀ·δ, db = Σ_rows δ.
                 gemm(
                     i,
                     o,
@@ -135,11 +150,12 @@ impl Mlp {
                     MatRef::t(&cache.acts[l], i),
                     MatRef::rows(d, o),
                     &mut g[wo..bo],
-                    true,
+                    false,
                     Epilogue::None,
                     ws,
                 );
                 let gb = &mut g[bo..bo + o];
+                gb.fill(0.0);
                 for row in d.chunks_exact(o) {
                     gb.iter_mut().zip(row).for_each(|(a, b)| *a += b);
                 }

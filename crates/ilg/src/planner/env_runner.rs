@@ -56,7 +56,16 @@ pub struct IntervalJob<'a, E: Env, P: Policy> {
     act: Vec<f64>,
     t: usize,
     over: bool,
+    progress: Option<ProgressRef<'a>>,
 }
+
+type ProgressRef<'a> = &'a mut dyn FnMut(u64, &Budget);
+
+/// A progress report: edge steps left in the interval, and the budget.
+pub type ProgressFn = Box<dyn FnMut(u64, &Budget)>;
+
+/// Edge steps between two progress reports.
+const PROGRESS_EVERY: u64 = 1000;
 
 impl<E: Env, P: Policy> IntervalJob<'_, E, P> {
     /// The landmark's illustrations: the learner's success examples.
@@ -120,6 +129,11 @@ impl<E: Env, P: Policy> IntervalJob<'_, E, P> {
         }
         self.budget.take(StepKind::Edge, 1);
         self.left -= 1;
+        if self.left.is_multiple_of(PROGRESS_EVERY)
+            && let Some(report) = self.progress.as_mut()
+        {
+            report(self.left, self.budget);
+        }
         let mut out = self.env.step(action, &mut self.obs);
         self.t += 1;
         out.truncated |= self.t >= self.episode_length;
@@ -139,9 +153,35 @@ pub struct EnvRunner<E: Env, L: EdgeLearner<E>, T: Teacher> {
     pub policies: Vec<Option<PathPolicy<L::Policy>>>,
     rng: ChaCha8Rng,
     pending: Option<(EdgeId, L::Policy)>,
+    /// Called every 1000 edge steps with the interval's edge steps left and the budget.
+    pub progress: Option<ProgressFn>,
 }
 
 impl<E: Env, L: EdgeLearner<E>, T: Teacher> EnvRunner<E, L, T> {
+    /// The stream that draws reset seeds (part of a checkpoint).
+    pub fn rng(&self) -> &ChaCha8Rng {
+        &self.rng
+    }
+
+    /// Rebuilds a runner from checkpointed parts.
+    pub fn restore(
+        env: E,
+        learner: L,
+        teacher: TeacherLog<T>,
+        policies: Vec<Option<PathPolicy<L::Policy>>>,
+        rng: ChaCha8Rng,
+    ) -> Self {
+        EnvRunner {
+            env,
+            learner,
+            teacher,
+            policies,
+            rng,
+            pending: None,
+            progress: None,
+        }
+    }
+
     /// A runner whose reset seeds come from `seed`.
     pub fn new(ilg: &Ilg, env: E, learner: L, teacher: T, seed: u64) -> Self {
         let mut policies = vec![None; ilg.len()];
@@ -153,6 +193,7 @@ impl<E: Env, L: EdgeLearner<E>, T: Teacher> EnvRunner<E, L, T> {
             policies,
             rng: ChaCha8Rng::seed_from_u64(seed),
             pending: None,
+            progress: None,
         }
     }
 
@@ -235,6 +276,10 @@ impl<E: Env, L: EdgeLearner<E>, T: Teacher> IntervalRunner for EnvRunner<E, L, T
             act: vec![0.0; ad],
             t: 0,
             over: false,
+            progress: self
+                .progress
+                .as_deref_mut()
+                .map(|p| p as &mut dyn FnMut(u64, &Budget)),
         };
         self.learner
             .train_interval(edge, &mut job)

@@ -13,7 +13,7 @@ mod simulate;
 mod trace;
 
 pub use config::PlannerConfig;
-pub use env_runner::{EdgeLearner, EnvRunner, IntervalJob, LearnError};
+pub use env_runner::{EdgeLearner, EnvRunner, IntervalJob, LearnError, ProgressFn};
 pub use policy::{PathPolicy, Policy};
 pub use select::{PlannerState, Selection};
 pub use simulate::{Script, ScriptRunner};
@@ -164,7 +164,7 @@ pub enum PlanError {
 }
 
 /// The result of a planner run: the best final, its path, and how it got there.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PlanOutcome {
     /// Why the run stopped.
     pub stop: StopReason,

@@ -128,13 +128,15 @@ impl Task {
         Ok(Task::parse(path, &source)?)
     }
 
-    /// Loads a task by built-in name (see [`BUILTIN`]) or by path to a task file. A name that
-    /// is an existing file, or ends in `.toml`, is a path.
-    pub fn resolve(name_or_path: &str) -> Result<Task, LoadError> {
+    /// The text of a task by built-in name or path, with the path used in messages.
+    pub fn resolve_text(name_or_path: &str) -> Result<(PathBuf, String), LoadError> {
         let path = Path::new(name_or_path);
         if !path.exists() && !name_or_path.ends_with(".toml") {
             if let Some((name, text)) = builtin(name_or_path) {
-                return Ok(Task::parse(Path::new(&format!("<built-in {name}>")), text)?);
+                return Ok((
+                    PathBuf::from(format!("<built-in {name}>")),
+                    text.to_string(),
+                ));
             }
             return Err(LoadError::Unknown {
                 name: name_or_path.to_string(),
@@ -145,7 +147,66 @@ impl Task {
                     .join(", "),
             });
         }
-        Task::from_file(path)
+        let text = std::fs::read_to_string(path).map_err(|source| LoadError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Ok((path.to_path_buf(), text))
+    }
+
+    /// Applies `section.key=value` (sections `planner` and `learner`; the value in TOML syntax,
+    /// or a bare word for a string) and re-checks the section's ranges.
+    pub fn apply_override(&mut self, spec: &str) -> Result<(), String> {
+        let (key, value) = spec
+            .split_once('=')
+            .ok_or_else(|| format!("--set {spec}: expected section.key=value"))?;
+        let (section, field) = key.trim().split_once('.').ok_or_else(|| {
+            format!("--set {spec}: expected section.key=value, e.g. planner.interval_length=20000")
+        })?;
+        let value = value.trim();
+        let parsed: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {value}")) {
+            Ok(mut t) => t.remove("v").expect("invariant: the key was just written"),
+            Err(_) => toml::Value::String(value.to_string()),
+        };
+        fn set<T: Serialize + serde::de::DeserializeOwned>(
+            cfg: &mut T,
+            section: &str,
+            field: &str,
+            value: toml::Value,
+        ) -> Result<(), String> {
+            let mut table = toml::Table::try_from(&*cfg).map_err(|e| e.to_string())?;
+            table.insert(field.to_string(), value);
+            *cfg = table.try_into().map_err(|e: toml::de::Error| {
+                format!("--set {section}.{field}: {}", e.message())
+            })?;
+            Ok(())
+        }
+        let bad = match section {
+            "planner" => {
+                set(&mut self.planner, section, field, parsed)?;
+                self.planner.check()
+            }
+            "learner" => {
+                set(&mut self.learner, section, field, parsed)?;
+                self.learner.check()
+            }
+            other => {
+                return Err(format!(
+                    "--set {spec}: unknown section `{other}` (use planner or learner)"
+                ));
+            }
+        };
+        match bad.first() {
+            Some((_, msg)) => Err(format!("--set {spec}: {msg}")),
+            None => Ok(()),
+        }
+    }
+
+    /// Loads a task by built-in name (see [`BUILTIN`]) or by path to a task file. A name that
+    /// is an existing file, or ends in `.toml`, is a path.
+    pub fn resolve(name_or_path: &str) -> Result<Task, LoadError> {
+        let (path, text) = Task::resolve_text(name_or_path)?;
+        Ok(Task::parse(&path, &text)?)
     }
 
     /// Validates `source`, the text of the task file `file` (used in messages only).

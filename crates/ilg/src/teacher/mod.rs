@@ -135,6 +135,14 @@ impl<T: Teacher> TeacherLog<T> {
             events: Vec::new(),
         }
     }
+    /// Resumes counting from checkpointed counts and events.
+    pub fn restore(inner: T, counts: TeacherCounts, events: Vec<TeacherEvent>) -> Self {
+        TeacherLog {
+            inner,
+            counts,
+            events,
+        }
+    }
     /// The counts so far.
     pub fn counts(&self) -> TeacherCounts {
         self.counts

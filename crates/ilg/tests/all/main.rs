@@ -4,4 +4,5 @@ mod env_runner;
 mod learn;
 mod maze;
 mod planner;
+mod run;
 mod spec_errors;

@@ -1,0 +1,569 @@
+//! Runs of ILG-Learn on a maze task: the run directory, metrics, planner trace, teacher log,
+//! a checkpoint after every learning interval, resume, and the final path policy.
+//!
+//! ```text
+//! RUN/run.json             command line, seed, resolved configuration
+//! RUN/task.toml            the task file as given
+//! RUN/metrics.csv|.jsonl   one row per interval; x = all env steps (edge, prefix, estimation)
+//! RUN/trace.jsonl          the planner's record of every interval
+//! RUN/teacher.jsonl        every illustration request and success query
+//! RUN/checkpoints/ckpt-N/  the state after interval N (state.json, learner.safetensors,
+//!                          policies.safetensors); written as ckpt-N.tmp, then renamed
+//! RUN/result.json          the outcome; RUN/policy.safetensors the final path policy
+//! ```
+//! Every file is written whole and atomically (temporary file, then rename), so a killed run
+//! leaves the last complete interval on disk and `ilg resume` continues from it exactly.
+
+pub mod eval;
+
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use crate::env::maze::{MazeTask, MazeTeacher, PointMaze};
+use crate::learn::checkpoint::{CheckpointError, Loaded, TensorFile};
+use crate::learn::config::RceConfig;
+use crate::learn::edge::{RceEdgeLearner, RcePolicy};
+use crate::learn::mlp::Mlp;
+use crate::planner::{
+    EnvRunner, PathPolicy, PlanError, PlanOutcome, Planner, PlannerConfig, ProgressFn,
+    path_vertices,
+};
+use crate::spec::{Task, VertexId};
+use crate::teacher::{TeacherCounts, TeacherEvent, TeacherLog};
+use eval::{EvalResult, evaluate_path};
+
+/// Seeds of evaluation rollouts start here (fixed, so every evaluation sees the same starts).
+pub const EVAL_SEED: u64 = 1 << 40;
+
+/// Why a run failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// File system trouble.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// The run directory is not usable.
+    #[error("{0}")]
+    Dir(String),
+    /// A checkpoint could not be read or written.
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+    /// The planner or learner failed.
+    #[error(transparent)]
+    Plan(#[from] PlanError),
+    /// The task cannot run here.
+    #[error("{0}")]
+    Task(String),
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
+    move |source| RunError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Writes `bytes` to `path` through a temporary file and a rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), RunError> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, bytes).map_err(io(&tmp))?;
+    std::fs::rename(&tmp, path).map_err(io(path))
+}
+
+/// What `ilg train` was asked, recorded in `run.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunInfo {
+    /// ilg's version.
+    pub version: String,
+    /// The command line.
+    pub command: Vec<String>,
+    /// The run's seed.
+    pub seed: u64,
+    /// The task's name.
+    pub task: String,
+    /// `--set` overrides applied to the task file.
+    pub overrides: Vec<String>,
+    /// Rollouts of each evaluation after an interval.
+    pub eval_episodes: usize,
+    /// The planner's resolved parameters.
+    pub planner: PlannerConfig,
+    /// The learner's resolved parameters.
+    pub learner: RceConfig,
+}
+
+/// One row of `metrics.csv` (written after every interval).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MetricsRow {
+    /// All env steps so far (edge, prefix, estimation): the x-axis.
+    pub env_steps: u64,
+    /// Learning intervals so far.
+    pub interval: usize,
+    /// The edge of this interval.
+    pub edge: String,
+    /// Its path estimate.
+    #[serde(rename = "planner/estimate")]
+    pub estimate: Option<f64>,
+    /// The best reach of a final vertex so far.
+    #[serde(rename = "planner/final_reach")]
+    pub final_reach: f64,
+    /// Whole-task any-time success of the current best final path (0 while there is none).
+    #[serde(rename = "eval/success_rate")]
+    pub success_rate: f64,
+    /// Edge-segment steps so far.
+    #[serde(rename = "steps/edge")]
+    pub edge_steps: u64,
+    /// Prefix steps so far.
+    #[serde(rename = "steps/prefix")]
+    pub prefix_steps: u64,
+    /// Estimation steps so far.
+    #[serde(rename = "steps/estimation")]
+    pub estimation_steps: u64,
+    /// Success queries answered so far.
+    #[serde(rename = "teacher/queries")]
+    pub queries: u64,
+    /// Illustrations handed out so far.
+    #[serde(rename = "teacher/illustrations")]
+    pub illustrations: u64,
+    /// RCE critic loss at the end of the interval.
+    #[serde(rename = "train/critic_loss")]
+    pub critic_loss: Option<f64>,
+    /// Actor loss at the end of the interval.
+    #[serde(rename = "train/actor_loss")]
+    pub actor_loss: Option<f64>,
+    /// Mean classifier value on replay.
+    #[serde(rename = "train/c_replay")]
+    pub c_replay: Option<f64>,
+    /// Mean classifier value on the examples.
+    #[serde(rename = "train/c_examples")]
+    pub c_examples: Option<f64>,
+    /// Wall-clock seconds so far.
+    #[serde(rename = "time/wall_s")]
+    pub wall_s: f64,
+    /// Env steps per wall-clock second so far.
+    #[serde(rename = "time/steps_per_s")]
+    pub steps_per_s: f64,
+}
+
+impl MetricsRow {
+    /// The row without its wall-clock columns (what determinism can promise).
+    pub fn without_time(&self) -> MetricsRow {
+        MetricsRow {
+            wall_s: 0.0,
+            steps_per_s: 0.0,
+            ..self.clone()
+        }
+    }
+}
+
+/// The outcome of a run, in `result.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunResult {
+    /// The task.
+    pub task: String,
+    /// The seed.
+    pub seed: u64,
+    /// Why the planner stopped, the best final and its estimate, steps.
+    pub outcome: PlanOutcome,
+    /// The final path as vertex names.
+    pub path: Option<Vec<String>>,
+    /// The final path policy's segment horizons.
+    pub horizons: Option<Vec<usize>>,
+    /// The last evaluation of the final path policy.
+    pub eval: Option<EvalResult>,
+    /// Teacher burden.
+    pub teacher: TeacherCounts,
+    /// Wall-clock seconds of training.
+    pub wall_s: f64,
+}
+
+/// The checkpointed state besides the learner and the policies' weights.
+#[derive(Serialize, Deserialize)]
+struct RunState {
+    planner: Planner,
+    rng: ChaCha8Rng,
+    teacher_counts: TeacherCounts,
+    teacher_events: Vec<TeacherEvent>,
+    policy_horizons: Vec<Option<Vec<usize>>>,
+    metrics: Vec<MetricsRow>,
+    last_eval: Option<EvalResult>,
+    elapsed_s: f64,
+}
+
+/// A maze run in progress.
+pub struct MazeRun {
+    /// The task (with overrides applied).
+    pub task: Task,
+    /// What was asked.
+    pub info: RunInfo,
+    /// The run directory.
+    pub dir: PathBuf,
+    mt: MazeTask,
+    runner: EnvRunner<PointMaze, RceEdgeLearner, MazeTeacher>,
+    /// The planner state.
+    pub planner: Planner,
+    /// Rows so far.
+    pub metrics: Vec<MetricsRow>,
+    last_eval: Option<EvalResult>,
+    elapsed_before: f64,
+    started: Instant,
+}
+
+fn maze_task(task: &Task) -> Result<MazeTask, RunError> {
+    MazeTask::new(task).map_err(RunError::Task)
+}
+
+impl MazeRun {
+    /// Starts a new run of `task` (whose file text is `task_text`) in the empty or new `dir`.
+    pub fn create(
+        task: Task,
+        task_text: &str,
+        info: RunInfo,
+        dir: &Path,
+    ) -> Result<Self, RunError> {
+        if dir.exists() && std::fs::read_dir(dir).map_err(io(dir))?.next().is_some() {
+            return Err(RunError::Dir(format!(
+                "run directory {} already exists and is not empty: continue it with `ilg resume {}` or choose another --out",
+                dir.display(),
+                dir.display()
+            )));
+        }
+        std::fs::create_dir_all(dir.join("checkpoints")).map_err(io(dir))?;
+        write_atomic(&dir.join("task.toml"), task_text.as_bytes())?;
+        let json = serde_json::to_vec_pretty(&info).expect("invariant: plain data serialises");
+        write_atomic(&dir.join("run.json"), &json)?;
+        let mt = maze_task(&task)?;
+        let teacher = mt.teacher(&task, info.seed).map_err(RunError::Task)?;
+        let learner = RceEdgeLearner::new(info.learner.clone(), info.seed);
+        let runner = EnvRunner::new(&task.ilg, mt.env.clone(), learner, teacher, info.seed);
+        let planner = Planner::new(&task.ilg, &task.planner);
+        Ok(MazeRun {
+            task,
+            info,
+            dir: dir.to_path_buf(),
+            mt,
+            runner,
+            planner,
+            metrics: Vec::new(),
+            last_eval: None,
+            elapsed_before: 0.0,
+            started: Instant::now(),
+        })
+    }
+
+    /// Opens the run in `dir` at its latest checkpoint (or at the start, if it has none).
+    pub fn open(dir: &Path) -> Result<Self, RunError> {
+        let read =
+            |name: &str| std::fs::read_to_string(dir.join(name)).map_err(io(&dir.join(name)));
+        let info: RunInfo = serde_json::from_str(&read("run.json")?)
+            .map_err(|e| RunError::Dir(format!("{}: {e}", dir.join("run.json").display())))?;
+        let text = read("task.toml")?;
+        let mut task = Task::parse(&dir.join("task.toml"), &text)
+            .map_err(|e| RunError::Task(e.to_string()))?;
+        task.planner = info.planner.clone();
+        task.learner = info.learner.clone();
+        let mt = maze_task(&task)?;
+        let teacher = mt.teacher(&task, info.seed).map_err(RunError::Task)?;
+        let Some(ckpt) = latest_checkpoint(dir)? else {
+            let learner = RceEdgeLearner::new(info.learner.clone(), info.seed);
+            let runner = EnvRunner::new(&task.ilg, mt.env.clone(), learner, teacher, info.seed);
+            let planner = Planner::new(&task.ilg, &task.planner);
+            return Ok(MazeRun {
+                task,
+                info,
+                dir: dir.to_path_buf(),
+                mt,
+                runner,
+                planner,
+                metrics: Vec::new(),
+                last_eval: None,
+                elapsed_before: 0.0,
+                started: Instant::now(),
+            });
+        };
+        let state_path = ckpt.join("state.json");
+        let state: RunState =
+            serde_json::from_str(&std::fs::read_to_string(&state_path).map_err(io(&state_path))?)
+                .map_err(|e| RunError::Dir(format!("{}: {e}", state_path.display())))?;
+        let learner =
+            RceEdgeLearner::load(&ckpt.join("learner.safetensors"), info.learner.clone())?;
+        let pol = Loaded::read(&ckpt.join("policies.safetensors"))?;
+        let mut policies = Vec::with_capacity(state.policy_horizons.len());
+        for (v, h) in state.policy_horizons.iter().enumerate() {
+            policies.push(match h {
+                None => None,
+                Some(hs) => {
+                    let mut p = PathPolicy::default();
+                    for (i, &horizon) in hs.iter().enumerate() {
+                        let sizes: Vec<usize> = pol.meta(&format!("v{v}.s{i}.sizes"))?;
+                        let params = pol.f32(&format!("v{v}.s{i}"))?;
+                        p = p.then(RcePolicy::new(Mlp { sizes, params }), horizon);
+                    }
+                    Some(p)
+                }
+            });
+        }
+        let teacher = TeacherLog::restore(teacher, state.teacher_counts, state.teacher_events);
+        let runner = EnvRunner::restore(mt.env.clone(), learner, teacher, policies, state.rng);
+        Ok(MazeRun {
+            task,
+            info,
+            dir: dir.to_path_buf(),
+            mt,
+            runner,
+            planner: state.planner,
+            metrics: state.metrics,
+            last_eval: state.last_eval,
+            elapsed_before: state.elapsed_s,
+            started: Instant::now(),
+        })
+    }
+
+    /// Seconds of training so far, over every session of this run.
+    pub fn elapsed(&self) -> f64 {
+        self.elapsed_before + self.started.elapsed().as_secs_f64()
+    }
+
+    /// Installs a callback called every 1000 edge steps (steps left in the interval, budget).
+    pub fn on_progress(&mut self, f: ProgressFn) {
+        self.runner.progress = Some(f);
+    }
+
+    /// Runs one learning interval, evaluates, records and checkpoints. Returns its metrics row,
+    /// or `None` once the planner has stopped.
+    pub fn step(&mut self) -> Result<Option<MetricsRow>, RunError> {
+        let (g, cfg) = (&self.task.ilg, &self.task.planner);
+        let Some(rec) = self.planner.step(g, cfg, &mut self.runner)?.cloned() else {
+            return Ok(None);
+        };
+        self.last_eval = self.evaluate(self.info.eval_episodes);
+        let edge_state = self.runner.learner.edges.get(&rec.edge);
+        let metric = |name: &str| {
+            edge_state.and_then(|s| s.last.iter().find(|(n, _)| *n == name).map(|(_, v)| *v))
+        };
+        let used = self.planner.budget.used;
+        let counts = self.runner.teacher.counts();
+        let wall = self.elapsed();
+        let row = MetricsRow {
+            env_steps: used.total(),
+            interval: rec.interval,
+            edge: g.edge_label(rec.edge),
+            estimate: rec.estimate,
+            final_reach: self
+                .planner
+                .state
+                .best_final(g)
+                .map_or(0.0, |f| self.planner.state.reach[f]),
+            success_rate: self.last_eval.as_ref().map_or(0.0, |e| e.success_rate),
+            edge_steps: used.edge,
+            prefix_steps: used.prefix,
+            estimation_steps: used.estimation,
+            queries: counts.queries,
+            illustrations: counts.illustrations,
+            critic_loss: metric("critic_loss"),
+            actor_loss: metric("actor_loss"),
+            c_replay: metric("c_replay"),
+            c_examples: metric("c_examples"),
+            wall_s: wall,
+            steps_per_s: used.total() as f64 / wall.max(1e-9),
+        };
+        self.metrics.push(row.clone());
+        self.write_logs()?;
+        self.checkpoint()?;
+        Ok(Some(row))
+    }
+
+    /// Runs until the planner stops; writes the result and the final policy.
+    pub fn run(&mut self, mut on_interval: impl FnMut(&MetricsRow)) -> Result<RunResult, RunError> {
+        while let Some(row) = self.step()? {
+            on_interval(&row);
+        }
+        self.finish()
+    }
+
+    /// The best final's path policy, if a final has been reached.
+    fn final_policy(&self) -> Option<(VertexId, &PathPolicy<RcePolicy>)> {
+        let f = self.planner.state.best_final(&self.task.ilg)?;
+        Some((f, self.runner.policies[f].as_ref()?))
+    }
+
+    /// Any-time whole-task success of the current final path policy over `episodes` rollouts.
+    pub fn evaluate(&self, episodes: usize) -> Option<EvalResult> {
+        let (f, policy) = self.final_policy()?;
+        let g = &self.task.ilg;
+        let path = path_vertices(g, self.planner.state.path[f].as_deref()?);
+        let disks = &self.mt.disks;
+        let inside = |v: VertexId, obs: &[f64]| disks[v].is_some_and(|d| d.contains(obs));
+        let mut env = self.mt.env.clone();
+        Some(evaluate_path(
+            &mut env, policy, &path, &g.finals, &inside, episodes, EVAL_SEED,
+        ))
+    }
+
+    /// Writes result.json and policy.safetensors.
+    pub fn finish(&mut self) -> Result<RunResult, RunError> {
+        let g = &self.task.ilg;
+        let outcome = self.planner.outcome(g);
+        let path = outcome.path.as_ref().map(|p| {
+            path_vertices(g, p)
+                .iter()
+                .map(|&v| g.name(v).to_string())
+                .collect()
+        });
+        let horizons = self
+            .final_policy()
+            .map(|(_, p)| p.segments.iter().map(|s| s.1).collect());
+        if let Some((_, p)) = self.final_policy() {
+            let mut tf = TensorFile::default();
+            save_path_policy(&mut tf, "policy", p);
+            tf.write(&self.dir.join("policy.safetensors"))?;
+        }
+        let result = RunResult {
+            task: self.task.name.clone(),
+            seed: self.info.seed,
+            outcome,
+            path,
+            horizons,
+            eval: self.last_eval.clone(),
+            teacher: self.runner.teacher.counts(),
+            wall_s: self.elapsed(),
+        };
+        let json = serde_json::to_vec_pretty(&result).expect("invariant: plain data serialises");
+        write_atomic(&self.dir.join("result.json"), &json)?;
+        Ok(result)
+    }
+
+    fn write_logs(&self) -> Result<(), RunError> {
+        let mut csv = csv::Writer::from_writer(Vec::new());
+        for r in &self.metrics {
+            csv.serialize(r)
+                .map_err(|e| RunError::Dir(format!("metrics.csv: {e}")))?;
+        }
+        let bytes = csv
+            .into_inner()
+            .map_err(|e| RunError::Dir(format!("metrics.csv: {e}")))?;
+        write_atomic(&self.dir.join("metrics.csv"), &bytes)?;
+        write_atomic(
+            &self.dir.join("metrics.jsonl"),
+            jsonl(&self.metrics).as_bytes(),
+        )?;
+        write_atomic(
+            &self.dir.join("trace.jsonl"),
+            jsonl(&self.planner.trace).as_bytes(),
+        )?;
+        let events = jsonl(self.runner.teacher.events());
+        write_atomic(&self.dir.join("teacher.jsonl"), events.as_bytes())?;
+        Ok(())
+    }
+
+    fn checkpoint(&self) -> Result<(), RunError> {
+        let n = self.planner.trace.len();
+        let root = self.dir.join("checkpoints");
+        let tmp = root.join(format!("ckpt-{n:06}.tmp"));
+        let done = root.join(format!("ckpt-{n:06}"));
+        if tmp.exists() {
+            std::fs::remove_dir_all(&tmp).map_err(io(&tmp))?;
+        }
+        std::fs::create_dir_all(&tmp).map_err(io(&tmp))?;
+        let state = RunState {
+            planner: self.planner.clone(),
+            rng: self.runner.rng().clone(),
+            teacher_counts: self.runner.teacher.counts(),
+            teacher_events: self.runner.teacher.events().to_vec(),
+            policy_horizons: self
+                .runner
+                .policies
+                .iter()
+                .map(|p| p.as_ref().map(|p| p.segments.iter().map(|s| s.1).collect()))
+                .collect(),
+            metrics: self.metrics.clone(),
+            last_eval: self.last_eval.clone(),
+            elapsed_s: self.elapsed(),
+        };
+        let json = serde_json::to_vec(&state).expect("invariant: plain data serialises");
+        std::fs::write(tmp.join("state.json"), json).map_err(io(&tmp))?;
+        self.runner.learner.save(&tmp.join("learner.safetensors"))?;
+        let mut tf = TensorFile::default();
+        for (v, p) in self.runner.policies.iter().enumerate() {
+            if let Some(p) = p {
+                save_path_policy(&mut tf, &format!("v{v}"), p);
+            }
+        }
+        tf.write(&tmp.join("policies.safetensors"))?;
+        std::fs::rename(&tmp, &done).map_err(io(&done))?;
+        // Older checkpoints go once the new one is complete.
+        for entry in std::fs::read_dir(&root).map_err(io(&root))? {
+            let path = entry.map_err(io(&root))?.path();
+            if path != done
+                && path
+                    .file_name()
+                    .is_some_and(|f| f.to_string_lossy().starts_with("ckpt-"))
+            {
+                std::fs::remove_dir_all(&path).map_err(io(&path))?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Saves a path policy's segment actors as `{p}.s{i}` with their sizes.
+fn save_path_policy(tf: &mut TensorFile, p: &str, policy: &PathPolicy<RcePolicy>) {
+    for (i, (seg, horizon)) in policy.segments.iter().enumerate() {
+        tf.f32(format!("{p}.s{i}"), &seg.actor.params);
+        tf.meta(format!("{p}.s{i}.sizes"), &seg.actor.sizes);
+        tf.meta(format!("{p}.s{i}.horizon"), horizon);
+    }
+    tf.meta(format!("{p}.segments"), &policy.segments.len());
+}
+
+/// Reads a path policy saved under `p` (e.g. `policy` in policy.safetensors).
+pub fn load_path_policy(path: &Path, p: &str) -> Result<PathPolicy<RcePolicy>, CheckpointError> {
+    let l = Loaded::read(path)?;
+    let n: usize = l.meta(&format!("{p}.segments"))?;
+    let mut policy = PathPolicy::default();
+    for i in 0..n {
+        let sizes: Vec<usize> = l.meta(&format!("{p}.s{i}.sizes"))?;
+        let horizon: usize = l.meta(&format!("{p}.s{i}.horizon"))?;
+        let params = l.f32(&format!("{p}.s{i}"))?;
+        policy = policy.then(RcePolicy::new(Mlp { sizes, params }), horizon);
+    }
+    Ok(policy)
+}
+
+/// The newest complete checkpoint directory of a run, if any.
+pub fn latest_checkpoint(dir: &Path) -> Result<Option<PathBuf>, RunError> {
+    let root = dir.join("checkpoints");
+    if !root.exists() {
+        return Ok(None);
+    }
+    let mut best: Option<PathBuf> = None;
+    for entry in std::fs::read_dir(&root).map_err(io(&root))? {
+        let path = entry.map_err(io(&root))?.path();
+        let name = path
+            .file_name()
+            .map(|f| f.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        if name.starts_with("ckpt-")
+            && !name.ends_with(".tmp")
+            && best.as_ref().is_none_or(|b| path > *b)
+        {
+            best = Some(path);
+        }
+    }
+    Ok(best)
+}
+
+/// One JSON line per record.
+fn jsonl<T: Serialize>(items: &[T]) -> String {
+    let mut s = String::new();
+    for item in items {
+        s.push_str(&serde_json::to_string(item).expect("invariant: plain data serialises"));
+        s.push('\n');
+    }
+    s
+}

@@ -1,0 +1,149 @@
+//! Runs: resume after a kill equals an uninterrupted run; run directory contents.
+
+use ilg::run::{MazeRun, RunInfo};
+use ilg::spec::Task;
+use std::path::{Path, PathBuf};
+
+const TINY: &str = "name = \"TinyRooms\"
+[env.point-maze]
+layout = { map = [\"#######\", \"#..#..#\", \"#.....#\", \"#..#..#\", \"#######\"] }
+maze_size_scaling = 0.6
+start = { cell = [2, 1] }
+[ilg]
+source = \"S\"
+[[ilg.vertex]]
+name = \"S\"
+landmark = { cell = [2, 1] }
+[[ilg.vertex]]
+name = \"M\"
+landmark = { cell = [2, 3] }
+[[ilg.vertex]]
+name = \"G\"
+landmark = { cell = [2, 5] }
+[[ilg.edge]]
+from = \"S\"
+to = \"M\"
+[[ilg.edge]]
+from = \"M\"
+to = \"G\"
+[planner]
+episode_length = 40
+interval_length = 400
+intervals_limit = 3
+estimation_queries = 4
+budget_steps = 8000
+[learner]
+hidden = 16
+batch_size = 16
+random_steps = 100
+";
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("ilg-run-{}-{name}", std::process::id()));
+    std::fs::remove_dir_all(&d).ok();
+    d
+}
+
+fn start(dir: &Path) -> MazeRun {
+    let task = Task::parse(Path::new("tiny.toml"), TINY).unwrap();
+    let info = RunInfo {
+        version: "test".into(),
+        command: vec!["test".into()],
+        seed: 11,
+        task: task.name.clone(),
+        overrides: vec![],
+        eval_episodes: 5,
+        planner: task.planner.clone(),
+        learner: task.learner.clone(),
+    };
+    MazeRun::create(task, TINY, info, dir).unwrap()
+}
+
+#[test]
+fn a_run_killed_after_its_first_interval_and_resumed_equals_an_uninterrupted_one() {
+    let (a, b) = (tmp("a"), tmp("b"));
+    let whole = start(&a).run(|_| {}).unwrap();
+    {
+        let mut killed = start(&b);
+        assert!(killed.step().unwrap().is_some());
+        // Dropped here: only what the first interval wrote to disk survives.
+    }
+    let mut resumed = MazeRun::open(&b).unwrap();
+    assert_eq!(
+        resumed.planner.trace.len(),
+        1,
+        "resumed at the checkpoint of interval 1"
+    );
+    let rest = resumed.run(|_| {}).unwrap();
+    let strip = |dir: &Path| -> Vec<_> {
+        MazeRun::open(dir)
+            .unwrap()
+            .metrics
+            .iter()
+            .map(|m| m.without_time())
+            .collect()
+    };
+    let (ma, mb) = (strip(&a), strip(&b));
+    assert!(
+        ma.len() >= 3,
+        "the tiny budget allows several intervals: {}",
+        ma.len()
+    );
+    assert_eq!(ma, mb);
+    assert_eq!(whole.outcome, rest.outcome);
+    assert_eq!(whole.teacher, rest.teacher);
+    assert_eq!(whole.eval, rest.eval);
+    assert_eq!(
+        std::fs::read(a.join("trace.jsonl")).unwrap(),
+        std::fs::read(b.join("trace.jsonl")).unwrap()
+    );
+    assert_eq!(
+        std::fs::read(a.join("teacher.jsonl")).unwrap(),
+        std::fs::read(b.join("teacher.jsonl")).unwrap()
+    );
+    if a.join("policy.safetensors").exists() {
+        assert_eq!(
+            std::fs::read(a.join("policy.safetensors")).unwrap(),
+            std::fs::read(b.join("policy.safetensors")).unwrap()
+        );
+    }
+    // One checkpoint is kept; no temporary files are left behind.
+    let ckpts: Vec<_> = std::fs::read_dir(b.join("checkpoints")).unwrap().collect();
+    assert_eq!(ckpts.len(), 1);
+    for f in std::fs::read_dir(&b).unwrap() {
+        let name = f.unwrap().file_name().to_string_lossy().into_owned();
+        assert!(!name.ends_with(".tmp"), "{name}");
+    }
+    let csv = std::fs::read_to_string(b.join("metrics.csv")).unwrap();
+    assert!(
+        csv.starts_with("env_steps,interval,edge,planner/estimate"),
+        "{csv}"
+    );
+    assert_eq!(csv.lines().count(), ma.len() + 1);
+    std::fs::remove_dir_all(&a).ok();
+    std::fs::remove_dir_all(&b).ok();
+}
+
+#[test]
+fn a_new_run_refuses_a_directory_that_holds_a_run() {
+    let d = tmp("exists");
+    let mut r = start(&d);
+    r.step().unwrap();
+    let task = Task::parse(Path::new("tiny.toml"), TINY).unwrap();
+    let info = RunInfo {
+        version: "test".into(),
+        command: vec![],
+        seed: 1,
+        task: task.name.clone(),
+        overrides: vec![],
+        eval_episodes: 5,
+        planner: task.planner.clone(),
+        learner: task.learner.clone(),
+    };
+    let err = MazeRun::create(task, TINY, info, &d)
+        .err()
+        .expect("refused")
+        .to_string();
+    assert!(err.contains("ilg resume"), "{err}");
+    std::fs::remove_dir_all(&d).ok();
+}
