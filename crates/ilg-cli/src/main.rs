@@ -79,7 +79,8 @@ enum Command {
     },
     /// Draw a maze task as SVG: walls, landmark disks, the ILG's edges, and trajectories.
     Render {
-        /// A built-in maze task name or a path to a task file.
+        /// A built-in maze task name, a path to a task file, or a run directory (then its
+        /// final policy's rollouts are drawn too).
         task: String,
         /// Where to write the SVG.
         #[arg(short, long)]
@@ -91,6 +92,28 @@ enum Command {
         /// Also draw this many rollouts of the scripted noisy demonstrator.
         #[arg(long, default_value_t = 0)]
         demos: u64,
+        /// For a run directory: this many rollouts of its final path policy.
+        #[arg(long, default_value_t = 5)]
+        policy_rollouts: u64,
+    },
+    /// Learning curves of runs as SVG: whole-task success against env steps; runs of one
+    /// configuration (same task and overrides, any seed) as a mean line with a min–max band.
+    Plot {
+        /// Run directories.
+        #[arg(required = true)]
+        runs: Vec<PathBuf>,
+        /// Where to write the SVG.
+        #[arg(short, long, default_value = "curves.svg")]
+        output: PathBuf,
+    },
+    /// The ILG of a run as SVG: each edge's intervals and best estimate, the explored tree,
+    /// the chosen path.
+    Graph {
+        /// The run directory.
+        run: PathBuf,
+        /// Where to write the SVG (default RUN/graph.svg).
+        #[arg(short, long)]
+        output: Option<PathBuf>,
     },
     /// Environment tools.
     Env {
@@ -175,7 +198,24 @@ fn run(cli: Cli) -> Result<ExitCode> {
             output,
             rollouts,
             demos,
-        } => render(&task, &output, rollouts.as_deref(), demos),
+            policy_rollouts,
+        } => render(&task, &output, rollouts.as_deref(), demos, policy_rollouts),
+        Command::Plot { runs, output } => plot(&runs, &output),
+        Command::Graph { run, output } => {
+            let r = MazeRun::open(&run)?;
+            let title = format!(
+                "{} seed {}: the ILG after {} intervals",
+                r.task.name,
+                r.info.seed,
+                r.planner.trace.len()
+            );
+            let svg = ilg::run::plot::graph_svg(&r.task.ilg, &r.planner, &title)
+                .map_err(anyhow::Error::msg)?;
+            let out = output.unwrap_or_else(|| run.join("graph.svg"));
+            ilg::run::write_atomic(&out, svg.as_bytes())?;
+            println!("wrote {}", out.display());
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Train {
             task,
             seed,
@@ -338,10 +378,60 @@ fn replay(fixture: &Path) -> Result<ExitCode> {
     })
 }
 
-fn render(task: &str, output: &Path, rollouts: Option<&Path>, demos: u64) -> Result<ExitCode> {
-    let t = Task::resolve(task)?;
+fn plot(runs: &[PathBuf], output: &Path) -> Result<ExitCode> {
+    let mut groups: Vec<ilg::run::plot::CurveGroup> = Vec::new();
+    let mut tasks = Vec::new();
+    for dir in runs {
+        let r = MazeRun::open(dir).with_context(|| format!("reading run {}", dir.display()))?;
+        let label = if r.info.overrides.is_empty() {
+            r.task.name.clone()
+        } else {
+            format!("{} {}", r.task.name, r.info.overrides.join(" "))
+        };
+        if !tasks.contains(&r.task.name) {
+            tasks.push(r.task.name.clone());
+        }
+        match groups.iter_mut().find(|g| g.label == label) {
+            Some(g) => g.runs.push(r.metrics.clone()),
+            None => groups.push(ilg::run::plot::CurveGroup {
+                label,
+                runs: vec![r.metrics.clone()],
+            }),
+        }
+    }
+    let title = format!("ILG-Learn: {}", tasks.join(", "));
+    let svg = ilg::run::plot::curves_svg(&groups, &title).map_err(anyhow::Error::msg)?;
+    ilg::run::write_atomic(output, svg.as_bytes())?;
+    println!(
+        "wrote {} ({} runs in {} groups)",
+        output.display(),
+        runs.len(),
+        groups.len()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+fn render(
+    task: &str,
+    output: &Path,
+    rollouts: Option<&Path>,
+    demos: u64,
+    policy_rollouts: u64,
+) -> Result<ExitCode> {
+    let run = Path::new(task)
+        .join("run.json")
+        .exists()
+        .then(|| MazeRun::open(Path::new(task)))
+        .transpose()?;
+    let t = match &run {
+        Some(r) => r.task.clone(),
+        None => Task::resolve(task)?,
+    };
     let mut mt = MazeTask::new(&t).map_err(anyhow::Error::msg)?;
     let mut paths: Vec<Vec<[f64; 2]>> = Vec::new();
+    if let Some(r) = &run {
+        paths.extend(r.policy_rollouts(policy_rollouts));
+    }
     if let Some(file) = rollouts {
         let text = std::fs::read_to_string(file)
             .with_context(|| format!("cannot read rollouts {}", file.display()))?;

@@ -15,6 +15,7 @@
 //! leaves the last complete interval on disk and `ilg resume` continues from it exactly.
 
 pub mod eval;
+pub mod plot;
 
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -403,6 +404,28 @@ impl MazeRun {
         Some(evaluate_path(
             &mut env, policy, &path, &g.finals, &inside, episodes, EVAL_SEED,
         ))
+    }
+
+    /// Positions (x, y) of `n` rollouts of the final path policy, for pictures.
+    pub fn policy_rollouts(&self, n: u64) -> Vec<Vec<[f64; 2]>> {
+        let Some((_, policy)) = self.final_policy() else {
+            return Vec::new();
+        };
+        let mut env = self.mt.env.clone();
+        let (mut obs, mut act) = ([0.0; 4], [0.0; 2]);
+        (0..n)
+            .map(|k| {
+                use crate::env::Env;
+                env.reset(EVAL_SEED + k, &mut obs);
+                let mut path = vec![[obs[0], obs[1]]];
+                for t in 0..policy.horizon() {
+                    policy.act(t, &obs, &mut act);
+                    env.step(&act, &mut obs);
+                    path.push([obs[0], obs[1]]);
+                }
+                path
+            })
+            .collect()
     }
 
     /// Writes result.json and policy.safetensors.

@@ -1,0 +1,293 @@
+//! Pictures of runs: learning curves (whole-task success against env steps; seeds of one
+//! configuration as a mean line with a min–max band, several configurations in one figure),
+//! and the ILG with what the planner learned on each edge (the paper's Figure 4).
+
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+use std::collections::VecDeque;
+
+use super::MetricsRow;
+use crate::planner::{Planner, path_vertices};
+use crate::spec::Ilg;
+
+/// One configuration's runs (one per seed): (label, rows of each run).
+pub struct CurveGroup {
+    /// Legend label.
+    pub label: String,
+    /// Each seed's metrics.
+    pub runs: Vec<Vec<MetricsRow>>,
+}
+
+/// The value of a run's success curve at env step x: the last evaluation at or before x, 0
+/// before the first; flat after the run's end.
+fn at(rows: &[MetricsRow], x: f64) -> f64 {
+    rows.iter()
+        .take_while(|r| r.env_steps as f64 <= x)
+        .last()
+        .map_or(0.0, |r| r.success_rate)
+}
+
+/// Learning curves as SVG text.
+pub fn curves_svg(groups: &[CurveGroup], title: &str) -> Result<String, String> {
+    let x_max = groups
+        .iter()
+        .flat_map(|g| g.runs.iter().flat_map(|r| r.last()))
+        .map(|r| r.env_steps as f64)
+        .fold(1.0, f64::max);
+    let mut out = String::new();
+    {
+        let root = SVGBackend::with_string(&mut out, (800, 500)).into_drawing_area();
+        let err = |e: DrawingAreaErrorKind<_>| format!("drawing the curves: {e:?}");
+        root.fill(&WHITE).map_err(err)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 22))
+            .margin(15)
+            .x_label_area_size(45)
+            .y_label_area_size(55)
+            .build_cartesian_2d(0.0..x_max, 0.0..1.02)
+            .map_err(err)?;
+        chart
+            .configure_mesh()
+            .x_desc("environment steps (edge + prefix + estimation)")
+            .y_desc("whole-task success")
+            .x_label_formatter(&|x| {
+                if x_max >= 2e6 {
+                    format!("{:.1}M", x / 1e6)
+                } else {
+                    format!("{:.0}k", x / 1e3)
+                }
+            })
+            .draw()
+            .map_err(err)?;
+        let grid: Vec<f64> = (0..=200).map(|i| x_max * i as f64 / 200.0).collect();
+        for (k, g) in groups.iter().enumerate() {
+            let colour = Palette99::pick(k);
+            let stats: Vec<(f64, f64, f64, f64)> = grid
+                .iter()
+                .map(|&x| {
+                    let v: Vec<f64> = g.runs.iter().map(|r| at(r, x)).collect();
+                    let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;
+                    let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+                    let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                    (x, mean, lo, hi)
+                })
+                .collect();
+            if g.runs.len() > 1 {
+                let mut band: Vec<(f64, f64)> = stats.iter().map(|s| (s.0, s.3)).collect();
+                band.extend(stats.iter().rev().map(|s| (s.0, s.2)));
+                chart
+                    .draw_series(std::iter::once(Polygon::new(
+                        band,
+                        colour.mix(0.2).filled(),
+                    )))
+                    .map_err(err)?;
+            }
+            let label = format!(
+                "{} ({} seed{}{})",
+                g.label,
+                g.runs.len(),
+                if g.runs.len() == 1 { "" } else { "s" },
+                if g.runs.len() > 1 {
+                    ", mean and min–max"
+                } else {
+                    ""
+                }
+            );
+            chart
+                .draw_series(LineSeries::new(
+                    stats.iter().map(|s| (s.0, s.1)),
+                    colour.stroke_width(2),
+                ))
+                .map_err(err)?
+                .label(label)
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
+                });
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .position(SeriesLabelPosition::LowerRight)
+            .draw()
+            .map_err(err)?;
+        root.present().map_err(err)?;
+    }
+    Ok(out)
+}
+
+/// The ILG after a run: vertices with their reach (explored ones filled), every edge with its
+/// intervals and best estimate (learned solid, abandoned dashed grey, untried light), the
+/// chosen path in green.
+pub fn graph_svg(g: &Ilg, planner: &Planner, title: &str) -> Result<String, String> {
+    // Layered layout: depth = BFS distance from the source; unreachable vertices last.
+    let mut depth = vec![usize::MAX; g.len()];
+    depth[g.source] = 0;
+    let mut q = VecDeque::from([g.source]);
+    while let Some(u) = q.pop_front() {
+        for e in g.out_edges(u) {
+            let v = g.edges[e].to;
+            if depth[v] == usize::MAX {
+                depth[v] = depth[u] + 1;
+                q.push_back(v);
+            }
+        }
+    }
+    let max_d = depth
+        .iter()
+        .filter(|&&d| d != usize::MAX)
+        .max()
+        .copied()
+        .unwrap_or(0)
+        + 1;
+    for d in depth.iter_mut() {
+        if *d == usize::MAX {
+            *d = max_d;
+        }
+    }
+    let layers = depth.iter().max().copied().unwrap_or(0) + 1;
+    let mut slot = vec![0usize; g.len()];
+    let mut count = vec![0usize; layers];
+    for v in 0..g.len() {
+        slot[v] = count[depth[v]];
+        count[depth[v]] += 1;
+    }
+    let tallest = count.iter().max().copied().unwrap_or(1);
+    let (w, h) = (220 * layers as u32 + 80, 110 * tallest as u32 + 120);
+    let pos = |v: usize| -> (i32, i32) {
+        let n = count[depth[v]] as f64;
+        let y = 80.0 + (slot[v] as f64 + 0.5) * (h as f64 - 100.0) / n;
+        (70 + 220 * depth[v] as i32, y as i32)
+    };
+    let s = &planner.state;
+    let chosen: Vec<usize> = s
+        .best_final(g)
+        .and_then(|f| s.path[f].clone())
+        .unwrap_or_default();
+    let on_path = |v: usize| {
+        s.best_final(g).is_some_and(|f| {
+            s.path[f]
+                .as_ref()
+                .is_some_and(|p| path_vertices(g, p).contains(&v))
+        })
+    };
+    let mut out = String::new();
+    {
+        let root = SVGBackend::with_string(&mut out, (w, h)).into_drawing_area();
+        let err = |e: DrawingAreaErrorKind<_>| format!("drawing the graph: {e:?}");
+        root.fill(&WHITE).map_err(err)?;
+        let centred = |size| {
+            ("sans-serif", size)
+                .into_font()
+                .color(&BLACK)
+                .pos(Pos::new(HPos::Center, VPos::Center))
+        };
+        root.draw(&Text::new(
+            title.to_string(),
+            (w as i32 / 2, 22),
+            centred(18),
+        ))
+        .map_err(err)?;
+        for (e, edge) in g.edges.iter().enumerate() {
+            let (a, b) = (pos(edge.from), pos(edge.to));
+            let (dx, dy) = ((b.0 - a.0) as f64, (b.1 - a.1) as f64);
+            let len = (dx * dx + dy * dy).sqrt().max(1.0);
+            let (ux, uy) = (dx / len, dy / len);
+            let (ox, oy) = (-uy * 6.0, ux * 6.0);
+            let p0 = (
+                (a.0 as f64 + ux * 28.0 + ox) as i32,
+                (a.1 as f64 + uy * 28.0 + oy) as i32,
+            );
+            let p1 = (
+                (b.0 as f64 - ux * 28.0 + ox) as i32,
+                (b.1 as f64 - uy * 28.0 + oy) as i32,
+            );
+            let colour = if chosen.contains(&e) {
+                RGBColor(20, 150, 60)
+            } else if s.learned[e] {
+                RGBColor(40, 40, 40)
+            } else if s.abandoned[e] {
+                RGBColor(170, 170, 170)
+            } else if s.intervals[e] > 0 {
+                RGBColor(60, 100, 200)
+            } else {
+                RGBColor(215, 215, 215)
+            };
+            let width = if chosen.contains(&e) { 4 } else { 2 };
+            if s.abandoned[e] {
+                // Dashed: short segments.
+                let n = (len / 10.0) as usize;
+                for k in (0..n).step_by(2) {
+                    let t0 = k as f64 / n as f64;
+                    let t1 = ((k + 1) as f64 / n as f64).min(1.0);
+                    let lerp = |t: f64| {
+                        (
+                            (p0.0 as f64 + (p1.0 - p0.0) as f64 * t) as i32,
+                            (p0.1 as f64 + (p1.1 - p0.1) as f64 * t) as i32,
+                        )
+                    };
+                    root.draw(&PathElement::new(
+                        vec![lerp(t0), lerp(t1)],
+                        colour.stroke_width(width),
+                    ))
+                    .map_err(err)?;
+                }
+            } else {
+                root.draw(&PathElement::new(vec![p0, p1], colour.stroke_width(width)))
+                    .map_err(err)?;
+            }
+            let head = |sx: f64| {
+                (
+                    (p1.0 as f64 - ux * 12.0 + sx * uy * 6.0) as i32,
+                    (p1.1 as f64 - uy * 12.0 - sx * ux * 6.0) as i32,
+                )
+            };
+            root.draw(&Polygon::new(
+                vec![p1, head(1.0), head(-1.0)],
+                colour.filled(),
+            ))
+            .map_err(err)?;
+            if s.intervals[e] > 0 {
+                let mid = (
+                    (p0.0 + p1.0) / 2 + (ox * 2.0) as i32,
+                    (p0.1 + p1.1) / 2 + (oy * 2.0) as i32 - 8,
+                );
+                let label = format!("{}× best {:.2}", s.intervals[e], s.best_p[e]);
+                root.draw(&Text::new(label, mid, centred(13)))
+                    .map_err(err)?;
+            }
+        }
+        for v in 0..g.len() {
+            let c = pos(v);
+            let fill = if on_path(v) {
+                RGBColor(150, 220, 160)
+            } else if s.explored[v] {
+                RGBColor(190, 205, 240)
+            } else {
+                RGBColor(245, 245, 245)
+            };
+            root.draw(&Circle::new(c, 26, fill.filled())).map_err(err)?;
+            let ring = if g.is_final(v) {
+                RGBColor(200, 140, 0)
+            } else {
+                RGBColor(60, 60, 60)
+            };
+            root.draw(&Circle::new(c, 26, ring.stroke_width(2)))
+                .map_err(err)?;
+            root.draw(&Text::new(
+                g.name(v).to_string(),
+                (c.0, c.1 - 6),
+                centred(14),
+            ))
+            .map_err(err)?;
+            root.draw(&Text::new(
+                format!("{:.2}", s.reach[v]),
+                (c.0, c.1 + 10),
+                centred(12),
+            ))
+            .map_err(err)?;
+        }
+        root.present().map_err(err)?;
+    }
+    Ok(out)
+}
