@@ -1,5 +1,6 @@
 //! Updates/s of one SAC and one RCE update (batch 256 replay [+ 256 examples]) at 1 thread, for
 //! obs 4 / act 2 and obs 55 / act 7; and one-observation actor latency. Used by `bench/update`.
+//! `update_speed [SECONDS] [THREADS]` (threads default 1).
 
 use ilg::learn::agent::{AcConfig, ActorCritic, Combine};
 use ilg::learn::replay::Replay;
@@ -12,6 +13,14 @@ fn main() {
         .nth(1)
         .and_then(|s| s.parse().ok())
         .unwrap_or(3.0);
+    let threads: usize = std::env::args()
+        .nth(2)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1);
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build_global()
+        .expect("first use of the global pool");
     for (od, ad) in [(4usize, 2usize), (55, 7)] {
         let cfg = AcConfig {
             obs_dim: od,
@@ -69,7 +78,7 @@ fn main() {
         }
         let lat = t.elapsed().as_secs_f64() / reps as f64 * 1e6;
         println!(
-            "{{\"obs\": {od}, \"act\": {ad}, \"rce_updates_per_s\": {rce:.1}, \"sac_updates_per_s\": {sac:.1}, \"actor_latency_us\": {lat:.2}}}"
+            "{{\"obs\": {od}, \"act\": {ad}, \"threads\": {threads}, \"rce_updates_per_s\": {rce:.1}, \"sac_updates_per_s\": {sac:.1}, \"actor_latency_us\": {lat:.2}}}"
         );
     }
 }

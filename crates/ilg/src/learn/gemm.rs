@@ -178,53 +178,124 @@ fn gemm_impl<const AVX512: bool>(
             pack_a_panel(m, k, p, a, &mut ws.a[p * MR * k..(p + 1) * MR * k]);
         }
     }
-    let mut tile = [0.0f32; MR * NR];
-    for q in 0..np {
-        let (bp, b_rs) = if b_direct && (q + 1) * NR <= n {
-            (&b.data[q * NR..], b.rs)
-        } else if b_direct {
-            (&ws.b[..], NR)
-        } else {
-            (&ws.b[q * NR * k..], NR)
-        };
-        for p in 0..mp {
-            let (ap, a_rs, a_cs) = if a_direct && (p + 1) * MR <= m {
-                (&a.data[p * MR * a.rs..], a.rs, a.cs)
-            } else if a_direct {
-                (&ws.a[..], 1, MR)
+    let (wa, wb) = (&ws.a[..], &ws.b[..]);
+    let panels = Panels {
+        m,
+        n,
+        k,
+        a,
+        b,
+        wa,
+        wb,
+        a_direct,
+        b_direct,
+        accumulate,
+        epi,
+    };
+    // Row panels are shared out between threads; each output element is computed by one
+    // thread in the same order whatever the thread count, so results do not depend on it.
+    let threads = rayon::current_num_threads();
+    if threads > 1 && mp >= 2 && m * n * k >= PARALLEL_MACS {
+        let per = mp.div_ceil(threads);
+        let rows = per * MR * n;
+        use rayon::prelude::*;
+        c[..m * n]
+            .par_chunks_mut(rows)
+            .enumerate()
+            .for_each(|(t, block)| panels.run::<AVX512>(t * per, (t * per + per).min(mp), block));
+    } else {
+        panels.run::<AVX512>(0, mp, &mut c[..m * n]);
+    }
+}
+
+/// Products smaller than this many multiply-adds stay on one thread.
+const PARALLEL_MACS: usize = 1 << 20;
+
+/// Everything the tile loop reads, shared by the threads.
+#[derive(Clone, Copy)]
+struct Panels<'a> {
+    m: usize,
+    n: usize,
+    k: usize,
+    a: MatRef<'a>,
+    b: MatRef<'a>,
+    wa: &'a [f32],
+    wb: &'a [f32],
+    a_direct: bool,
+    b_direct: bool,
+    accumulate: bool,
+    epi: Epilogue<'a>,
+}
+
+impl Panels<'_> {
+    /// Computes row panels p_lo..p_hi into `c`, which holds rows p_lo·MR.. of C.
+    #[inline(always)]
+    fn run<const AVX512: bool>(&self, p_lo: usize, p_hi: usize, c: &mut [f32]) {
+        let Panels {
+            m,
+            n,
+            k,
+            a,
+            b,
+            wa,
+            wb,
+            a_direct,
+            b_direct,
+            accumulate,
+            epi,
+        } = *self;
+        let r0 = p_lo * MR;
+        let np = n.div_ceil(NR);
+        let mut tile = [0.0f32; MR * NR];
+        for q in 0..np {
+            let (bp, b_rs) = if b_direct && (q + 1) * NR <= n {
+                (&b.data[q * NR..], b.rs)
+            } else if b_direct {
+                (wb, NR)
             } else {
-                (&ws.a[p * MR * k..], 1, MR)
+                (&wb[q * NR * k..], NR)
             };
-            #[cfg(target_arch = "x86_64")]
-            if AVX512 {
-                let full = (p + 1) * MR <= m && (q + 1) * NR <= n;
-                let (i0, j0) = (p * MR, q * NR);
-                let direct = full.then(|| Direct {
-                    c: c[i0 * n + j0..].as_mut_ptr(),
-                    ldc: n,
-                    accumulate,
-                    epi: match epi {
-                        Epilogue::None => DirectEpi::None,
-                        Epilogue::Bias(bias) => DirectEpi::Bias(bias[j0..].as_ptr()),
-                        Epilogue::BiasRelu(bias) => DirectEpi::BiasRelu(bias[j0..].as_ptr()),
-                        Epilogue::MaskBy(mask) => DirectEpi::MaskBy(mask[i0 * n + j0..].as_ptr()),
-                    },
-                });
-                // SAFETY: AVX512 is only true inside gemm_avx512, reached after the CPU check;
-                // the panels cover k steps of MR rows and NR columns at these strides, and a
-                // direct tile lies inside C (and the mask) since it is full.
-                unsafe { kernel_avx512(k, ap, a_rs, a_cs, bp, b_rs, &mut tile, direct) };
-                if !full {
-                    store(m, n, p, q, &tile, c, accumulate, epi);
+            for p in p_lo..p_hi {
+                let (ap, a_rs, a_cs) = if a_direct && (p + 1) * MR <= m {
+                    (&a.data[p * MR * a.rs..], a.rs, a.cs)
+                } else if a_direct {
+                    (wa, 1, MR)
+                } else {
+                    (&wa[p * MR * k..], 1, MR)
+                };
+                #[cfg(target_arch = "x86_64")]
+                if AVX512 {
+                    let full = (p + 1) * MR <= m && (q + 1) * NR <= n;
+                    let (i0, j0) = (p * MR, q * NR);
+                    let direct = full.then(|| Direct {
+                        c: c[(i0 - r0) * n + j0..].as_mut_ptr(),
+                        ldc: n,
+                        accumulate,
+                        epi: match epi {
+                            Epilogue::None => DirectEpi::None,
+                            Epilogue::Bias(bias) => DirectEpi::Bias(bias[j0..].as_ptr()),
+                            Epilogue::BiasRelu(bias) => DirectEpi::BiasRelu(bias[j0..].as_ptr()),
+                            Epilogue::MaskBy(mask) => {
+                                DirectEpi::MaskBy(mask[i0 * n + j0..].as_ptr())
+                            }
+                        },
+                    });
+                    // SAFETY: AVX512 is only true inside gemm_avx512, reached after the CPU
+                    // check; the panels cover k steps of MR rows and NR columns at these
+                    // strides, and a direct tile lies inside this block of C (and the mask).
+                    unsafe { kernel_avx512(k, ap, a_rs, a_cs, bp, b_rs, &mut tile, direct) };
+                    if !full {
+                        store(m, n, p, q, r0, &tile, c, accumulate, epi);
+                    }
+                } else {
+                    kernel_generic(k, ap, a_rs, a_cs, bp, b_rs, &mut tile);
+                    store(m, n, p, q, r0, &tile, c, accumulate, epi);
                 }
-            } else {
-                kernel_generic(k, ap, a_rs, a_cs, bp, b_rs, &mut tile);
-                store(m, n, p, q, &tile, c, accumulate, epi);
-            }
-            #[cfg(not(target_arch = "x86_64"))]
-            {
-                kernel_generic(k, ap, a_rs, a_cs, bp, b_rs, &mut tile);
-                store(m, n, p, q, &tile, c, accumulate, epi);
+                #[cfg(not(target_arch = "x86_64"))]
+                {
+                    kernel_generic(k, ap, a_rs, a_cs, bp, b_rs, &mut tile);
+                    store(m, n, p, q, r0, &tile, c, accumulate, epi);
+                }
             }
         }
     }
@@ -299,6 +370,7 @@ fn store(
     n: usize,
     p: usize,
     q: usize,
+    r0: usize,
     tile: &[f32; MR * NR],
     c: &mut [f32],
     accumulate: bool,
@@ -308,7 +380,8 @@ fn store(
     let rows = MR.min(m - i0);
     let cols = NR.min(n - j0);
     for r in 0..rows {
-        let dst = &mut c[(i0 + r) * n + j0..(i0 + r) * n + j0 + cols];
+        let li = i0 - r0 + r;
+        let dst = &mut c[li * n + j0..li * n + j0 + cols];
         let src = &tile[r * NR..r * NR + cols];
         match epi {
             Epilogue::None => {
@@ -624,6 +697,47 @@ mod tests {
             }
         }
         c
+    }
+
+    #[test]
+    fn threads_share_the_work_without_changing_a_bit() {
+        let (m, n, k) = (300, 256, 64);
+        let a: Vec<f32> = (0..m * k)
+            .map(|i| ((i * 7919) % 1000) as f32 / 1000.0 - 0.5)
+            .collect();
+        let b: Vec<f32> = (0..k * n)
+            .map(|i| ((i * 104729) % 1000) as f32 / 1000.0 - 0.5)
+            .collect();
+        let bias = vec![0.1f32; n];
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut c = vec![0.0f32; m * n];
+                let mut ws = Workspace::default();
+                gemm(
+                    m,
+                    n,
+                    k,
+                    MatRef::rows(&a, k),
+                    MatRef::rows(&b, n),
+                    &mut c,
+                    false,
+                    Epilogue::BiasRelu(&bias),
+                    &mut ws,
+                );
+                c
+            })
+        };
+        let one = run(1);
+        assert_eq!(one, run(2));
+        assert_eq!(one, run(3));
+        let want = naive(m, n, k, MatRef::rows(&a, k), MatRef::rows(&b, n));
+        for i in 0..m * n {
+            assert!((one[i] as f64 - (want[i] + 0.1).max(0.0)).abs() < 1e-4);
+        }
     }
 
     #[test]
