@@ -147,3 +147,34 @@ fn a_new_run_refuses_a_directory_that_holds_a_run() {
     assert!(err.contains("ilg resume"), "{err}");
     std::fs::remove_dir_all(&d).ok();
 }
+
+#[test]
+fn a_tiny_two_room_task_trains_to_90_percent_success_within_its_budget() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples/two-rooms.toml");
+    let text = std::fs::read_to_string(path).unwrap();
+    let task = Task::parse(Path::new(path), &text).unwrap();
+    let budget = task.planner.budget_steps;
+    let info = RunInfo {
+        version: "test".into(),
+        command: vec![],
+        seed: 0,
+        task: task.name.clone(),
+        overrides: vec![],
+        eval_episodes: 100,
+        planner: task.planner.clone(),
+        learner: task.learner.clone(),
+    };
+    let d = tmp("two-rooms");
+    let mut run = MazeRun::create(task, &text, info, &d).unwrap();
+    let result = run.run(|_| {}).unwrap();
+    assert!(result.outcome.steps.total() <= budget);
+    let eval = run.evaluate(500).expect("a final landmark was reached");
+    println!(
+        "two rooms: success {} after {} intervals, {} env steps",
+        eval.success_rate,
+        result.outcome.intervals,
+        result.outcome.steps.total()
+    );
+    assert!(eval.success_rate >= 0.9, "success {}", eval.success_rate);
+    std::fs::remove_dir_all(&d).ok();
+}
