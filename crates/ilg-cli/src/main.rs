@@ -10,7 +10,7 @@ use ilg::env::maze::MazeTask;
 use ilg::env::maze::render::render_svg;
 use ilg::env::maze::replay::Recording;
 use ilg::planner::{Planner, Script, ScriptRunner, TraceView};
-use ilg::run::{MazeRun, RunInfo};
+use ilg::run::{MazeRun, QUICK_PROFILE, RunInfo};
 use ilg::spec::{LoadError, Task};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -57,6 +57,16 @@ enum Command {
         /// Rollouts of the whole-task evaluation after each interval.
         #[arg(long, default_value_t = 100)]
         eval_episodes: usize,
+        /// Rollouts of the final evaluation printed at the end.
+        #[arg(long, default_value_t = 1000)]
+        final_episodes: usize,
+        /// A named set of overrides applied before --set: `quick` (see README) or `paper`
+        /// (the task file as it is: Table 3).
+        #[arg(long, default_value = "paper")]
+        profile: String,
+        /// Worker threads for the learner's matrix products (results do not depend on it).
+        #[arg(long)]
+        threads: Option<usize>,
         /// No progress display; only the final summary.
         #[arg(long)]
         quiet: bool,
@@ -65,6 +75,12 @@ enum Command {
     Resume {
         /// The run directory.
         run: PathBuf,
+        /// Rollouts of the final evaluation printed at the end.
+        #[arg(long, default_value_t = 1000)]
+        final_episodes: usize,
+        /// Worker threads for the learner's matrix products (results do not depend on it).
+        #[arg(long)]
+        threads: Option<usize>,
         /// No progress display; only the final summary.
         #[arg(long)]
         quiet: bool,
@@ -222,10 +238,21 @@ fn run(cli: Cli) -> Result<ExitCode> {
             overrides,
             out,
             eval_episodes,
+            final_episodes,
+            profile,
+            threads,
             quiet,
         } => {
+            set_threads(threads)?;
             let (path, text) = Task::resolve_text(&task)?;
             let mut t = Task::parse(&path, &text).map_err(LoadError::Invalid)?;
+            let mut all: Vec<String> = match profile.as_str() {
+                "paper" => Vec::new(),
+                "quick" => QUICK_PROFILE.iter().map(|s| s.to_string()).collect(),
+                other => anyhow::bail!("unknown --profile {other}: use quick or paper"),
+            };
+            all.extend(overrides);
+            let overrides = all;
             for o in &overrides {
                 t.apply_override(o).map_err(anyhow::Error::msg)?;
             }
@@ -243,9 +270,15 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 learner: t.learner.clone(),
             };
             let run = MazeRun::create(t, &text, info, &dir)?;
-            drive(run, quiet)
+            drive(run, quiet, final_episodes)
         }
-        Command::Resume { run, quiet } => {
+        Command::Resume {
+            run,
+            final_episodes,
+            threads,
+            quiet,
+        } => {
+            set_threads(threads)?;
             let r = MazeRun::open(&run)?;
             if r.planner.stop.is_some() {
                 eprintln!(
@@ -253,14 +286,23 @@ fn run(cli: Cli) -> Result<ExitCode> {
                     run.display()
                 );
             }
-            drive(r, quiet)
+            drive(r, quiet, final_episodes)
         }
         Command::Eval { run, episodes } => eval(&run, episodes),
     }
 }
 
 /// Runs to the end with a progress display, then prints the summary.
-fn drive(mut run: MazeRun, quiet: bool) -> Result<ExitCode> {
+/// Sizes the learner's thread pool (default: every core).
+fn set_threads(threads: Option<usize>) -> Result<()> {
+    let n = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(n.max(1))
+        .build_global()
+        .context("starting the thread pool")
+}
+
+fn drive(mut run: MazeRun, quiet: bool, final_episodes: usize) -> Result<ExitCode> {
     let cfg = run.task.planner.clone();
     let bar = if quiet {
         ProgressBar::hidden()
@@ -281,7 +323,7 @@ fn drive(mut run: MazeRun, quiet: bool) -> Result<ExitCode> {
         b.set_position(interval_length - left);
         b.set_message(format!("env steps {}/{budget_steps}", budget.used.total()));
     }));
-    let summary = run.run(|row| {
+    let summary = run.run_with(final_episodes, |row| {
         let line = format!(
             "interval {:>3}  {}  estimate {}  whole-task success {:.2}  env steps {}  queries {}",
             row.interval,

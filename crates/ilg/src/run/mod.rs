@@ -35,6 +35,18 @@ use crate::spec::{Task, VertexId};
 use crate::teacher::{TeacherCounts, TeacherEvent, TeacherLog};
 use eval::{EvalResult, evaluate_path};
 
+/// `--profile quick`: the settings the README's main command uses so that DiagonalMaze3x3
+/// trains in minutes on a 2-core laptop. Each departs from Table 3 / the paper's RCE and is
+/// recorded as an override in run.json: 64 hidden units instead of 256 (about 10x cheaper
+/// updates; the maze observation is 4-D), 20k-step intervals instead of 100k (more frequent
+/// estimates), and a 600k-step budget instead of 10M (a bounded wall time; the run then
+/// returns the best final path found).
+pub const QUICK_PROFILE: &[&str] = &[
+    "learner.hidden=64",
+    "planner.interval_length=20000",
+    "planner.budget_steps=600000",
+];
+
 /// Seeds of evaluation rollouts start here (fixed, so every evaluation sees the same starts).
 pub const EVAL_SEED: u64 = 1 << 40;
 
@@ -387,6 +399,18 @@ impl MazeRun {
         self.finish()
     }
 
+    /// Like [`MazeRun::run`], with a final evaluation of `final_episodes` rollouts.
+    pub fn run_with(
+        &mut self,
+        final_episodes: usize,
+        mut on_interval: impl FnMut(&MetricsRow),
+    ) -> Result<RunResult, RunError> {
+        while let Some(row) = self.step()? {
+            on_interval(&row);
+        }
+        self.finish_with(final_episodes)
+    }
+
     /// The best final's path policy, if a final has been reached.
     fn final_policy(&self) -> Option<(VertexId, &PathPolicy<RcePolicy>)> {
         let f = self.planner.state.best_final(&self.task.ilg)?;
@@ -426,6 +450,15 @@ impl MazeRun {
                 path
             })
             .collect()
+    }
+
+    /// Writes result.json and policy.safetensors; the result carries an evaluation of
+    /// `final_episodes` rollouts (or the last per-interval one if 0).
+    pub fn finish_with(&mut self, final_episodes: usize) -> Result<RunResult, RunError> {
+        if final_episodes > 0 {
+            self.last_eval = self.evaluate(final_episodes).or(self.last_eval.take());
+        }
+        self.finish()
     }
 
     /// Writes result.json and policy.safetensors.
