@@ -238,3 +238,84 @@ fn render_draws_walls_landmarks_and_trajectories() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_killed_train_process_resumes_to_the_same_result() {
+    let dir = std::env::temp_dir().join(format!("ilg-cli-kill-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    let args = |out: &PathBuf| -> Vec<String> {
+        [
+            "train",
+            "examples/two-rooms.toml",
+            "--seed",
+            "3",
+            "--set",
+            "planner.interval_length=1500",
+            "--set",
+            "planner.budget_steps=12000",
+            "--set",
+            "learner.hidden=16",
+            "--set",
+            "learner.random_steps=500",
+            "--final-episodes",
+            "50",
+            "--quiet",
+            "--threads",
+            "1",
+            "--out",
+            out.to_str().unwrap(),
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect()
+    };
+    let whole = Command::new(env!("CARGO_BIN_EXE_ilg"))
+        .args(args(&a))
+        .current_dir(root())
+        .output()
+        .unwrap();
+    assert!(whole.status.success(), "{}", text(&whole.stderr));
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ilg"))
+        .args(args(&b))
+        .current_dir(root())
+        .spawn()
+        .unwrap();
+    let first = b.join("checkpoints/ckpt-000001");
+    let t0 = std::time::Instant::now();
+    while !first.exists() && t0.elapsed().as_secs() < 120 {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    child.kill().ok();
+    child.wait().unwrap();
+    assert!(
+        first.exists() || b.join("checkpoints/ckpt-000002").exists(),
+        "a checkpoint was written"
+    );
+    let resumed = ilg(&[
+        "resume",
+        b.to_str().unwrap(),
+        "--quiet",
+        "--final-episodes",
+        "50",
+        "--threads",
+        "1",
+    ]);
+    assert!(resumed.status.success(), "{}", text(&resumed.stderr));
+    let strip = |d: &PathBuf| -> Vec<String> {
+        std::fs::read_to_string(d.join("metrics.csv"))
+            .unwrap()
+            .lines()
+            .map(|l| l.split(',').take(15).collect::<Vec<_>>().join(","))
+            .collect()
+    };
+    assert_eq!(strip(&a), strip(&b), "metrics other than wall time agree");
+    let result = |d: &PathBuf| -> serde_json::Value {
+        let mut v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(d.join("result.json")).unwrap()).unwrap();
+        v.as_object_mut().unwrap().remove("wall_s");
+        v
+    };
+    assert_eq!(result(&a), result(&b));
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -50,6 +50,25 @@ pub enum Epilogue<'a> {
     MaskBy(&'a [f32]),
 }
 
+impl Epilogue<'_> {
+    /// The epilogue of element (i, j) of an m×n product whose sum is `v`.
+    #[inline(always)]
+    fn apply(&self, v: f32, i: usize, j: usize, n: usize) -> f32 {
+        match *self {
+            Epilogue::None => v,
+            Epilogue::Bias(bias) => v + bias[j],
+            Epilogue::BiasRelu(bias) => (v + bias[j]).max(0.0),
+            Epilogue::MaskBy(mask) => {
+                if mask[i * n + j] > 0.0 {
+                    v
+                } else {
+                    0.0
+                }
+            }
+        }
+    }
+}
+
 const MR: usize = 8;
 const NR: usize = 32;
 /// K block: a packed B panel of KC × NR floats is 32 KB.
@@ -597,18 +616,7 @@ fn skinny(
             for (i, &s) in acc.iter().enumerate() {
                 let d = &mut c[i * n + j];
                 let v = if accumulate { *d + s } else { s };
-                *d = match epi {
-                    Epilogue::None => v,
-                    Epilogue::Bias(bias) => v + bias[j],
-                    Epilogue::BiasRelu(bias) => (v + bias[j]).max(0.0),
-                    Epilogue::MaskBy(mask) => {
-                        if mask[i * n + j] > 0.0 {
-                            v
-                        } else {
-                            0.0
-                        }
-                    }
-                };
+                *d = epi.apply(v, i, j, n);
             }
         }
         return;
@@ -628,18 +636,7 @@ fn skinny(
                 let s = dot(row, &cols[j * k..(j + 1) * k]);
                 let d = &mut c[i * n + j];
                 let v = if accumulate { *d + s } else { s };
-                *d = match epi {
-                    Epilogue::None => v,
-                    Epilogue::Bias(bias) => v + bias[j],
-                    Epilogue::BiasRelu(bias) => (v + bias[j]).max(0.0),
-                    Epilogue::MaskBy(mask) => {
-                        if mask[i * n + j] > 0.0 {
-                            v
-                        } else {
-                            0.0
-                        }
-                    }
-                };
+                *d = epi.apply(v, i, j, n);
             }
         }
         return;
@@ -649,18 +646,7 @@ fn skinny(
             let s: f32 = (0..k).map(|kk| a.at(i, kk) * b.at(kk, j)).sum();
             let d = &mut c[i * n + j];
             let v = if accumulate { *d + s } else { s };
-            *d = match epi {
-                Epilogue::None => v,
-                Epilogue::Bias(bias) => v + bias[j],
-                Epilogue::BiasRelu(bias) => (v + bias[j]).max(0.0),
-                Epilogue::MaskBy(mask) => {
-                    if mask[i * n + j] > 0.0 {
-                        v
-                    } else {
-                        0.0
-                    }
-                }
-            };
+            *d = epi.apply(v, i, j, n);
         }
     }
 }
