@@ -250,7 +250,7 @@ pub fn graph_svg(g: &Ilg, planner: &Planner, title: &str) -> Result<String, Stri
             if s.intervals[e] > 0 {
                 let mid = (
                     (p0.0 + p1.0) / 2 + (ox * 2.0) as i32,
-                    (p0.1 + p1.1) / 2 + (oy * 2.0) as i32 - 8,
+                    (p0.1 + p1.1) / 2 + (oy * 2.0) as i32 - 16,
                 );
                 let label = format!("{}× best {:.2}", s.intervals[e], s.best_p[e]);
                 root.draw(&Text::new(label, mid, centred(13)))
