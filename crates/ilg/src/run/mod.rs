@@ -250,6 +250,11 @@ impl MazeRun {
         write_atomic(&dir.join("task.toml"), task_text.as_bytes())?;
         let json = serde_json::to_vec_pretty(&info).expect("invariant: plain data serialises");
         write_atomic(&dir.join("run.json"), &json)?;
+        Self::fresh(task, info, dir)
+    }
+
+    /// A run at its start: Algorithm 1's initial state, untrained learners.
+    fn fresh(task: Task, info: RunInfo, dir: &Path) -> Result<Self, RunError> {
         let mt = maze_task(&task)?;
         let teacher = mt.teacher(&task, info.seed).map_err(RunError::Task)?;
         let learner = RceEdgeLearner::new(info.learner.clone(), info.seed);
@@ -280,25 +285,11 @@ impl MazeRun {
             .map_err(|e| RunError::Task(e.to_string()))?;
         task.planner = info.planner.clone();
         task.learner = info.learner.clone();
+        let Some(ckpt) = latest_checkpoint(dir)? else {
+            return Self::fresh(task, info, dir);
+        };
         let mt = maze_task(&task)?;
         let teacher = mt.teacher(&task, info.seed).map_err(RunError::Task)?;
-        let Some(ckpt) = latest_checkpoint(dir)? else {
-            let learner = RceEdgeLearner::new(info.learner.clone(), info.seed);
-            let runner = EnvRunner::new(&task.ilg, mt.env.clone(), learner, teacher, info.seed);
-            let planner = Planner::new(&task.ilg, &task.planner);
-            return Ok(MazeRun {
-                task,
-                info,
-                dir: dir.to_path_buf(),
-                mt,
-                runner,
-                planner,
-                metrics: Vec::new(),
-                last_eval: None,
-                elapsed_before: 0.0,
-                started: Instant::now(),
-            });
-        };
         let state_path = ckpt.join("state.json");
         let state: RunState =
             serde_json::from_str(&std::fs::read_to_string(&state_path).map_err(io(&state_path))?)
