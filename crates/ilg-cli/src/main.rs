@@ -319,9 +319,16 @@ fn drive(mut run: MazeRun, quiet: bool, final_episodes: usize) -> Result<ExitCod
     bar.set_prefix(format!("interval {}", run.planner.trace.len() + 1));
     let b = bar.clone();
     let (interval_length, budget_steps) = (cfg.interval_length, cfg.budget_steps);
-    run.on_progress(Box::new(move |left, budget| {
+    let labels: Vec<String> = (0..run.task.ilg.edges.len())
+        .map(|e| run.task.ilg.edge_label(e))
+        .collect();
+    run.on_progress(Box::new(move |edge, left, budget| {
         b.set_position(interval_length - left);
-        b.set_message(format!("env steps {}/{budget_steps}", budget.used.total()));
+        b.set_message(format!(
+            "{} | env steps {}/{budget_steps}",
+            labels[edge],
+            budget.used.total()
+        ));
     }));
     let summary = run.run_with(final_episodes, |row| {
         let line = format!(

@@ -57,12 +57,13 @@ pub struct IntervalJob<'a, E: Env, P: Policy> {
     t: usize,
     over: bool,
     progress: Option<ProgressRef<'a>>,
+    edge: EdgeId,
 }
 
-type ProgressRef<'a> = &'a mut dyn FnMut(u64, &Budget);
+type ProgressRef<'a> = &'a mut dyn FnMut(EdgeId, u64, &Budget);
 
-/// A progress report: edge steps left in the interval, and the budget.
-pub type ProgressFn = Box<dyn FnMut(u64, &Budget)>;
+/// A progress report: the edge being trained, edge steps left in its interval, the budget.
+pub type ProgressFn = Box<dyn FnMut(EdgeId, u64, &Budget)>;
 
 /// Edge steps between two progress reports.
 const PROGRESS_EVERY: u64 = 1000;
@@ -132,7 +133,7 @@ impl<E: Env, P: Policy> IntervalJob<'_, E, P> {
         if self.left.is_multiple_of(PROGRESS_EVERY)
             && let Some(report) = self.progress.as_mut()
         {
-            report(self.left, self.budget);
+            report(self.edge, self.left, self.budget);
         }
         let mut out = self.env.step(action, &mut self.obs);
         self.t += 1;
@@ -153,7 +154,7 @@ pub struct EnvRunner<E: Env, L: EdgeLearner<E>, T: Teacher> {
     pub policies: Vec<Option<PathPolicy<L::Policy>>>,
     rng: ChaCha8Rng,
     pending: Option<(EdgeId, L::Policy)>,
-    /// Called every 1000 edge steps with the interval's edge steps left and the budget.
+    /// Called every 1000 edge steps with the edge, its interval's edge steps left, the budget.
     pub progress: Option<ProgressFn>,
 }
 
@@ -276,10 +277,8 @@ impl<E: Env, L: EdgeLearner<E>, T: Teacher> IntervalRunner for EnvRunner<E, L, T
             act: vec![0.0; ad],
             t: 0,
             over: false,
-            progress: self
-                .progress
-                .as_deref_mut()
-                .map(|p| p as &mut dyn FnMut(u64, &Budget)),
+            progress: self.progress.as_deref_mut().map(|p| p as ProgressRef<'_>),
+            edge,
         };
         self.learner
             .train_interval(edge, &mut job)

@@ -333,7 +333,7 @@ impl MazeRun {
         self.elapsed_before + self.started.elapsed().as_secs_f64()
     }
 
-    /// Installs a callback called every 1000 edge steps (steps left in the interval, budget).
+    /// Installs a callback called every 1000 edge steps (edge, steps left in its interval, budget).
     pub fn on_progress(&mut self, f: ProgressFn) {
         self.runner.progress = Some(f);
     }
