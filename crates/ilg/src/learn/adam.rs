@@ -38,21 +38,38 @@ impl Adam {
     /// One descent step on `params` along `grads`.
     pub fn step(&mut self, params: &mut [f32], grads: &[f32]) {
         self.t += 1;
-        let (b1, b2) = (self.beta1, self.beta2);
-        let c1 = 1.0 - b1.powi(self.t.min(i32::MAX as u64) as i32);
-        let c2 = 1.0 - b2.powi(self.t.min(i32::MAX as u64) as i32);
-        let (lr, eps) = (self.lr, self.eps);
-        for (((p, g), m), v) in params
-            .iter_mut()
-            .zip(grads)
-            .zip(self.m.iter_mut())
-            .zip(self.v.iter_mut())
-        {
-            *m = b1 * *m + (1.0 - b1) * g;
-            *v = b2 * *v + (1.0 - b2) * g * g;
-            let mh = *m / c1;
-            let vh = *v / c2;
-            *p -= lr * mh / (vh.sqrt() + eps);
+        let t = self.t.min(i32::MAX as u64) as i32;
+        let c = (1.0 - self.beta1.powi(t), 1.0 - self.beta2.powi(t));
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU supports AVX-512F (checked at run time).
+            unsafe { step_avx512(self, params, grads, c) };
+            return;
         }
+        step_impl(self, params, grads, c);
+    }
+}
+
+/// The same loop compiled for AVX-512 (16 lanes instead of SSE's 4).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn step_avx512(a: &mut Adam, params: &mut [f32], grads: &[f32], c: (f32, f32)) {
+    step_impl(a, params, grads, c)
+}
+
+#[inline(always)]
+fn step_impl(a: &mut Adam, params: &mut [f32], grads: &[f32], (c1, c2): (f32, f32)) {
+    let (b1, b2, lr, eps) = (a.beta1, a.beta2, a.lr, a.eps);
+    for (((p, g), m), v) in params
+        .iter_mut()
+        .zip(grads)
+        .zip(a.m.iter_mut())
+        .zip(a.v.iter_mut())
+    {
+        *m = b1 * *m + (1.0 - b1) * g;
+        *v = b2 * *v + (1.0 - b2) * g * g;
+        let mh = *m / c1;
+        let vh = *v / c2;
+        *p -= lr * mh / (vh.sqrt() + eps);
     }
 }

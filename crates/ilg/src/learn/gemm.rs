@@ -174,11 +174,11 @@ fn gemm_impl<const AVX512: bool>(
     let b_direct = false;
     if b_direct {
         if !n.is_multiple_of(NR) {
-            ws.b.resize(NR * k, 0.0);
+            grow(&mut ws.b, NR * k);
             pack_b_panel(k, n, np - 1, b, &mut ws.b);
         }
     } else {
-        ws.b.resize(np * NR * k, 0.0);
+        grow(&mut ws.b, np * NR * k);
         for q in 0..np {
             pack_b_panel(k, n, q, b, &mut ws.b[q * NR * k..(q + 1) * NR * k]);
         }
@@ -188,11 +188,11 @@ fn gemm_impl<const AVX512: bool>(
     let a_direct = a.cs == 1;
     if a_direct {
         if !m.is_multiple_of(MR) {
-            ws.a.resize(MR * k, 0.0);
+            grow(&mut ws.a, MR * k);
             pack_a_panel(m, k, mp - 1, a, &mut ws.a);
         }
     } else {
-        ws.a.resize(mp * MR * k, 0.0);
+        grow(&mut ws.a, mp * MR * k);
         for p in 0..mp {
             pack_a_panel(m, k, p, a, &mut ws.a[p * MR * k..(p + 1) * MR * k]);
         }
@@ -317,6 +317,14 @@ impl Panels<'_> {
                 }
             }
         }
+    }
+}
+
+/// Grows a scratch buffer to at least `n` floats, never shrinking it: packing overwrites
+/// every float it later reads, so there is nothing to clear.
+fn grow(v: &mut Vec<f32>, n: usize) {
+    if v.len() < n {
+        v.resize(n, 0.0);
     }
 }
 
