@@ -64,7 +64,7 @@ enum Command {
         /// (the task file as it is: Table 3).
         #[arg(long, default_value = "paper")]
         profile: String,
-        /// Worker threads for the learner's matrix products (results do not depend on it).
+        /// Worker threads for the learner's matrix products (default 1; results do not depend on it).
         #[arg(long)]
         threads: Option<usize>,
         /// No progress display; only the final summary.
@@ -78,7 +78,7 @@ enum Command {
         /// Rollouts of the final evaluation printed at the end.
         #[arg(long, default_value_t = 1000)]
         final_episodes: usize,
-        /// Worker threads for the learner's matrix products (results do not depend on it).
+        /// Worker threads for the learner's matrix products (default 1; results do not depend on it).
         #[arg(long)]
         threads: Option<usize>,
         /// No progress display; only the final summary.
@@ -293,9 +293,10 @@ fn run(cli: Cli) -> Result<ExitCode> {
 }
 
 /// Runs to the end with a progress display, then prints the summary.
-/// Sizes the learner's thread pool (default: every core).
+/// Sizes the learner's thread pool. Default 1: on this project's 2-vCPU machine two threads
+/// measured slower (114 vs 125 RCE updates/s, docs/learners.md); run a second seed instead.
 fn set_threads(threads: Option<usize>) -> Result<()> {
-    let n = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let n = threads.unwrap_or(1);
     rayon::ThreadPoolBuilder::new()
         .num_threads(n.max(1))
         .build_global()
