@@ -319,3 +319,37 @@ fn a_killed_train_process_resumes_to_the_same_result() {
     assert_eq!(result(&a), result(&b));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn training_a_task_that_cannot_run_here_fails_cleanly() {
+    let dir = std::env::temp_dir().join(format!("ilg-cli-stack-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    let o = ilg(&["train", "stack-ab", "--out", dir.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = text(&o.stderr);
+    assert!(
+        err.contains("StackAB") && err.contains("point-maze"),
+        "{err}"
+    );
+    assert!(!dir.exists(), "no run directory is left behind");
+    let o = ilg(&[
+        "train",
+        "diagonal-maze-3x3",
+        "--set",
+        "planner.succes_threshold=0.5",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o.stderr).contains("succes_threshold"),
+        "{}",
+        text(&o.stderr)
+    );
+    let o = ilg(&[
+        "train",
+        "diagonal-maze-3x3",
+        "--set",
+        "planner.success_threshold=1.5",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o.stderr).contains("(0, 1]"), "{}", text(&o.stderr));
+}

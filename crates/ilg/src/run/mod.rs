@@ -246,11 +246,13 @@ impl MazeRun {
                 dir.display()
             )));
         }
+        // Build everything first, so a task that cannot run leaves no directory behind.
+        let run = Self::fresh(task, info, dir)?;
         std::fs::create_dir_all(dir.join("checkpoints")).map_err(io(dir))?;
         write_atomic(&dir.join("task.toml"), task_text.as_bytes())?;
-        let json = serde_json::to_vec_pretty(&info).expect("invariant: plain data serialises");
+        let json = serde_json::to_vec_pretty(&run.info).expect("invariant: plain data serialises");
         write_atomic(&dir.join("run.json"), &json)?;
-        Self::fresh(task, info, dir)
+        Ok(run)
     }
 
     /// A run at its start: Algorithm 1's initial state, untrained learners.

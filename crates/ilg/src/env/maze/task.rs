@@ -2,7 +2,7 @@
 //! and the demonstrator along the ILG's shortest source→final route.
 
 use super::{Demonstrator, Disk, MazeTeacher, PointMaze, landmark_disks};
-use crate::env::spec::EnvSpec;
+use crate::env::spec::{EnvSpec, MazeSpec};
 use crate::spec::{Task, VertexId};
 
 /// Everything a maze task needs at run time.
@@ -18,12 +18,21 @@ pub struct MazeTask {
     pub horizon: usize,
 }
 
+/// The `[env.point-maze]` section of `task`, or why there is none.
+fn maze_spec(task: &Task) -> Result<&MazeSpec, String> {
+    match &task.env {
+        Some(EnvSpec::PointMaze(spec)) => Ok(spec),
+        _ => Err(format!(
+            "task \"{}\" is not a point-maze task: training runs point-maze tasks so far (the Stack family needs the robosuite bridge, not built yet)",
+            task.name
+        )),
+    }
+}
+
 impl MazeTask {
     /// Builds the maze task of `task`, which must use `[env.point-maze]`.
     pub fn new(task: &Task) -> Result<Self, String> {
-        let Some(EnvSpec::PointMaze(spec)) = &task.env else {
-            return Err(format!("task \"{}\" is not a point-maze task", task.name));
-        };
+        let spec = maze_spec(task)?;
         let env = PointMaze::from_spec(spec)?;
         let disks = landmark_disks(&task.ilg, spec)?;
         let route = task
@@ -46,9 +55,7 @@ impl MazeTask {
 
     /// The simulated teacher, with illustrations drawn from `seed`.
     pub fn teacher(&self, task: &Task, seed: u64) -> Result<MazeTeacher, String> {
-        let Some(EnvSpec::PointMaze(spec)) = &task.env else {
-            return Err(format!("task \"{}\" is not a point-maze task", task.name));
-        };
+        let spec = maze_spec(task)?;
         MazeTeacher::new(&task.ilg, spec, seed)
     }
 
