@@ -16,12 +16,12 @@ use super::replay::Replay;
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
     /// File system error.
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Io {
         /// The file.
         path: PathBuf,
         /// The OS error.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// Not a valid checkpoint.
     #[error("{path}: not a valid ilg checkpoint: {what}")]
@@ -66,9 +66,9 @@ impl TensorFile {
 
     /// Writes the file atomically.
     pub fn write(&self, path: &Path) -> Result<(), CheckpointError> {
-        let io = |source| CheckpointError::Io {
+        let io = |cause| CheckpointError::Io {
             path: path.to_path_buf(),
-            source,
+            cause,
         };
         let views: Vec<(String, TensorView)> = self
             .tensors
@@ -100,9 +100,9 @@ pub struct Loaded {
 impl Loaded {
     /// Reads `path`.
     pub fn read(path: &Path) -> Result<Self, CheckpointError> {
-        let bytes = std::fs::read(path).map_err(|source| CheckpointError::Io {
+        let bytes = std::fs::read(path).map_err(|cause| CheckpointError::Io {
             path: path.to_path_buf(),
-            source,
+            cause,
         })?;
         let (_, m) = SafeTensors::read_metadata(&bytes).map_err(|e| CheckpointError::Invalid {
             path: path.to_path_buf(),

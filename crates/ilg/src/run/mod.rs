@@ -54,12 +54,12 @@ pub const EVAL_SEED: u64 = 1 << 40;
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
     /// File system trouble.
-    #[error("{path}: {source}")]
+    #[error("{path}: {cause}")]
     Io {
         /// The file.
         path: PathBuf,
         /// The OS error.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// The run directory is not usable.
     #[error("{0}")]
@@ -76,9 +76,9 @@ pub enum RunError {
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
-    move |source| RunError::Io {
+    move |cause| RunError::Io {
         path: path.to_path_buf(),
-        source,
+        cause,
     }
 }
 

@@ -59,12 +59,12 @@ pub struct Task {
 #[derive(Debug, thiserror::Error)]
 pub enum LoadError {
     /// The file could not be read.
-    #[error("cannot read task file {path}: {source}")]
+    #[error("cannot read task file {path}: {cause}")]
     Io {
         /// The file.
         path: PathBuf,
         /// The OS error.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// Neither a file nor a built-in task.
     #[error("no task file or built-in task \"{name}\" (built-in: {known})")]
@@ -121,9 +121,9 @@ struct EdgeRaw {
 impl Task {
     /// Reads and validates the task file at `path`.
     pub fn from_file(path: &Path) -> Result<Task, LoadError> {
-        let source = std::fs::read_to_string(path).map_err(|source| LoadError::Io {
+        let source = std::fs::read_to_string(path).map_err(|cause| LoadError::Io {
             path: path.to_path_buf(),
-            source,
+            cause,
         })?;
         Ok(Task::parse(path, &source)?)
     }
@@ -147,9 +147,9 @@ impl Task {
                     .join(", "),
             });
         }
-        let text = std::fs::read_to_string(path).map_err(|source| LoadError::Io {
+        let text = std::fs::read_to_string(path).map_err(|cause| LoadError::Io {
             path: path.to_path_buf(),
-            source,
+            cause,
         })?;
         Ok((path.to_path_buf(), text))
     }
