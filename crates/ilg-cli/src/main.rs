@@ -48,6 +48,13 @@ enum Command {
         /// The run's seed (weights, resets, illustrations, exploration).
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Several seeds, e.g. 0-4 or 0,2,5: one run each, as child processes, --jobs at a
+        /// time (one per core by default), in --out/seedN.
+        #[arg(long, conflicts_with = "seed")]
+        seeds: Option<String>,
+        /// Runs at a time with --seeds.
+        #[arg(long)]
+        jobs: Option<usize>,
         /// Override a parameter: section.key=value, e.g. planner.interval_length=20000.
         #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
         overrides: Vec<String>,
@@ -234,7 +241,16 @@ fn run(cli: Cli) -> Result<ExitCode> {
         }
         Command::Train {
             task,
+            seeds: Some(seeds),
+            jobs,
+            out,
+            ..
+        } => train_seeds(&task, &seeds, jobs, out),
+        Command::Train {
+            task,
             seed,
+            seeds: None,
+            jobs: _,
             overrides,
             out,
             eval_episodes,
@@ -293,6 +309,109 @@ fn run(cli: Cli) -> Result<ExitCode> {
 }
 
 /// Runs to the end with a progress display, then prints the summary.
+/// `ilg train --seeds`: one child process per seed (the same command line with --seed N and
+/// --out DIR/seedN), `jobs` at a time; prints each run's summary as it finishes.
+fn train_seeds(
+    task: &str,
+    seeds: &str,
+    jobs: Option<usize>,
+    out: Option<PathBuf>,
+) -> Result<ExitCode> {
+    let list = parse_seeds(seeds)?;
+    let base = out.unwrap_or_else(|| {
+        PathBuf::from("runs").join(task.trim_end_matches(".toml").replace(['/', '\\'], "_"))
+    });
+    let jobs = jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+    // The child gets this command line minus --seeds/--jobs/--out, plus its own.
+    let mut args: Vec<String> = Vec::new();
+    let mut it = std::env::args().skip(1).peekable();
+    while let Some(a) = it.next() {
+        let takes_value = ["--seeds", "--jobs", "--out"].contains(&a.as_str());
+        if takes_value {
+            it.next();
+        } else if !(a.starts_with("--seeds=")
+            || a.starts_with("--jobs=")
+            || a.starts_with("--out="))
+        {
+            args.push(a);
+        }
+    }
+    let exe = std::env::current_exe().context("finding the ilg executable")?;
+    let mut pending = list.into_iter();
+    let mut running: Vec<(u64, std::process::Child)> = Vec::new();
+    let mut failed = 0;
+    loop {
+        while running.len() < jobs {
+            let Some(seed) = pending.next() else { break };
+            let dir = base.join(format!("seed{seed}"));
+            let child = std::process::Command::new(&exe)
+                .args(&args)
+                .args(["--seed", &seed.to_string(), "--quiet", "--out"])
+                .arg(&dir)
+                .stdout(std::process::Stdio::piped())
+                .spawn()
+                .with_context(|| format!("starting the run of seed {seed}"))?;
+            eprintln!("seed {seed}: started in {}", dir.display());
+            running.push((seed, child));
+        }
+        if running.is_empty() {
+            break;
+        }
+        // Collect whichever run finishes first (a quiet run prints two lines, so its pipe
+        // never fills while it waits here).
+        let done = loop {
+            let mut found = None;
+            for (k, (_, child)) in running.iter_mut().enumerate() {
+                if child.try_wait().context("polling a run")?.is_some() {
+                    found = Some(k);
+                    break;
+                }
+            }
+            match found {
+                Some(k) => break k,
+                None => std::thread::sleep(std::time::Duration::from_millis(200)),
+            }
+        };
+        let (seed, child) = running.remove(done);
+        let out = child
+            .wait_with_output()
+            .with_context(|| format!("waiting for seed {seed}"))?;
+        print!("{}", String::from_utf8_lossy(&out.stdout));
+        if !out.status.success() {
+            eprintln!("seed {seed}: failed ({})", out.status);
+            failed += 1;
+        }
+    }
+    println!(
+        "runs in {}: plot them with `ilg plot {}/seed*`",
+        base.display(),
+        base.display()
+    );
+    Ok(if failed > 0 {
+        ExitCode::from(2)
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
+/// "0-4" or "0,2,5".
+fn parse_seeds(s: &str) -> Result<Vec<u64>> {
+    let bad = || anyhow::anyhow!("--seeds {s}: expected a range like 0-4 or a list like 0,2,5");
+    if let Some((a, b)) = s.split_once('-') {
+        let (a, b): (u64, u64) = (
+            a.trim().parse().map_err(|_| bad())?,
+            b.trim().parse().map_err(|_| bad())?,
+        );
+        anyhow::ensure!(a <= b, bad());
+        return Ok((a..=b).collect());
+    }
+    s.split(',')
+        .map(|x| x.trim().parse().map_err(|_| bad()))
+        .collect()
+}
+
 /// Sizes the learner's thread pool. Default 1: on this project's 2-vCPU machine two threads
 /// measured slower (114 vs 125 RCE updates/s, docs/learners.md); run a second seed instead.
 fn set_threads(threads: Option<usize>) -> Result<()> {

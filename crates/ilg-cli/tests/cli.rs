@@ -353,3 +353,43 @@ fn training_a_task_that_cannot_run_here_fails_cleanly() {
     assert_eq!(o.status.code(), Some(2));
     assert!(text(&o.stderr).contains("(0, 1]"), "{}", text(&o.stderr));
 }
+
+#[test]
+fn train_seeds_runs_one_child_per_seed() {
+    let dir = std::env::temp_dir().join(format!("ilg-cli-seeds-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    let o = ilg(&[
+        "train",
+        "examples/two-rooms.toml",
+        "--seeds",
+        "3,5",
+        "--jobs",
+        "2",
+        "--set",
+        "planner.interval_length=1000",
+        "--set",
+        "planner.budget_steps=6000",
+        "--set",
+        "learner.hidden=16",
+        "--final-episodes",
+        "10",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let out = text(&o.stdout);
+    assert!(
+        out.contains("TwoRooms seed 3:") && out.contains("TwoRooms seed 5:"),
+        "{out}"
+    );
+    for s in [3, 5] {
+        let r: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(dir.join(format!("seed{s}/result.json"))).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(r["seed"], s);
+    }
+    let o = ilg(&["train", "examples/two-rooms.toml", "--seeds", "4-2"]);
+    assert_eq!(o.status.code(), Some(2));
+    std::fs::remove_dir_all(&dir).ok();
+}
