@@ -44,6 +44,24 @@ impl Clone for RcePolicy {
 }
 
 impl Policy for RcePolicy {
+    fn act_batch(&self, obs: &[f64], n: usize, actions: &mut [f64]) {
+        let mut s = self.scratch.borrow_mut();
+        let (cache, ws, o, _) = &mut *s;
+        o.clear();
+        o.extend(obs.iter().map(|&x| x as f32));
+        let ad = self.actor.output() / 2;
+        self.actor.forward(o, n, cache, ws);
+        for (row, out) in cache
+            .output()
+            .chunks_exact(2 * ad)
+            .zip(actions.chunks_exact_mut(ad))
+        {
+            for (a, mu) in out.iter_mut().zip(&row[..ad]) {
+                *a = mu.tanh() as f64;
+            }
+        }
+    }
+
     fn act(&self, obs: &[f64], action: &mut [f64]) {
         let mut s = self.scratch.borrow_mut();
         let (cache, ws, o, a) = &mut *s;

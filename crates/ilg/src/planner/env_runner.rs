@@ -9,7 +9,7 @@ use super::{
     Budget, IntervalResult, IntervalRunner, PathPolicy, PlanError, PlannerConfig, PlannerState,
     Policy, StepKind, path_vertices,
 };
-use crate::env::{Env, Outcome};
+use crate::env::{Env, Outcome, VecEnv};
 use crate::spec::{EdgeId, Ilg};
 use crate::teacher::{Rollout, Teacher, TeacherLog};
 
@@ -158,7 +158,7 @@ pub struct EnvRunner<E: Env, L: EdgeLearner<E>, T: Teacher> {
     pub progress: Option<ProgressFn>,
 }
 
-impl<E: Env, L: EdgeLearner<E>, T: Teacher> EnvRunner<E, L, T> {
+impl<E: Env + Clone, L: EdgeLearner<E>, T: Teacher> EnvRunner<E, L, T> {
     /// The stream that draws reset seeds (part of a checkpoint).
     pub fn rng(&self) -> &ChaCha8Rng {
         &self.rng
@@ -210,29 +210,40 @@ impl<E: Env, L: EdgeLearner<E>, T: Teacher> EnvRunner<E, L, T> {
         edge_policy: &L::Policy,
         budget: &mut Budget,
     ) -> Result<(f64, Option<usize>), PlanError> {
-        let (od, ad) = (self.env.obs_dim(), self.env.act_dim());
-        let mut obs = vec![0.0; od];
-        let mut act = vec![0.0; ad];
-        let mut rollout = Rollout::new(od);
+        // All rollouts run in lockstep on copies of the env, so the policy acts on one batch
+        // per step; the reset seeds are drawn in rollout order, as one after another would.
+        let (od, ad, n) = (
+            self.env.obs_dim(),
+            self.env.act_dim(),
+            cfg.estimation_queries,
+        );
+        let mut envs = VecEnv::new(vec![self.env.clone(); n]);
+        let seeds: Vec<u64> = (0..n).map(|_| self.rng.next_u64()).collect();
+        let mut obs = vec![0.0; n * od];
+        let mut act = vec![0.0; n * ad];
+        let mut out = vec![Outcome::default(); n];
+        envs.reset(&seeds, &mut obs);
+        let h = prefix.horizon();
+        budget.take(StepKind::Estimation, (n * (h + cfg.episode_length)) as u64);
+        for t in 0..h {
+            prefix.act_batch(t, &obs, n, &mut act);
+            envs.step(&act, &mut obs, &mut out);
+        }
+        let mut rollouts: Vec<Rollout> = (0..n).map(|_| Rollout::new(od)).collect();
+        for (r, o) in rollouts.iter_mut().zip(obs.chunks_exact(od)) {
+            r.push(o);
+        }
+        for _ in 0..cfg.episode_length {
+            edge_policy.act_batch(&obs, n, &mut act);
+            envs.step(&act, &mut obs, &mut out);
+            for (r, o) in rollouts.iter_mut().zip(obs.chunks_exact(od)) {
+                r.push(o);
+            }
+        }
         let mut successes = 0;
         let mut latest: Option<usize> = None;
-        for _ in 0..cfg.estimation_queries {
-            self.env.reset(self.rng.next_u64(), &mut obs);
-            let h = prefix.horizon();
-            budget.take(StepKind::Estimation, h as u64);
-            for t in 0..h {
-                prefix.act(t, &obs, &mut act);
-                self.env.step(&act, &mut obs);
-            }
-            rollout.obs.clear();
-            rollout.push(&obs);
-            budget.take(StepKind::Estimation, cfg.episode_length as u64);
-            for _ in 0..cfg.episode_length {
-                edge_policy.act(&obs, &mut act);
-                self.env.step(&act, &mut obs);
-                rollout.push(&obs);
-            }
-            let verdict = self.teacher.query_success(v, &rollout)?;
+        for rollout in &rollouts {
+            let verdict = self.teacher.query_success(v, rollout)?;
             if verdict.success {
                 successes += 1;
                 latest = latest.max(verdict.entry_step);
@@ -242,7 +253,7 @@ impl<E: Env, L: EdgeLearner<E>, T: Teacher> EnvRunner<E, L, T> {
     }
 }
 
-impl<E: Env, L: EdgeLearner<E>, T: Teacher> IntervalRunner for EnvRunner<E, L, T> {
+impl<E: Env + Clone, L: EdgeLearner<E>, T: Teacher> IntervalRunner for EnvRunner<E, L, T> {
     fn run_interval(
         &mut self,
         ilg: &Ilg,

@@ -6,6 +6,18 @@
 pub trait Policy {
     /// Writes the action for `obs` into `action`.
     fn act(&self, obs: &[f64], action: &mut [f64]);
+
+    /// Actions for `n` observations laid out row after row (batched inference over several
+    /// envs); by default one row at a time.
+    fn act_batch(&self, obs: &[f64], n: usize, actions: &mut [f64]) {
+        if n == 0 {
+            return;
+        }
+        let (od, ad) = (obs.len() / n, actions.len() / n);
+        for (o, a) in obs.chunks_exact(od).zip(actions.chunks_exact_mut(ad)) {
+            self.act(o, a);
+        }
+    }
 }
 
 /// A path policy: edge policies run one after another, each for its horizon (Algorithm 3).
@@ -62,6 +74,20 @@ impl<P: Policy> PathPolicy<P> {
                 Some((p, _)) => p.act(obs, action),
                 None => action.fill(0.0),
             },
+        }
+    }
+}
+
+impl<P: Policy> PathPolicy<P> {
+    /// π_v(t) for `n` rollouts in lockstep (all at step `t`).
+    pub fn act_batch(&self, t: usize, obs: &[f64], n: usize, actions: &mut [f64]) {
+        let seg = self
+            .segment_at(t)
+            .map(|(p, _)| p)
+            .or(self.segments.last().map(|s| &s.0));
+        match seg {
+            Some(p) => p.act_batch(obs, n, actions),
+            None => actions.fill(0.0),
         }
     }
 }

@@ -4,7 +4,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::env::Env;
+use crate::env::{Env, Outcome, VecEnv};
 use crate::planner::{PathPolicy, Policy};
 use crate::spec::VertexId;
 
@@ -21,9 +21,13 @@ pub struct EvalResult {
     pub reach: Vec<(VertexId, f64)>,
 }
 
-/// Runs `episodes` rollouts of `policy` from `env.reset(seed0 + k)` for the policy's horizon.
-/// `inside(v, obs)` judges landmarks (the simulated teacher's definition, not counted as queries).
-pub fn evaluate_path<E: Env, P: Policy>(
+/// Rollouts evaluated together in lockstep (one batched policy call per step).
+const EVAL_BATCH: usize = 256;
+
+/// Runs `episodes` rollouts of `policy` from `env.reset(seed0 + k)` for the policy's horizon,
+/// in lockstep batches. `inside(v, obs)` judges landmarks (the simulated teacher's definition,
+/// not counted as queries).
+pub fn evaluate_path<E: Env + Clone, P: Policy>(
     env: &mut E,
     policy: &PathPolicy<P>,
     path: &[VertexId],
@@ -33,33 +37,55 @@ pub fn evaluate_path<E: Env, P: Policy>(
     seed0: u64,
 ) -> EvalResult {
     let (od, ad) = (env.obs_dim(), env.act_dim());
-    let (mut obs, mut act) = (vec![0.0; od], vec![0.0; ad]);
     let horizon = policy.horizon();
     let mut success = 0usize;
     let mut reached = vec![0usize; path.len()];
-    for k in 0..episodes {
-        env.reset(seed0.wrapping_add(k as u64), &mut obs);
-        let mut hit = vec![false; path.len()];
-        let mut done = false;
-        let look = |obs: &[f64], hit: &mut [bool], done: &mut bool| {
-            for (h, &v) in hit.iter_mut().zip(path) {
-                *h |= inside(v, obs);
+    let mut start = 0;
+    while start < episodes {
+        let n = EVAL_BATCH.min(episodes - start);
+        let mut envs = VecEnv::new(vec![env.clone(); n]);
+        let seeds: Vec<u64> = (start..start + n)
+            .map(|k| seed0.wrapping_add(k as u64))
+            .collect();
+        let (mut obs, mut act) = (vec![0.0; n * od], vec![0.0; n * ad]);
+        let mut out = vec![Outcome::default(); n];
+        envs.reset(&seeds, &mut obs);
+        let mut hit = vec![false; n * path.len()];
+        let mut done = vec![false; n];
+        let mut stopped = vec![false; n];
+        let look = |obs: &[f64], stopped: &[bool], hit: &mut [bool], done: &mut [bool]| {
+            for (k, o) in obs.chunks_exact(od).enumerate() {
+                if stopped[k] {
+                    continue;
+                }
+                for (h, &v) in hit[k * path.len()..(k + 1) * path.len()]
+                    .iter_mut()
+                    .zip(path)
+                {
+                    *h |= inside(v, o);
+                }
+                done[k] |= finals.iter().any(|&f| inside(f, o));
             }
-            *done |= finals.iter().any(|&f| inside(f, obs));
         };
-        look(&obs, &mut hit, &mut done);
+        look(&obs, &stopped, &mut hit, &mut done);
         for t in 0..horizon {
-            policy.act(t, &obs, &mut act);
-            let out = env.step(&act, &mut obs);
-            look(&obs, &mut hit, &mut done);
-            if out.terminated {
-                break;
+            policy.act_batch(t, &obs, n, &mut act);
+            envs.step(&act, &mut obs, &mut out);
+            look(&obs, &stopped, &mut hit, &mut done);
+            for (s, o) in stopped.iter_mut().zip(&out) {
+                *s |= o.terminated;
             }
         }
-        success += done as usize;
-        for (r, h) in reached.iter_mut().zip(&hit) {
-            *r += *h as usize;
+        success += done.iter().filter(|&&d| d).count();
+        for k in 0..n {
+            for (r, h) in reached
+                .iter_mut()
+                .zip(&hit[k * path.len()..(k + 1) * path.len()])
+            {
+                *r += *h as usize;
+            }
         }
+        start += n;
     }
     let n = episodes.max(1) as f64;
     EvalResult {

@@ -8,6 +8,7 @@ use ilg::teacher::{Rollout, Teacher, TeacherError, TeacherEvent, Verdict};
 use std::path::Path;
 
 /// x on a line; each step moves by 0.1 · clip(a, −1, 1); resets near 0.
+#[derive(Clone)]
 struct Line {
     x: f64,
 }

@@ -202,3 +202,27 @@ mod checkpoint {
         std::fs::remove_dir_all(&dir).ok();
     }
 }
+
+#[test]
+fn a_batched_policy_acts_like_one_row_at_a_time() {
+    use ilg::learn::edge::RcePolicy;
+    use ilg::planner::Policy;
+    let ac = small(4, 2, 8);
+    let policy = RcePolicy::new(ac.actor.clone());
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let n = 37;
+    let obs: Vec<f64> = (0..n * 4).map(|_| rng.random_range(-3.0..3.0)).collect();
+    let mut batch = vec![0.0; n * 2];
+    policy.act_batch(&obs, n, &mut batch);
+    for k in 0..n {
+        let mut one = [0.0; 2];
+        policy.act(&obs[4 * k..4 * k + 4], &mut one);
+        for i in 0..2 {
+            assert!(
+                (one[i] - batch[2 * k + i]).abs() < 1e-5,
+                "row {k}: {one:?} vs {:?}",
+                &batch[2 * k..2 * k + 2]
+            );
+        }
+    }
+}
