@@ -2,7 +2,6 @@
 //! estimate, reach, the sets), and its text form for `ilg plan` and run logs.
 
 use serde::{Deserialize, Serialize};
-use std::fmt;
 
 use super::select::PlannerState;
 use super::{PlanOutcome, StepCounts, StopReason};
@@ -141,11 +140,5 @@ fn fmt_num(x: f64) -> String {
         format!("{x:.0}")
     } else {
         format!("{x:.3}")
-    }
-}
-
-impl fmt::Display for IntervalRecord {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "interval {} edge #{}", self.interval, self.edge)
     }
 }
