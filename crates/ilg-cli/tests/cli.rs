@@ -389,6 +389,37 @@ fn train_seeds_runs_one_child_per_seed() {
         .unwrap();
         assert_eq!(r["seed"], s);
     }
+    // Pictures of the runs.
+    let (s3, s5) = (dir.join("seed3"), dir.join("seed5"));
+    let curves = dir.join("curves.svg");
+    let o = ilg(&[
+        "plot",
+        s3.to_str().unwrap(),
+        s5.to_str().unwrap(),
+        "-o",
+        curves.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stdout).contains("2 runs in 1 groups"),
+        "{}",
+        text(&o.stdout)
+    );
+    let svg = std::fs::read_to_string(&curves).unwrap();
+    assert!(
+        svg.starts_with("<svg") && svg.contains("2 seeds, mean and min"),
+        "legend names the seeds"
+    );
+    let o = ilg(&["graph", s3.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let g = std::fs::read_to_string(s3.join("graph.svg")).unwrap();
+    assert!(
+        g.contains(">\nA\n</text>") && g.contains(">\nB\n</text>"),
+        "vertex labels"
+    );
+    let o = ilg(&["eval", s3.to_str().unwrap(), "--episodes", "20"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(s3.join("eval.json").exists() || text(&o.stdout).contains("no final landmark"));
     let o = ilg(&["train", "examples/two-rooms.toml", "--seeds", "4-2"]);
     assert_eq!(o.status.code(), Some(2));
     std::fs::remove_dir_all(&dir).ok();
