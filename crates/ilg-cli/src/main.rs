@@ -85,6 +85,10 @@ enum Command {
         /// Rollouts of the final evaluation printed at the end.
         #[arg(long, default_value_t = 1000)]
         final_episodes: usize,
+        /// Raise the run's global step budget and continue a run that had spent it (the
+        /// interval the old budget cut short keeps its partial training; recorded in run.json).
+        #[arg(long)]
+        budget_steps: Option<u64>,
         /// Worker threads for the learner's matrix products (default 1; results do not depend on it).
         #[arg(long)]
         threads: Option<usize>,
@@ -291,12 +295,16 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Command::Resume {
             run,
             final_episodes,
+            budget_steps,
             threads,
             quiet,
         } => {
             set_threads(threads)?;
-            let r = MazeRun::open(&run)?;
-            if r.planner.stop.is_some() {
+            let mut r = MazeRun::open(&run)?;
+            if let Some(b) = budget_steps {
+                r.extend_budget(b)?;
+                eprintln!("{}: budget now {b} env steps", run.display());
+            } else if r.planner.stop.is_some() {
                 eprintln!(
                     "{}: the run had already finished; writing its result again",
                     run.display()

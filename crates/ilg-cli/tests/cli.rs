@@ -424,3 +424,59 @@ fn train_seeds_runs_one_child_per_seed() {
     assert_eq!(o.status.code(), Some(2));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn resume_can_raise_a_spent_budget() {
+    let dir = std::env::temp_dir().join(format!("ilg-cli-budget-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    let o = ilg(&[
+        "train",
+        "examples/two-rooms.toml",
+        "--set",
+        "planner.interval_length=1000",
+        "--set",
+        "planner.budget_steps=5000",
+        "--set",
+        "learner.hidden=16",
+        "--final-episodes",
+        "10",
+        "--quiet",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let steps = |d: &PathBuf| -> u64 {
+        let r: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(d.join("result.json")).unwrap()).unwrap();
+        let s = &r["outcome"]["steps"];
+        s["edge"].as_u64().unwrap()
+            + s["prefix"].as_u64().unwrap()
+            + s["estimation"].as_u64().unwrap()
+    };
+    let before = steps(&dir);
+    assert!(before <= 5000);
+    let o = ilg(&["resume", dir.to_str().unwrap(), "--budget-steps", "500"]);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "cannot lower a budget below what was spent"
+    );
+    let o = ilg(&[
+        "resume",
+        dir.to_str().unwrap(),
+        "--budget-steps",
+        "20000",
+        "--quiet",
+        "--final-episodes",
+        "10",
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let after = steps(&dir);
+    assert!(after > before && after <= 20000, "{before} -> {after}");
+    let info = std::fs::read_to_string(dir.join("run.json")).unwrap();
+    assert!(
+        info.contains("planner.budget_steps=20000 (resume)"),
+        "{info}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -330,6 +330,28 @@ impl MazeRun {
         })
     }
 
+    /// Raises the global step budget to `steps` (recorded in run.json as an override) and, if
+    /// the run had stopped because the old budget was spent, lets it continue.
+    pub fn extend_budget(&mut self, steps: u64) -> Result<(), RunError> {
+        if steps < self.planner.budget.used.total() {
+            return Err(RunError::Dir(format!(
+                "--budget-steps {steps} is below the {} env steps this run has already spent",
+                self.planner.budget.used.total()
+            )));
+        }
+        self.planner.budget.limit = steps;
+        self.task.planner.budget_steps = steps;
+        self.info.planner.budget_steps = steps;
+        self.info
+            .overrides
+            .push(format!("planner.budget_steps={steps} (resume)"));
+        if self.planner.stop == Some(crate::planner::StopReason::BudgetExhausted) {
+            self.planner.stop = None;
+        }
+        let json = serde_json::to_vec_pretty(&self.info).expect("invariant: plain data serialises");
+        write_atomic(&self.dir.join("run.json"), &json)
+    }
+
     /// Seconds of training so far, over every session of this run.
     pub fn elapsed(&self) -> f64 {
         self.elapsed_before + self.started.elapsed().as_secs_f64()
