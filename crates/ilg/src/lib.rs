@@ -1,6 +1,7 @@
 //! ilg: teach an agent long-horizon tasks with Illustrated Landmark Graphs and learn them with
 //! ILG-Learn (Watson et al.). Data flows one way: task file ([`spec`]) → planner
-//! ([`planner`]) → teacher, learner and environment ([`teacher`], [`env`]) → run records.
+//! ([`planner`]) → teacher, learner and environment ([`teacher`], [`learn`], [`env`]) → run records
+//! ([`run`]).
 
 pub mod env;
 pub mod learn;

@@ -1,4 +1,5 @@
-//! Learners: networks, optimiser, replay, SAC and RCE. So far: their configuration.
+//! Learners: the GEMM and MLP they run on, Adam, the tanh-Gaussian actor, replay, SAC and RCE
+//! updates (JaxRL split), RCE as the planner's edge learner, checkpoints (`docs/learners.md`).
 
 pub mod actor;
 pub mod adam;
