@@ -67,9 +67,10 @@ enum Command {
         /// Rollouts of the final evaluation printed at the end.
         #[arg(long, default_value_t = 1000)]
         final_episodes: usize,
-        /// A named set of overrides applied before --set: `quick` (see README) or `paper`
-        /// (the task file as it is: Table 3).
-        #[arg(long, default_value = "paper")]
+        /// A named set of overrides applied before --set: `quick` (64 hidden units, 20k-step
+        /// intervals; minutes per maze run) or `paper` (the task file as written: for the
+        /// built-in tasks, the paper's Table 3).
+        #[arg(long, default_value = "quick")]
         profile: String,
         /// Worker threads for the learner's matrix products (default 1; results do not depend on it).
         #[arg(long)]
@@ -271,6 +272,17 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 "quick" => QUICK_PROFILE.iter().map(|s| s.to_string()).collect(),
                 other => anyhow::bail!("unknown --profile {other}: use quick or paper"),
             };
+            if !quiet {
+                if all.is_empty() {
+                    eprintln!("profile paper: the task file's settings as written");
+                } else {
+                    eprintln!(
+                        "profile quick: {} (over the task file's settings; --profile paper \
+                         uses them as written)",
+                        all.join(" ")
+                    );
+                }
+            }
             all.extend(overrides);
             let overrides = all;
             for o in &overrides {

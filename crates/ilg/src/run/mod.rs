@@ -35,17 +35,14 @@ use crate::spec::{Task, VertexId};
 use crate::teacher::{TeacherCounts, TeacherEvent, TeacherLog};
 use eval::{EvalResult, evaluate_path};
 
-/// `--profile quick`: the settings the README's main command uses so that DiagonalMaze3x3
-/// trains in minutes on a 2-core laptop. Each departs from Table 3 / the paper's RCE and is
-/// recorded as an override in run.json: 64 hidden units instead of 256 (about 10x cheaper
-/// updates; the maze observation is 4-D), 20k-step intervals instead of 100k (more frequent
-/// estimates), and a 600k-step budget instead of 10M (a bounded wall time; the run then
-/// returns the best final path found).
-pub const QUICK_PROFILE: &[&str] = &[
-    "learner.hidden=64",
-    "planner.interval_length=20000",
-    "planner.budget_steps=600000",
-];
+/// `--profile quick`, the default of `ilg train`: the settings that make DiagonalMaze3x3 train
+/// in minutes on a 2-core laptop. Each departs from Table 3 / the paper's RCE and is recorded
+/// as an override in run.json: 64 hidden units instead of 256 (about 4x cheaper updates; the
+/// maze observation is 4-D) and 20k-step intervals instead of 100k (more frequent estimates,
+/// so an edge that is learned stops being trained sooner). The budget stays the task file's
+/// (10M for the paper's tasks): runs stop on their own when a final is reached.
+/// `--profile paper` uses the task file as written.
+pub const QUICK_PROFILE: &[&str] = &["learner.hidden=64", "planner.interval_length=20000"];
 
 /// Seeds of evaluation rollouts start here (fixed, so every evaluation sees the same starts).
 pub const EVAL_SEED: u64 = 1 << 40;
