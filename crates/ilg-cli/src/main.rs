@@ -6,6 +6,8 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
+use ilg::baseline::bc::BcConfig;
+use ilg::baseline::{BcInfo, run_bc};
 use ilg::env::maze::MazeTask;
 use ilg::env::maze::render::render_svg;
 use ilg::env::maze::replay::Recording;
@@ -79,6 +81,11 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Train a baseline of the paper's comparison on a task (`docs/baselines.md`).
+    Baseline {
+        #[command(subcommand)]
+        command: BaselineCommand,
+    },
     /// Continue a killed or stopped run from its last checkpoint.
     Resume {
         /// The run directory.
@@ -147,6 +154,40 @@ enum Command {
     Env {
         #[command(subcommand)]
         command: EnvCommand,
+    },
+}
+
+#[derive(Subcommand)]
+enum BaselineCommand {
+    /// Behaviour cloning (MLP, 2 x 512, Huber, Adam 1e-4) on demonstrations of the scripted
+    /// noisy demonstrator along the ILG's route; early stopping on held-out demonstrations.
+    Bc {
+        /// A built-in maze task name or a path to a task file.
+        task: String,
+        /// Training demonstrations (the paper's Table 1 uses 100; Table 4 1, 10, 100).
+        #[arg(long, default_value_t = 100)]
+        demos: usize,
+        /// The seed (demonstrations, weights, minibatches).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Override a setting: bc.key=value, e.g. bc.hidden=256 (keys: docs/baselines.md).
+        #[arg(long = "set", value_name = "bc.KEY=VALUE")]
+        overrides: Vec<String>,
+        /// The run directory (default runs/<task>-bc<demos>-seed<N>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Rollouts of the whole-task evaluation at each validation measurement (0: none).
+        #[arg(long, default_value_t = 100)]
+        eval_episodes: usize,
+        /// Rollouts of the final evaluation of the kept network.
+        #[arg(long, default_value_t = 1000)]
+        final_episodes: usize,
+        /// Worker threads for the matrix products (default 1; results do not depend on it).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// No progress display; only the final summary.
+        #[arg(long)]
+        quiet: bool,
     },
 }
 
@@ -325,6 +366,47 @@ fn run(cli: Cli) -> Result<ExitCode> {
             drive(r, quiet, final_episodes)
         }
         Command::Eval { run, episodes } => eval(&run, episodes),
+        Command::Baseline {
+            command:
+                BaselineCommand::Bc {
+                    task,
+                    demos,
+                    seed,
+                    overrides,
+                    out,
+                    eval_episodes,
+                    final_episodes,
+                    threads,
+                    quiet,
+                },
+        } => {
+            set_threads(threads)?;
+            let (path, text) = Task::resolve_text(&task)?;
+            let t = Task::parse(&path, &text).map_err(LoadError::Invalid)?;
+            let mut cfg = BcConfig {
+                demos,
+                ..BcConfig::default()
+            };
+            for o in &overrides {
+                cfg.apply_override(o).map_err(anyhow::Error::msg)?;
+            }
+            let dir = out.unwrap_or_else(|| {
+                PathBuf::from("runs").join(format!(
+                    "{}-bc{}-seed{seed}",
+                    t.name.to_lowercase(),
+                    cfg.demos
+                ))
+            });
+            let info = BcInfo {
+                version: env!("CARGO_PKG_VERSION").to_string(),
+                command: std::env::args().collect(),
+                seed,
+                task: t.name.clone(),
+                eval_episodes,
+                bc: cfg,
+            };
+            baseline_bc(&t, &text, &info, &dir, final_episodes, quiet)
+        }
     }
 }
 
@@ -434,6 +516,64 @@ fn parse_seeds(s: &str) -> Result<Vec<u64>> {
 
 /// Sizes the learner's thread pool. Default 1: on this project's 2-vCPU machine two threads
 /// measured slower (114 vs 125 RCE updates/s, docs/learners.md); run a second seed instead.
+/// `ilg baseline bc`: trains with a spinner naming the step and losses, prints the summary.
+fn baseline_bc(
+    t: &Task,
+    text: &str,
+    info: &BcInfo,
+    dir: &Path,
+    final_episodes: usize,
+    quiet: bool,
+) -> Result<ExitCode> {
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(info.bc.max_steps as u64)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "BC [{bar:30}] {pos}/{len} gradient steps (stops early), {elapsed} | {msg}",
+        )
+        .expect("invariant: valid template")
+        .progress_chars("=> "),
+    );
+    bar.set_message(format!("{} demonstrations of {}", info.bc.demos, info.task));
+    let b = bar.clone();
+    let mut progress = move |row: &ilg::baseline::BcRow, best: bool| {
+        b.set_position(row.step as u64);
+        let success = row
+            .success_rate
+            .map_or(String::new(), |s| format!("  whole-task success {s:.2}"));
+        b.set_message(format!(
+            "train loss {:.5}  val loss {:.5}{}{success}",
+            row.train_loss,
+            row.val_loss,
+            if best { " (best)" } else { "" }
+        ));
+    };
+    let r = run_bc(t, text, info, dir, final_episodes, &mut progress)?;
+    bar.finish_and_clear();
+    println!(
+        "{} BC seed {}: whole-task success {:.3} over {} rollouts (horizon {}); {} demonstrations \
+         ({} pairs, {} validation pairs), kept the network of step {} of {} (validation loss \
+         {:.5}); {:.0} s; run directory {}",
+        r.task,
+        r.seed,
+        r.eval.success_rate,
+        r.eval.episodes,
+        r.eval.horizon,
+        r.demos,
+        r.train_pairs,
+        r.val_pairs,
+        r.best_step,
+        r.steps,
+        r.best_val_loss,
+        r.wall_s,
+        dir.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
 fn set_threads(threads: Option<usize>) -> Result<()> {
     let n = threads.unwrap_or(1);
     rayon::ThreadPoolBuilder::new()

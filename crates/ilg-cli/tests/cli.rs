@@ -480,3 +480,69 @@ fn resume_can_raise_a_spent_budget() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn baseline_bc_trains_and_rejects_bad_input() {
+    let dir = std::env::temp_dir().join(format!("ilg-cli-bc-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    let o = ilg(&[
+        "baseline",
+        "bc",
+        "diagonal-maze-3x3",
+        "--demos",
+        "5",
+        "--set",
+        "bc.hidden=32",
+        "--set",
+        "bc.max_steps=500",
+        "--set",
+        "bc.eval_every=250",
+        "--eval-episodes",
+        "10",
+        "--final-episodes",
+        "20",
+        "--quiet",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let out = text(&o.stdout);
+    assert!(
+        out.contains("DiagonalMaze3x3 BC seed 0: whole-task success") && out.contains("over 20"),
+        "{out}"
+    );
+    let metrics = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    assert_eq!(metrics.lines().count(), 3, "a header and two measurements");
+    for f in ["run.json", "task.toml", "result.json", "policy.safetensors"] {
+        assert!(dir.join(f).exists(), "{f}");
+    }
+    // The same directory again: refused, nothing overwritten.
+    let o = ilg(&[
+        "baseline",
+        "bc",
+        "diagonal-maze-3x3",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o.stderr).contains("not empty"), "{}", text(&o.stderr));
+    assert_eq!(
+        std::fs::read_to_string(dir.join("metrics.csv")).unwrap(),
+        metrics
+    );
+    let o = ilg(&["baseline", "bc", "diagonal-maze-3x3", "--set", "bc.hiden=3"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o.stderr).contains("unknown key bc.hiden"),
+        "{}",
+        text(&o.stderr)
+    );
+    let o = ilg(&["baseline", "bc", "stack-ab"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o.stderr).contains("not a point-maze task"),
+        "{}",
+        text(&o.stderr)
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -3,6 +3,7 @@
 //! ([`planner`]) → teacher, learner and environment ([`teacher`], [`learn`], [`env`]) → run records
 //! ([`run`]).
 
+pub mod baseline;
 pub mod env;
 pub mod learn;
 pub mod planner;

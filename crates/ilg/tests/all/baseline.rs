@@ -1,0 +1,85 @@
+//! Baselines: behaviour cloning learns DiagonalMaze3x3 from demonstrations, deterministically,
+//! and rejects bad settings by name.
+
+use ilg::baseline::bc::BcConfig;
+use ilg::baseline::{BcInfo, BcResult, load_bc_policy, run_bc};
+use ilg::spec::Task;
+use std::path::{Path, PathBuf};
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("ilg-bc-{name}-{}", std::process::id()));
+    std::fs::remove_dir_all(&d).ok();
+    d
+}
+
+/// A small, quick BC configuration on DiagonalMaze3x3.
+fn small() -> BcConfig {
+    BcConfig {
+        demos: 20,
+        hidden: 64,
+        eval_every: 250,
+        patience: 4,
+        max_steps: 3000,
+        lr: 1e-3,
+        ..BcConfig::default()
+    }
+}
+
+fn run(seed: u64, dir: &Path) -> (BcResult, String) {
+    let (path, text) = Task::resolve_text("diagonal-maze-3x3").unwrap();
+    let task = Task::parse(&path, &text).unwrap();
+    let info = BcInfo {
+        version: "test".into(),
+        command: vec![],
+        seed,
+        task: task.name.clone(),
+        eval_episodes: 0,
+        bc: small(),
+    };
+    let r = run_bc(&task, &text, &info, dir, 200, &mut |_, _| {}).unwrap();
+    (r, std::fs::read_to_string(dir.join("metrics.csv")).unwrap())
+}
+
+#[test]
+fn bc_clones_the_demonstrator_on_diagonal_maze_3x3_deterministically() {
+    let (a, b) = (tmp("a"), tmp("b"));
+    let (ra, ma) = run(1, &a);
+    assert!(
+        ra.eval.success_rate >= 0.9,
+        "BC on 20 demonstrations reached only {}",
+        ra.eval.success_rate
+    );
+    assert_eq!(ra.failed_demos, 0);
+    assert!(ra.train_pairs > 20 * 50 && ra.val_pairs > 5 * 50, "{ra:?}");
+    // The same seed gives the same losses, row for row (the wall-clock column aside).
+    let (rb, mb) = run(1, &b);
+    let strip = |m: &str| -> Vec<String> {
+        m.lines()
+            .map(|l| l.rsplit_once(',').unwrap().0.to_string())
+            .collect()
+    };
+    assert_eq!(strip(&ma), strip(&mb));
+    assert_eq!(ra.eval, rb.eval);
+    // The saved network is the kept one: it acts like the result says.
+    let (p, horizon) = load_bc_policy(&a.join("policy.safetensors")).unwrap();
+    assert_eq!(horizon, 800);
+    assert_eq!(p.net.sizes, vec![4, 64, 64, 2]);
+    for d in [a, b] {
+        std::fs::remove_dir_all(d).ok();
+    }
+}
+
+#[test]
+fn bc_settings_are_checked_by_name() {
+    let mut c = BcConfig::default();
+    c.apply_override("bc.hidden=128").unwrap();
+    assert_eq!(c.hidden, 128);
+    let e = c.apply_override("bc.hiden=128").unwrap_err();
+    assert!(e.contains("bc.hiden") && e.contains("hidden"), "{e}");
+    let e = c.apply_override("bc.lr=\"fast\"").unwrap_err();
+    assert!(e.contains("bc.lr=\"fast\""), "{e}");
+    let e = c.apply_override("learner.hidden=1").unwrap_err();
+    assert!(e.contains("bc.<key>"), "{e}");
+    c.apply_override("bc.demos=0").unwrap();
+    assert!(c.validate().unwrap_err().contains("bc.demos"));
+}
