@@ -7,6 +7,7 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use ilg::baseline::bc::BcConfig;
+use ilg::baseline::rce::{RCE_QUICK_PROFILE, end_to_end_task};
 use ilg::baseline::{BcInfo, run_bc};
 use ilg::env::maze::MazeTask;
 use ilg::env::maze::render::render_svg;
@@ -159,6 +160,41 @@ enum Command {
 
 #[derive(Subcommand)]
 enum BaselineCommand {
+    /// RCE end to end: the same RCE learner from the source straight to the final landmark,
+    /// with --examples examples of it and an episode as long as the whole route; run as
+    /// ILG-Learn on that one-edge ILG (resumable with `ilg resume`, plotted with `ilg plot`).
+    Rce {
+        /// A built-in maze task name or a path to a task file.
+        task: String,
+        /// Examples of the final landmark (the paper: 100 and 1000).
+        #[arg(long, default_value_t = 100)]
+        examples: usize,
+        /// The run's seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Override a parameter: section.key=value, as for `ilg train`.
+        #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+        overrides: Vec<String>,
+        /// `quick` (64 hidden units; the paper's 100k-step intervals are kept, as one
+        /// estimate costs 30 whole-route episodes) or `paper` (the task file's settings).
+        #[arg(long, default_value = "quick")]
+        profile: String,
+        /// The run directory (default runs/<task>-rce<examples>-seed<N>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Rollouts of the whole-task evaluation after each interval.
+        #[arg(long, default_value_t = 100)]
+        eval_episodes: usize,
+        /// Rollouts of the final evaluation printed at the end.
+        #[arg(long, default_value_t = 1000)]
+        final_episodes: usize,
+        /// Worker threads for the learner's matrix products (default 1).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// No progress display; only the final summary.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Behaviour cloning (MLP, 2 x 512, Huber, Adam 1e-4) on demonstrations of the scripted
     /// noisy demonstrator along the ILG's route; early stopping on held-out demonstrations.
     Bc {
@@ -307,43 +343,16 @@ fn run(cli: Cli) -> Result<ExitCode> {
         } => {
             set_threads(threads)?;
             let (path, text) = Task::resolve_text(&task)?;
-            let mut t = Task::parse(&path, &text).map_err(LoadError::Invalid)?;
-            let mut all: Vec<String> = match profile.as_str() {
-                "paper" => Vec::new(),
-                "quick" => QUICK_PROFILE.iter().map(|s| s.to_string()).collect(),
-                other => anyhow::bail!("unknown --profile {other}: use quick or paper"),
-            };
-            if !quiet {
-                if all.is_empty() {
-                    eprintln!("profile paper: the task file's settings as written");
-                } else {
-                    eprintln!(
-                        "profile quick: {} (over the task file's settings; --profile paper \
-                         uses them as written)",
-                        all.join(" ")
-                    );
-                }
-            }
-            all.extend(overrides);
-            let overrides = all;
-            for o in &overrides {
-                t.apply_override(o).map_err(anyhow::Error::msg)?;
-            }
-            let dir = out.unwrap_or_else(|| {
-                PathBuf::from("runs").join(format!("{}-seed{seed}", t.name.to_lowercase()))
-            });
-            let info = RunInfo {
-                version: env!("CARGO_PKG_VERSION").to_string(),
-                command: std::env::args().collect(),
+            let job = TrainJob {
                 seed,
-                task: t.name.clone(),
                 overrides,
+                profile: profile_sets(&profile, QUICK_PROFILE)?,
+                out,
                 eval_episodes,
-                planner: t.planner.clone(),
-                learner: t.learner.clone(),
+                final_episodes,
+                quiet,
             };
-            let run = MazeRun::create(t, &text, info, &dir)?;
-            drive(run, quiet, final_episodes)
+            train_one(&path, &text, job)
         }
         Command::Resume {
             run,
@@ -366,6 +375,43 @@ fn run(cli: Cli) -> Result<ExitCode> {
             drive(r, quiet, final_episodes)
         }
         Command::Eval { run, episodes } => eval(&run, episodes),
+        Command::Baseline {
+            command:
+                BaselineCommand::Rce {
+                    task,
+                    examples,
+                    seed,
+                    overrides,
+                    profile,
+                    out,
+                    eval_episodes,
+                    final_episodes,
+                    threads,
+                    quiet,
+                },
+        } => {
+            set_threads(threads)?;
+            let (path, text) = Task::resolve_text(&task)?;
+            let t = Task::parse(&path, &text).map_err(LoadError::Invalid)?;
+            let derived = end_to_end_task(&t, &text, examples).map_err(anyhow::Error::msg)?;
+            let out = out.or_else(|| {
+                Some(PathBuf::from("runs").join(format!(
+                    "{}-rce{examples}-seed{seed}",
+                    t.name.to_lowercase()
+                )))
+            });
+            let job = TrainJob {
+                seed,
+                overrides,
+                profile: profile_sets(&profile, RCE_QUICK_PROFILE)?,
+                out,
+                eval_episodes,
+                final_episodes,
+                quiet,
+            };
+            let derived_path = PathBuf::from(format!("<{} as RCE end to end>", path.display()));
+            train_one(&derived_path, &derived, job)
+        }
         Command::Baseline {
             command:
                 BaselineCommand::Bc {
@@ -516,6 +562,73 @@ fn parse_seeds(s: &str) -> Result<Vec<u64>> {
 
 /// Sizes the learner's thread pool. Default 1: on this project's 2-vCPU machine two threads
 /// measured slower (114 vs 125 RCE updates/s, docs/learners.md); run a second seed instead.
+/// The overrides of `--profile NAME`, with `quick` meaning `quick`.
+fn profile_sets(name: &str, quick: &'static [&'static str]) -> Result<&'static [&'static str]> {
+    match name {
+        "paper" => Ok(&[]),
+        "quick" => Ok(quick),
+        other => anyhow::bail!("unknown --profile {other}: use quick or paper"),
+    }
+}
+
+/// What one `ilg train` run (or `ilg baseline rce` run) was asked.
+struct TrainJob {
+    seed: u64,
+    overrides: Vec<String>,
+    /// The profile's overrides (applied before `overrides`).
+    profile: &'static [&'static str],
+    out: Option<PathBuf>,
+    eval_episodes: usize,
+    final_episodes: usize,
+    quiet: bool,
+}
+
+/// Trains ILG-Learn on the task file `text` (read from `path`) and prints the summary.
+fn train_one(path: &Path, text: &str, job: TrainJob) -> Result<ExitCode> {
+    let TrainJob {
+        seed,
+        overrides,
+        profile,
+        out,
+        eval_episodes,
+        final_episodes,
+        quiet,
+    } = job;
+    let mut t = Task::parse(path, text).map_err(LoadError::Invalid)?;
+    let mut all: Vec<String> = profile.iter().map(|s| s.to_string()).collect();
+    if !quiet {
+        if all.is_empty() {
+            eprintln!("profile paper: the task file's settings as written");
+        } else {
+            eprintln!(
+                "profile quick: {} (over the task file's settings; --profile paper uses them as \
+                 written)",
+                all.join(" ")
+            );
+        }
+    }
+    all.extend(overrides);
+    let overrides = all;
+    for o in &overrides {
+        t.apply_override(o).map_err(anyhow::Error::msg)?;
+    }
+    let dir = out.unwrap_or_else(|| {
+        PathBuf::from("runs").join(format!("{}-seed{seed}", t.name.to_lowercase()))
+    });
+    let info = RunInfo {
+        version: env!("CARGO_PKG_VERSION").to_string(),
+        command: std::env::args().collect(),
+        seed,
+        task: t.name.clone(),
+        overrides,
+        eval_episodes,
+        planner: t.planner.clone(),
+        learner: t.learner.clone(),
+    };
+    let run = MazeRun::create(t, text, info, &dir)?;
+    drive(run, quiet, final_episodes)
+}
+
 /// `ilg baseline bc`: trains with a spinner naming the step and losses, prints the summary.
 fn baseline_bc(
     t: &Task,

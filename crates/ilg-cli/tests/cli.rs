@@ -546,3 +546,59 @@ fn baseline_bc_trains_and_rejects_bad_input() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn baseline_rce_runs_the_one_edge_task_as_a_resumable_run() {
+    let dir = std::env::temp_dir().join(format!("ilg-cli-rce-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    let o = ilg(&[
+        "baseline",
+        "rce",
+        "diagonal-maze-3x3",
+        "--examples",
+        "50",
+        "--set",
+        "planner.interval_length=1000",
+        "--set",
+        "planner.budget_steps=3000",
+        "--set",
+        "planner.estimation_queries=2",
+        "--set",
+        "learner.hidden=16",
+        "--set",
+        "learner.random_steps=200",
+        "--final-episodes",
+        "10",
+        "--quiet",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stdout).contains("DiagonalMaze3x3-RCE50 seed 0"),
+        "{}",
+        text(&o.stdout)
+    );
+    let task = std::fs::read_to_string(dir.join("task.toml")).unwrap();
+    assert!(task.contains("illustration_count = 50"), "{task}");
+    assert!(task.contains("episode_length = 800"), "{task}");
+    let run: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap();
+    assert_eq!(run["learner"]["hidden"], 16);
+    assert_eq!(
+        run["overrides"][0], "learner.hidden=64",
+        "the quick profile comes first"
+    );
+    // A finished baseline run opens like any run.
+    let o = ilg(&[
+        "resume",
+        dir.to_str().unwrap(),
+        "--final-episodes",
+        "10",
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let o = ilg(&["baseline", "rce", "diagonal-maze-3x3", "--examples", "0"]);
+    assert_eq!(o.status.code(), Some(2));
+    std::fs::remove_dir_all(&dir).ok();
+}

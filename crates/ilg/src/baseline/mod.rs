@@ -10,6 +10,7 @@
 //! ```
 
 pub mod bc;
+pub mod rce;
 
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};

@@ -87,9 +87,10 @@ pub trait Teacher {
 /// How much the teacher was asked: the human burden, part of every result.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub struct TeacherCounts {
-    /// Illustration requests served.
+    /// Distinct illustration requests served (a repeated request, same vertex, path and
+    /// count, is answered with what was handed out before and not counted again).
     pub illustration_requests: u64,
-    /// Observations handed out over all requests.
+    /// Observations handed out over the distinct requests.
     pub illustrations: u64,
     /// Success queries answered.
     pub queries: u64,
@@ -119,11 +120,17 @@ pub enum TeacherEvent {
     },
 }
 
-/// Wraps a teacher; counts and records every illustration and query it serves.
+/// An illustration request: vertex, path, count.
+type RequestKey = (VertexId, Vec<VertexId>, usize);
+
+/// Wraps a teacher; counts and records every illustration and query it serves. Illustrations
+/// are asked once per (vertex, path, count): later intervals on the same edge get the same
+/// observations back without asking the teacher again.
 pub struct TeacherLog<T> {
     inner: T,
     counts: TeacherCounts,
     events: Vec<TeacherEvent>,
+    given: std::collections::HashMap<RequestKey, Vec<Vec<f64>>>,
 }
 
 impl<T: Teacher> TeacherLog<T> {
@@ -133,6 +140,7 @@ impl<T: Teacher> TeacherLog<T> {
             inner,
             counts: TeacherCounts::default(),
             events: Vec::new(),
+            given: Default::default(),
         }
     }
     /// Resumes counting from checkpointed counts and events.
@@ -141,6 +149,7 @@ impl<T: Teacher> TeacherLog<T> {
             inner,
             counts,
             events,
+            given: Default::default(),
         }
     }
     /// The counts so far.
@@ -155,14 +164,28 @@ impl<T: Teacher> TeacherLog<T> {
     pub fn inner(&self) -> &T {
         &self.inner
     }
-    /// Asks for an illustration and counts it.
+    /// Asks for an illustration and counts it, unless the same request was served before.
     pub fn request_illustration(
         &mut self,
         v: VertexId,
         path: &[VertexId],
         count: usize,
     ) -> Result<Vec<Vec<f64>>, TeacherError> {
+        let key = (v, path.to_vec(), count);
+        if let Some(obs) = self.given.get(&key) {
+            return Ok(obs.clone());
+        }
         let obs = self.inner.request_illustration(v, path, count)?;
+        self.given.insert(key, obs.clone());
+        // Served before a resume: the events say so (the teacher answers a request the same
+        // way every time; a checkpoint keeps the events, not the observations).
+        let seen = self.events.iter().any(|e| {
+            matches!(e, TeacherEvent::Illustration { vertex, path: p, count: c }
+                if *vertex == v && p == path && *c == count)
+        });
+        if seen {
+            return Ok(obs);
+        }
         self.counts.illustration_requests += 1;
         self.counts.illustrations += obs.len() as u64;
         self.events.push(TeacherEvent::Illustration {
@@ -183,5 +206,50 @@ impl<T: Teacher> TeacherLog<T> {
         self.counts.successes += verdict.success as u64;
         self.events.push(TeacherEvent::Query { vertex: v, verdict });
         Ok(verdict)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Answers every request with `count` copies of the number of requests it has seen.
+    struct Counting(u64);
+
+    impl Teacher for Counting {
+        fn request_illustration(
+            &mut self,
+            _v: VertexId,
+            _path: &[VertexId],
+            count: usize,
+        ) -> Result<Vec<Vec<f64>>, TeacherError> {
+            self.0 += 1;
+            Ok(vec![vec![self.0 as f64]; count])
+        }
+        fn query_success(&mut self, _v: VertexId, _r: &Rollout) -> Result<Verdict, TeacherError> {
+            Ok(Verdict {
+                success: false,
+                entry_step: None,
+            })
+        }
+    }
+
+    #[test]
+    fn a_repeated_illustration_request_is_served_once_and_counted_once() {
+        let mut log = TeacherLog::new(Counting(0));
+        let a = log.request_illustration(2, &[0, 1], 3).unwrap();
+        let b = log.request_illustration(2, &[0, 1], 3).unwrap();
+        assert_eq!(a, b);
+        assert_eq!(log.inner().0, 1, "the teacher was asked once");
+        log.request_illustration(2, &[0, 3], 3).unwrap();
+        let c = log.counts();
+        assert_eq!((c.illustration_requests, c.illustrations), (2, 6));
+        assert_eq!(log.events().len(), 2);
+        // After a resume (counts and events restored, no observations), the old request is
+        // asked of the teacher again but not counted again.
+        let mut resumed = TeacherLog::restore(Counting(0), c, log.events().to_vec());
+        resumed.request_illustration(2, &[0, 1], 3).unwrap();
+        assert_eq!(resumed.counts(), c);
+        assert_eq!(resumed.events().len(), 2);
     }
 }

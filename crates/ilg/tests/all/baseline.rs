@@ -83,3 +83,34 @@ fn bc_settings_are_checked_by_name() {
     c.apply_override("bc.demos=0").unwrap();
     assert!(c.validate().unwrap_err().contains("bc.demos"));
 }
+
+#[test]
+fn rce_end_to_end_is_the_one_edge_ilg_source_to_final() {
+    use ilg::baseline::rce::end_to_end_task;
+    for (name, edges) in [("diagonal-maze-3x3", 2), ("maze4x4-fine", 6)] {
+        let (path, text) = Task::resolve_text(name).unwrap();
+        let task = Task::parse(&path, &text).unwrap();
+        let derived = end_to_end_task(&task, &text, 1000).unwrap();
+        let t = Task::parse(Path::new("derived.toml"), &derived).unwrap();
+        assert_eq!(t.ilg.len(), 2, "{derived}");
+        assert_eq!(t.ilg.edges.len(), 1);
+        assert_eq!(t.ilg.finals.len(), 1);
+        assert_eq!(t.planner.illustration_count, 1000);
+        assert_eq!(
+            t.planner.episode_length,
+            edges * task.planner.episode_length
+        );
+        assert_eq!(t.learner, task.learner);
+        assert_eq!(t.env, task.env);
+        let (s, g) = (t.ilg.source, t.ilg.finals[0]);
+        assert_eq!(t.ilg.name(s), task.ilg.name(task.ilg.source));
+        assert_eq!(t.ilg.name(g), task.ilg.name(task.ilg.finals[0]));
+    }
+    let (path, text) = Task::resolve_text("diagonal-maze-3x3").unwrap();
+    let task = Task::parse(&path, &text).unwrap();
+    assert!(
+        end_to_end_task(&task, &text, 0)
+            .unwrap_err()
+            .contains("at least 1")
+    );
+}
