@@ -860,20 +860,26 @@ fn render(
     demos: u64,
     policy_rollouts: u64,
 ) -> Result<ExitCode> {
-    let run = Path::new(task)
-        .join("run.json")
-        .exists()
-        .then(|| MazeRun::open(Path::new(task)))
-        .transpose()?;
-    let t = match &run {
-        Some(r) => r.task.clone(),
+    let is_run = Path::new(task).join("run.json").exists();
+    let bc = if is_run {
+        ilg::baseline::bc_run_rollouts(Path::new(task), policy_rollouts)?
+    } else {
+        None
+    };
+    let mut paths: Vec<Vec<[f64; 2]>> = Vec::new();
+    let t = match bc {
+        Some((t, p)) => {
+            paths.extend(p);
+            t
+        }
+        None if is_run => {
+            let r = MazeRun::open(Path::new(task))?;
+            paths.extend(r.policy_rollouts(policy_rollouts));
+            r.task
+        }
         None => Task::resolve(task)?,
     };
     let mut mt = MazeTask::new(&t).map_err(anyhow::Error::msg)?;
-    let mut paths: Vec<Vec<[f64; 2]>> = Vec::new();
-    if let Some(r) = &run {
-        paths.extend(r.policy_rollouts(policy_rollouts));
-    }
     if let Some(file) = rollouts {
         let text = std::fs::read_to_string(file)
             .with_context(|| format!("cannot read rollouts {}", file.display()))?;

@@ -516,6 +516,23 @@ fn baseline_bc_trains_and_rejects_bad_input() {
     for f in ["run.json", "task.toml", "result.json", "policy.safetensors"] {
         assert!(dir.join(f).exists(), "{f}");
     }
+    // Its kept network's rollouts drawn over the maze.
+    let svg = dir.join("rollouts.svg");
+    let o = ilg(&[
+        "render",
+        dir.to_str().unwrap(),
+        "-o",
+        svg.to_str().unwrap(),
+        "--policy-rollouts",
+        "3",
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stdout).contains("(3 trajectories)"),
+        "{}",
+        text(&o.stdout)
+    );
+    assert!(std::fs::read_to_string(&svg).unwrap().contains("<polyline"));
     // The same directory again: refused, nothing overwritten.
     let o = ilg(&[
         "baseline",

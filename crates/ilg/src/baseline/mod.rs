@@ -20,7 +20,7 @@ use crate::env::maze::MazeTask;
 use crate::learn::checkpoint::{Loaded, TensorFile};
 use crate::learn::mlp::Mlp;
 use crate::planner::PathPolicy;
-use crate::run::eval::{EvalResult, evaluate_path};
+use crate::run::eval::{EvalResult, Trajectory, evaluate_path};
 use crate::run::{EVAL_SEED, RunError, write_atomic};
 use crate::spec::{Task, VertexId};
 use bc::{BcConfig, BcLearner, BcPolicy, maze_demos};
@@ -219,4 +219,20 @@ pub fn load_bc_policy(path: &Path) -> Result<(BcPolicy, usize), RunError> {
     };
     let p = BcPolicy::new(net, l.f32("bc.obs_mean")?, l.f32("bc.obs_std")?);
     Ok((p, l.meta("bc.horizon")?))
+}
+
+/// A finished BC run directory: its task and `n` rollouts (x, y) of its kept network from the
+/// evaluation starts, for pictures. `None` if `dir` is not a BC run.
+pub fn bc_run_rollouts(dir: &Path, n: u64) -> Result<Option<(Task, Vec<Trajectory>)>, RunError> {
+    let read = |name: &str| std::fs::read_to_string(dir.join(name)).map_err(io(&dir.join(name)));
+    if serde_json::from_str::<BcInfo>(&read("run.json")?).is_err() {
+        return Ok(None);
+    }
+    let task = Task::parse(&dir.join("task.toml"), &read("task.toml")?)
+        .map_err(|e| RunError::Task(e.to_string()))?;
+    let mt = MazeTask::new(&task).map_err(RunError::Task)?;
+    let (p, horizon) = load_bc_policy(&dir.join("policy.safetensors"))?;
+    let policy = PathPolicy::default().then(p, horizon);
+    let paths = crate::run::eval::rollout_positions(&mut mt.env.clone(), &policy, n, EVAL_SEED);
+    Ok(Some((task, paths)))
 }

@@ -447,21 +447,7 @@ impl MazeRun {
         let Some((_, policy)) = self.final_policy() else {
             return Vec::new();
         };
-        let mut env = self.mt.env.clone();
-        let (mut obs, mut act) = ([0.0; 4], [0.0; 2]);
-        (0..n)
-            .map(|k| {
-                use crate::env::Env;
-                env.reset(EVAL_SEED + k, &mut obs);
-                let mut path = vec![[obs[0], obs[1]]];
-                for t in 0..policy.horizon() {
-                    policy.act(t, &obs, &mut act);
-                    env.step(&act, &mut obs);
-                    path.push([obs[0], obs[1]]);
-                }
-                path
-            })
-            .collect()
+        eval::rollout_positions(&mut self.mt.env.clone(), policy, n, EVAL_SEED)
     }
 
     /// Writes result.json and policy.safetensors; the result carries an evaluation of
