@@ -142,6 +142,13 @@ enum Command {
         #[arg(short, long, default_value = "curves.svg")]
         output: PathBuf,
     },
+    /// A Markdown table of runs (ILG-Learn, RCE end to end, BC): one row per run, then one per
+    /// configuration (task, method, settings) with the mean, min and max success.
+    Table {
+        /// Run directories.
+        #[arg(required = true)]
+        runs: Vec<PathBuf>,
+    },
     /// The ILG of a run as SVG: each edge's intervals and best estimate, the explored tree,
     /// the chosen path.
     Graph {
@@ -306,6 +313,17 @@ fn run(cli: Cli) -> Result<ExitCode> {
             policy_rollouts,
         } => render(&task, &output, rollouts.as_deref(), demos, policy_rollouts),
         Command::Plot { runs, output } => plot(&runs, &output),
+        Command::Table { runs } => {
+            let rows = runs
+                .iter()
+                .map(|d| {
+                    ilg::run::summary::summarise(d)
+                        .with_context(|| format!("reading run {}", d.display()))
+                })
+                .collect::<Result<Vec<_>>>()?;
+            print!("{}", ilg::run::summary::markdown(&rows));
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Graph { run, output } => {
             let r = MazeRun::open(&run)?;
             let title = format!(

@@ -389,8 +389,14 @@ fn train_seeds_runs_one_child_per_seed() {
         .unwrap();
         assert_eq!(r["seed"], s);
     }
-    // Pictures of the runs.
     let (s3, s5) = (dir.join("seed3"), dir.join("seed5"));
+    // One table row per seed, one group row for both.
+    let o = ilg(&["table", s3.to_str().unwrap(), s5.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let t = text(&o.stdout);
+    assert_eq!(t.matches("| TwoRooms | ILG-Learn |").count(), 3, "{t}");
+    assert!(t.contains(" | 2 (2) | "), "{t}");
+    // Pictures of the runs.
     let curves = dir.join("curves.svg");
     let o = ilg(&[
         "plot",
@@ -516,6 +522,14 @@ fn baseline_bc_trains_and_rejects_bad_input() {
     for f in ["run.json", "task.toml", "result.json", "policy.safetensors"] {
         assert!(dir.join(f).exists(), "{f}");
     }
+    // `ilg table` names the method and the settings that differ from the defaults.
+    let o = ilg(&["table", dir.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let t = text(&o.stdout);
+    assert!(
+        t.contains("| DiagonalMaze3x3 | BC (MLP), 5 demos | bc.eval_every=250 bc.hidden=32 bc.max_steps=500 | 0 | **"),
+        "{t}"
+    );
     // Its kept network's rollouts drawn over the maze.
     let svg = dir.join("rollouts.svg");
     let o = ilg(&[
@@ -605,6 +619,12 @@ fn baseline_rce_runs_the_one_edge_task_as_a_resumable_run() {
     assert_eq!(
         run["overrides"][0], "learner.hidden=64",
         "the quick profile comes first"
+    );
+    let o = ilg(&["table", dir.to_str().unwrap()]);
+    let t = text(&o.stdout);
+    assert!(
+        t.contains("| DiagonalMaze3x3 | RCE end to end, 50 examples | learner.hidden=64 "),
+        "{t}"
     );
     // A finished baseline run opens like any run.
     let o = ilg(&[

@@ -68,7 +68,7 @@ pub fn end_to_end_task(task: &Task, text: &str, examples: usize) -> Result<Strin
         "episode_length".into(),
         ((edges * task.planner.episode_length) as i64).into(),
     );
-    doc.insert("name".into(), format!("{}-RCE{examples}", task.name).into());
+    doc.insert("name".into(), end_to_end_name(&task.name, examples).into());
     doc.insert(
         "description".into(),
         format!(
@@ -86,4 +86,15 @@ pub fn end_to_end_task(task: &Task, text: &str, examples: usize) -> Result<Strin
         task.name,
         toml::to_string(&doc).map_err(|e| e.to_string())?
     ))
+}
+
+/// The task name [`end_to_end_task`] gives: `<task>-RCE<examples>`.
+pub fn end_to_end_name(task: &str, examples: usize) -> String {
+    format!("{task}-RCE{examples}")
+}
+
+/// The base task and example count of a name made by [`end_to_end_name`].
+pub fn parse_end_to_end_name(name: &str) -> Option<(&str, usize)> {
+    let (base, n) = name.rsplit_once("-RCE")?;
+    Some((base, n.parse().ok()?))
 }

@@ -16,6 +16,7 @@
 
 pub mod eval;
 pub mod plot;
+pub mod summary;
 
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};

@@ -1,0 +1,290 @@
+//! `ilg table`: one row per run directory (ILG-Learn, RCE end to end, or BC), and one row per
+//! configuration (task, method, settings; any seed) with the mean, min and max success, as
+//! Markdown, so that result tables are generated from the runs, not copied by hand.
+
+use serde::Deserialize;
+use std::collections::BTreeSet;
+use std::fmt::Write;
+use std::path::{Path, PathBuf};
+
+use super::{RunError, RunInfo, RunResult};
+use crate::baseline::rce::parse_end_to_end_name;
+use crate::baseline::{BcInfo, BcResult};
+use crate::planner::StopReason;
+
+/// What a run directory holds, in a table's terms.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunSummary {
+    /// The run directory.
+    pub dir: PathBuf,
+    /// The task (for RCE end to end, the task it was derived from).
+    pub task: String,
+    /// "ILG-Learn", "RCE end to end, N examples" or "BC (MLP), N demos".
+    pub method: String,
+    /// The settings that tell configurations of one method apart (overrides, or BC settings
+    /// that differ from the defaults).
+    pub config: String,
+    /// The seed.
+    pub seed: u64,
+    /// Any-time whole-task success of the final policy and its rollouts (None: unfinished;
+    /// 0 rollouts: finished without a path to a final).
+    pub success: Option<(f64, usize)>,
+    /// All env steps (ILG-Learn, RCE); None for BC, which uses no env steps to learn.
+    pub env_steps: Option<u64>,
+    /// BC's gradient steps, and the step of the kept network.
+    pub grad_steps: Option<(usize, usize)>,
+    /// Success queries answered.
+    pub queries: Option<u64>,
+    /// Distinct illustration observations handed out (counted from teacher.jsonl, so runs
+    /// recorded before repeated requests were counted once agree with later ones).
+    pub illustrations: Option<u64>,
+    /// Wall-clock seconds.
+    pub wall_s: Option<f64>,
+    /// Why it stopped, or how far it got.
+    pub stop: String,
+    /// The final path, for ILG-Learn.
+    pub path: Option<String>,
+}
+
+fn read(dir: &Path, name: &str) -> Result<String, RunError> {
+    let p = dir.join(name);
+    std::fs::read_to_string(&p).map_err(|cause| RunError::Io { path: p, cause })
+}
+
+fn parse<T: for<'de> Deserialize<'de>>(dir: &Path, name: &str, text: &str) -> Result<T, RunError> {
+    serde_json::from_str(text)
+        .map_err(|e| RunError::Dir(format!("{}: {e}", dir.join(name).display())))
+}
+
+/// The distinct illustration observations in a run's teacher.jsonl.
+fn distinct_illustrations(dir: &Path) -> Result<u64, RunError> {
+    #[derive(Deserialize)]
+    struct Event {
+        kind: String,
+        #[serde(default)]
+        vertex: usize,
+        #[serde(default)]
+        path: Vec<usize>,
+        #[serde(default)]
+        count: usize,
+    }
+    let text = read(dir, "teacher.jsonl")?;
+    let mut seen = BTreeSet::new();
+    for line in text.lines().filter(|l| !l.trim().is_empty()) {
+        let e: Event = parse(dir, "teacher.jsonl", line)?;
+        if e.kind == "illustration" {
+            seen.insert((e.vertex, e.path, e.count));
+        }
+    }
+    Ok(seen.iter().map(|(_, _, c)| *c as u64).sum())
+}
+
+/// Reads the run directory `dir`.
+pub fn summarise(dir: &Path) -> Result<RunSummary, RunError> {
+    let info_text = read(dir, "run.json")?;
+    if let Ok(info) = serde_json::from_str::<BcInfo>(&info_text) {
+        return summarise_bc(dir, info);
+    }
+    let info: RunInfo = parse(dir, "run.json", &info_text)?;
+    let (task, method) = match parse_end_to_end_name(&info.task) {
+        Some((base, examples)) => (
+            base.to_string(),
+            format!("RCE end to end, {examples} examples"),
+        ),
+        None => (info.task.clone(), "ILG-Learn".to_string()),
+    };
+    let mut s = RunSummary {
+        dir: dir.to_path_buf(),
+        task,
+        method,
+        config: info.overrides.join(" "),
+        seed: info.seed,
+        success: None,
+        env_steps: None,
+        grad_steps: None,
+        queries: None,
+        illustrations: distinct_illustrations(dir).ok(),
+        wall_s: None,
+        stop: String::new(),
+        path: None,
+    };
+    match read(dir, "result.json") {
+        Ok(text) => {
+            let r: RunResult = parse(dir, "result.json", &text)?;
+            let st = r.outcome.steps;
+            s.env_steps = Some(st.edge + st.prefix + st.estimation);
+            // A finished run without a path to a final succeeds nowhere: 0 (0 rollouts).
+            s.success = Some(r.eval.map_or((0.0, 0), |e| (e.success_rate, e.episodes)));
+            s.queries = Some(r.teacher.queries);
+            s.wall_s = Some(r.wall_s);
+            s.stop = match r.outcome.stop {
+                StopReason::FinalReached { .. } => "final reached".into(),
+                StopReason::FrontierEmpty => "frontier empty".into(),
+                StopReason::BudgetExhausted => "budget spent".into(),
+            };
+            s.path = r.path.map(|p| p.join(" → "));
+        }
+        Err(_) => {
+            let intervals = read(dir, "metrics.csv")
+                .map(|m| m.lines().count().saturating_sub(1))
+                .unwrap_or(0);
+            s.stop = format!("unfinished: {intervals} intervals on disk");
+        }
+    }
+    Ok(s)
+}
+
+fn summarise_bc(dir: &Path, info: BcInfo) -> Result<RunSummary, RunError> {
+    let defaults = crate::baseline::bc::BcConfig {
+        demos: info.bc.demos,
+        ..Default::default()
+    };
+    let (a, b) = (
+        toml::Table::try_from(&defaults).expect("invariant: plain data serialises"),
+        toml::Table::try_from(&info.bc).expect("invariant: plain data serialises"),
+    );
+    let config: Vec<String> = b
+        .iter()
+        .filter(|(k, v)| a.get(*k) != Some(v))
+        .map(|(k, v)| format!("bc.{k}={v}"))
+        .collect();
+    let mut s = RunSummary {
+        dir: dir.to_path_buf(),
+        task: info.task.clone(),
+        method: format!("BC (MLP), {} demos", info.bc.demos),
+        config: config.join(" "),
+        seed: info.seed,
+        success: None,
+        env_steps: None,
+        grad_steps: None,
+        queries: None,
+        illustrations: None,
+        wall_s: None,
+        stop: "unfinished".into(),
+        path: None,
+    };
+    if let Ok(text) = read(dir, "result.json") {
+        let r: BcResult = parse(dir, "result.json", &text)?;
+        s.success = Some((r.eval.success_rate, r.eval.episodes));
+        s.grad_steps = Some((r.steps, r.best_step));
+        s.wall_s = Some(r.wall_s);
+        s.stop = if r.steps >= info.bc.max_steps {
+            "max_steps".into()
+        } else {
+            "validation loss stopped falling".into()
+        };
+    }
+    Ok(s)
+}
+
+fn thousands(n: u64) -> String {
+    let s = n.to_string();
+    let mut out = String::new();
+    for (i, c) in s.chars().enumerate() {
+        if i > 0 && (s.len() - i).is_multiple_of(3) {
+            out.push(',');
+        }
+        out.push(c);
+    }
+    out
+}
+
+fn opt<T>(v: Option<T>, f: impl Fn(T) -> String) -> String {
+    v.map_or("–".into(), f)
+}
+
+/// The per-run table and the per-configuration table, as Markdown.
+pub fn markdown(rows: &[RunSummary]) -> String {
+    let mut out = String::new();
+    out.push_str(
+        "| task | method | settings | seed | success | env steps | gradient steps (kept) | queries | illustrations | wall | stop |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        let _ = writeln!(
+            out,
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            r.task,
+            r.method,
+            if r.config.is_empty() {
+                "–"
+            } else {
+                &r.config
+            },
+            r.seed,
+            opt(r.success, |(s, n)| if n == 0 {
+                format!("**{s:.3}** (no final path)")
+            } else {
+                format!("**{s:.3}** ({n})")
+            }),
+            opt(r.env_steps, thousands),
+            opt(r.grad_steps, |(a, b)| format!(
+                "{} ({})",
+                thousands(a as u64),
+                thousands(b as u64)
+            )),
+            opt(r.queries, thousands),
+            opt(r.illustrations, thousands),
+            opt(r.wall_s, |w| format!("{w:.0} s")),
+            r.stop,
+        );
+    }
+    // Configurations, in order of first appearance.
+    let mut keys: Vec<(&str, &str, &str)> = Vec::new();
+    for r in rows {
+        let k = (r.task.as_str(), r.method.as_str(), r.config.as_str());
+        if !keys.contains(&k) {
+            keys.push(k);
+        }
+    }
+    out.push_str(
+        "\n| task | method | settings | runs (finished) | mean success | min | max | median env steps |\n|---|---|---|---|---|---|---|---|\n",
+    );
+    for (task, method, config) in keys {
+        let group: Vec<&RunSummary> = rows
+            .iter()
+            .filter(|r| r.task == task && r.method == method && r.config == config)
+            .collect();
+        let done: Vec<f64> = group
+            .iter()
+            .filter_map(|r| r.success.map(|s| s.0))
+            .collect();
+        let mut steps: Vec<u64> = group.iter().filter_map(|r| r.env_steps).collect();
+        steps.sort_unstable();
+        let stat = |f: &dyn Fn(&[f64]) -> f64| {
+            if done.is_empty() {
+                "–".to_string()
+            } else {
+                format!("{:.3}", f(&done))
+            }
+        };
+        let _ = writeln!(
+            out,
+            "| {task} | {method} | {} | {} ({}) | {} | {} | {} | {} |",
+            if config.is_empty() { "–" } else { config },
+            group.len(),
+            done.len(),
+            stat(&|d| d.iter().sum::<f64>() / d.len() as f64),
+            stat(&|d| d.iter().cloned().fold(f64::MAX, f64::min)),
+            stat(&|d| d.iter().cloned().fold(f64::MIN, f64::max)),
+            if steps.is_empty() {
+                "–".to_string()
+            } else {
+                thousands(steps[steps.len() / 2])
+            },
+        );
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn thousands_groups_digits() {
+        assert_eq!(thousands(0), "0");
+        assert_eq!(thousands(999), "999");
+        assert_eq!(thousands(1000), "1,000");
+        assert_eq!(thousands(3310710), "3,310,710");
+    }
+}
