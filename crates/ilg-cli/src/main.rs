@@ -179,6 +179,13 @@ enum BaselineCommand {
         /// The run's seed.
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Several seeds, e.g. 0-4: one run each as child processes, --jobs at a time, in
+        /// --out/seedN.
+        #[arg(long, conflicts_with = "seed")]
+        seeds: Option<String>,
+        /// Runs at a time with --seeds (one per core by default).
+        #[arg(long)]
+        jobs: Option<usize>,
         /// Override a parameter: section.key=value, as for `ilg train`.
         #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
         overrides: Vec<String>,
@@ -213,6 +220,13 @@ enum BaselineCommand {
         /// The seed (demonstrations, weights, minibatches).
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// Several seeds, e.g. 0-4: one run each as child processes, --jobs at a time, in
+        /// --out/seedN.
+        #[arg(long, conflicts_with = "seed")]
+        seeds: Option<String>,
+        /// Runs at a time with --seeds (one per core by default).
+        #[arg(long)]
+        jobs: Option<usize>,
         /// Override a setting: bc.key=value, e.g. bc.hidden=256 (keys: docs/baselines.md).
         #[arg(long = "set", value_name = "bc.KEY=VALUE")]
         overrides: Vec<String>,
@@ -345,7 +359,12 @@ fn run(cli: Cli) -> Result<ExitCode> {
             jobs,
             out,
             ..
-        } => train_seeds(&task, &seeds, jobs, out),
+        } => {
+            let base = out.unwrap_or_else(|| {
+                PathBuf::from("runs").join(task.trim_end_matches(".toml").replace(['/', '\\'], "_"))
+            });
+            train_seeds(&seeds, jobs, &base)
+        }
         Command::Train {
             task,
             seed,
@@ -399,6 +418,8 @@ fn run(cli: Cli) -> Result<ExitCode> {
                     task,
                     examples,
                     seed,
+                    seeds,
+                    jobs,
                     overrides,
                     profile,
                     out,
@@ -408,16 +429,17 @@ fn run(cli: Cli) -> Result<ExitCode> {
                     quiet,
                 },
         } => {
-            set_threads(threads)?;
             let (path, text) = Task::resolve_text(&task)?;
             let t = Task::parse(&path, &text).map_err(LoadError::Invalid)?;
             let derived = end_to_end_task(&t, &text, examples).map_err(anyhow::Error::msg)?;
-            let out = out.or_else(|| {
-                Some(PathBuf::from("runs").join(format!(
-                    "{}-rce{examples}-seed{seed}",
-                    t.name.to_lowercase()
-                )))
-            });
+            let name = format!("{}-rce{examples}", t.name.to_lowercase());
+            if let Some(seeds) = seeds {
+                let base = out.unwrap_or_else(|| PathBuf::from("runs").join(name));
+                return train_seeds(&seeds, jobs, &base);
+            }
+            set_threads(threads)?;
+            let out =
+                out.or_else(|| Some(PathBuf::from("runs").join(format!("{name}-seed{seed}"))));
             let job = TrainJob {
                 seed,
                 overrides,
@@ -436,6 +458,8 @@ fn run(cli: Cli) -> Result<ExitCode> {
                     task,
                     demos,
                     seed,
+                    seeds,
+                    jobs,
                     overrides,
                     out,
                     eval_episodes,
@@ -444,7 +468,6 @@ fn run(cli: Cli) -> Result<ExitCode> {
                     quiet,
                 },
         } => {
-            set_threads(threads)?;
             let (path, text) = Task::resolve_text(&task)?;
             let t = Task::parse(&path, &text).map_err(LoadError::Invalid)?;
             let mut cfg = BcConfig {
@@ -454,6 +477,13 @@ fn run(cli: Cli) -> Result<ExitCode> {
             for o in &overrides {
                 cfg.apply_override(o).map_err(anyhow::Error::msg)?;
             }
+            if let Some(seeds) = seeds {
+                let base = out.unwrap_or_else(|| {
+                    PathBuf::from("runs").join(format!("{}-bc{}", t.name.to_lowercase(), cfg.demos))
+                });
+                return train_seeds(&seeds, jobs, &base);
+            }
+            set_threads(threads)?;
             let dir = out.unwrap_or_else(|| {
                 PathBuf::from("runs").join(format!(
                     "{}-bc{}-seed{seed}",
@@ -477,16 +507,8 @@ fn run(cli: Cli) -> Result<ExitCode> {
 /// Runs to the end with a progress display, then prints the summary.
 /// `ilg train --seeds`: one child process per seed (the same command line with --seed N and
 /// --out DIR/seedN), `jobs` at a time; prints each run's summary as it finishes.
-fn train_seeds(
-    task: &str,
-    seeds: &str,
-    jobs: Option<usize>,
-    out: Option<PathBuf>,
-) -> Result<ExitCode> {
+fn train_seeds(seeds: &str, jobs: Option<usize>, base: &Path) -> Result<ExitCode> {
     let list = parse_seeds(seeds)?;
-    let base = out.unwrap_or_else(|| {
-        PathBuf::from("runs").join(task.trim_end_matches(".toml").replace(['/', '\\'], "_"))
-    });
     let jobs = jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
         .max(1);
@@ -551,7 +573,7 @@ fn train_seeds(
         }
     }
     println!(
-        "runs in {}: plot them with `ilg plot {}/seed*`",
+        "runs in {}: tabulate them with `ilg table {}/seed*`",
         base.display(),
         base.display()
     );

@@ -639,3 +639,48 @@ fn baseline_rce_runs_the_one_edge_task_as_a_resumable_run() {
     assert_eq!(o.status.code(), Some(2));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn baseline_bc_seeds_run_as_children_and_tabulate_as_one_group() {
+    let dir = std::env::temp_dir().join(format!("ilg-cli-bc-seeds-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    let o = ilg(&[
+        "baseline",
+        "bc",
+        "diagonal-maze-3x3",
+        "--seeds",
+        "0,1",
+        "--jobs",
+        "2",
+        "--demos",
+        "3",
+        "--set",
+        "bc.hidden=16",
+        "--set",
+        "bc.max_steps=250",
+        "--set",
+        "bc.eval_every=250",
+        "--eval-episodes",
+        "0",
+        "--final-episodes",
+        "10",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let out = text(&o.stdout);
+    assert!(
+        out.contains("BC seed 0:") && out.contains("BC seed 1:"),
+        "{out}"
+    );
+    let (s0, s1) = (dir.join("seed0"), dir.join("seed1"));
+    let o = ilg(&["table", s0.to_str().unwrap(), s1.to_str().unwrap()]);
+    let t = text(&o.stdout);
+    assert!(
+        t.contains(
+            "| BC (MLP), 3 demos | bc.eval_every=250 bc.hidden=16 bc.max_steps=250 | 2 (2) |"
+        ),
+        "{t}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
