@@ -7,8 +7,9 @@ use std::process::ExitCode;
 use anyhow::{Context, Result};
 use clap::{Parser, Subcommand};
 use ilg::baseline::bc::BcConfig;
+use ilg::baseline::hrm::HrmConfig;
 use ilg::baseline::rce::{RCE_QUICK_PROFILE, end_to_end_task};
-use ilg::baseline::{BcInfo, run_bc};
+use ilg::baseline::{BcInfo, HrmInfo, run_bc, run_hrm};
 use ilg::env::maze::MazeTask;
 use ilg::env::maze::render::render_svg;
 use ilg::env::maze::replay::Recording;
@@ -167,6 +168,41 @@ enum Command {
 
 #[derive(Subcommand)]
 enum BaselineCommand {
+    /// HRM: the ILG as a reward machine; one DDPG option per edge on the shaped reward
+    /// (-distance to the target landmark's centre, +1000 on entering it), a DQN meta-controller
+    /// over the current RM state's options; resumable with `ilg resume`.
+    Hrm {
+        /// A built-in maze task name or a path to a task file.
+        task: String,
+        /// The seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Several seeds, e.g. 0-4: one run each as child processes, --jobs at a time, in
+        /// --out/seedN.
+        #[arg(long, conflicts_with = "seed")]
+        seeds: Option<String>,
+        /// Runs at a time with --seeds (one per core by default).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Override a setting: hrm.key=value, e.g. hrm.budget_steps=2000000 (docs/baselines.md).
+        #[arg(long = "set", value_name = "hrm.KEY=VALUE")]
+        overrides: Vec<String>,
+        /// The run directory (default runs/<task>-hrm-seed<N>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Rollouts of each evaluation (every hrm.eval_every env steps).
+        #[arg(long, default_value_t = 100)]
+        eval_episodes: usize,
+        /// Rollouts of the final evaluation of the best-evaluated hierarchy.
+        #[arg(long, default_value_t = 1000)]
+        final_episodes: usize,
+        /// Worker threads for the matrix products (default 1).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// No progress display; only the final summary.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// RCE end to end: the same RCE learner from the source straight to the final landmark,
     /// with --examples examples of it and an episode as long as the whole route; run as
     /// ILG-Learn on that one-edge ILG (resumable with `ilg resume`, plotted with `ilg plot`).
@@ -399,6 +435,9 @@ fn run(cli: Cli) -> Result<ExitCode> {
             quiet,
         } => {
             set_threads(threads)?;
+            if is_hrm_run(&run) {
+                return baseline_hrm(&run, None, final_episodes, quiet);
+            }
             let mut r = MazeRun::open(&run)?;
             if let Some(b) = budget_steps {
                 r.extend_budget(b)?;
@@ -412,6 +451,45 @@ fn run(cli: Cli) -> Result<ExitCode> {
             drive(r, quiet, final_episodes)
         }
         Command::Eval { run, episodes } => eval(&run, episodes),
+        Command::Baseline {
+            command:
+                BaselineCommand::Hrm {
+                    task,
+                    seed,
+                    seeds,
+                    jobs,
+                    overrides,
+                    out,
+                    eval_episodes,
+                    final_episodes,
+                    threads,
+                    quiet,
+                },
+        } => {
+            let (path, text) = Task::resolve_text(&task)?;
+            let t = Task::parse(&path, &text).map_err(LoadError::Invalid)?;
+            let mut cfg = HrmConfig::default();
+            for o in &overrides {
+                ilg::baseline::set_field(&mut cfg, "hrm", o).map_err(anyhow::Error::msg)?;
+            }
+            let name = format!("{}-hrm", t.name.to_lowercase());
+            if let Some(seeds) = seeds {
+                let base = out.unwrap_or_else(|| PathBuf::from("runs").join(name));
+                return train_seeds(&seeds, jobs, &base);
+            }
+            set_threads(threads)?;
+            let dir =
+                out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{name}-seed{seed}")));
+            let info = HrmInfo {
+                version: env!("CARGO_PKG_VERSION").to_string(),
+                command: std::env::args().collect(),
+                seed,
+                task: t.name.clone(),
+                eval_episodes,
+                hrm: cfg,
+            };
+            baseline_hrm(&dir, Some((&t, &text, &info)), final_episodes, quiet)
+        }
         Command::Baseline {
             command:
                 BaselineCommand::Rce {
@@ -667,6 +745,63 @@ fn train_one(path: &Path, text: &str, job: TrainJob) -> Result<ExitCode> {
     };
     let run = MazeRun::create(t, text, info, &dir)?;
     drive(run, quiet, final_episodes)
+}
+
+/// True if `dir` holds an HRM run.
+fn is_hrm_run(dir: &Path) -> bool {
+    std::fs::read_to_string(dir.join("run.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<HrmInfo>(&t).ok())
+        .is_some()
+}
+
+/// `ilg baseline hrm` and `ilg resume` of an HRM run: a bar over env steps, then the summary.
+fn baseline_hrm(
+    dir: &Path,
+    start: Option<(&Task, &str, &HrmInfo)>,
+    final_episodes: usize,
+    quiet: bool,
+) -> Result<ExitCode> {
+    let budget = match start {
+        Some((_, _, info)) => info.hrm.budget_steps,
+        None => {
+            let text = std::fs::read_to_string(dir.join("run.json"))?;
+            serde_json::from_str::<HrmInfo>(&text)?.hrm.budget_steps
+        }
+    };
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(budget)
+    };
+    bar.set_style(
+        ProgressStyle::with_template("HRM [{bar:30}] {pos}/{len} env steps, ETA {eta} | {msg}")
+            .expect("invariant: valid template")
+            .progress_chars("=> "),
+    );
+    let b = bar.clone();
+    let mut progress = move |row: &ilg::baseline::HrmRow| {
+        b.set_position(row.env_steps);
+        b.set_message(format!("whole-task success {:.2}", row.success_rate));
+        true
+    };
+    let r = run_hrm(dir, start, final_episodes, &mut progress)?
+        .expect("invariant: the progress callback never stops the run");
+    bar.finish_and_clear();
+    println!(
+        "{} HRM seed {}: whole-task success {:.3} over {} rollouts (horizon {}) of the hierarchy \
+         evaluated best (at {} env steps) in {} env steps; {:.0} s; run directory {}",
+        r.task,
+        r.seed,
+        r.success_rate,
+        r.episodes,
+        r.horizon,
+        r.best_step,
+        r.env_steps,
+        r.wall_s,
+        dir.display()
+    );
+    Ok(ExitCode::SUCCESS)
 }
 
 /// `ilg baseline bc`: trains with a spinner naming the step and losses, prints the summary.

@@ -684,3 +684,67 @@ fn baseline_bc_seeds_run_as_children_and_tabulate_as_one_group() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn baseline_hrm_trains_resumes_and_tabulates() {
+    let dir = std::env::temp_dir().join(format!("ilg-cli-hrm-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    let o = ilg(&[
+        "baseline",
+        "hrm",
+        "examples/two-rooms.toml",
+        "--set",
+        "hrm.hidden=16",
+        "--set",
+        "hrm.meta_hidden=8",
+        "--set",
+        "hrm.budget_steps=1000",
+        "--set",
+        "hrm.eval_every=500",
+        "--set",
+        "hrm.random_steps=300",
+        "--eval-episodes",
+        "5",
+        "--final-episodes",
+        "10",
+        "--quiet",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stdout).contains("TwoRooms HRM seed 0: whole-task success"),
+        "{}",
+        text(&o.stdout)
+    );
+    let o = ilg(&[
+        "resume",
+        dir.to_str().unwrap(),
+        "--final-episodes",
+        "10",
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stdout).contains("in 1000 env steps"),
+        "{}",
+        text(&o.stdout)
+    );
+    let o = ilg(&["table", dir.to_str().unwrap()]);
+    let t = text(&o.stdout);
+    assert!(t.contains("| TwoRooms | HRM | hrm.budget_steps=1000 hrm.eval_every=500 hrm.hidden=16 hrm.meta_hidden=8 hrm.random_steps=300 | 0 | **"), "{t}");
+    let o = ilg(&[
+        "baseline",
+        "hrm",
+        "diagonal-maze-3x3",
+        "--set",
+        "hrm.hiden=3",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o.stderr).contains("unknown key hrm.hiden"),
+        "{}",
+        text(&o.stderr)
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -68,29 +68,7 @@ impl Default for BcConfig {
 impl BcConfig {
     /// Applies `bc.key=value` (the value in TOML syntax), e.g. `bc.hidden=256`.
     pub fn apply_override(&mut self, text: &str) -> Result<(), String> {
-        let (key, value) = text
-            .split_once('=')
-            .ok_or_else(|| format!("--set {text}: expected bc.key=value"))?;
-        let field = key
-            .trim()
-            .strip_prefix("bc.")
-            .ok_or_else(|| format!("--set {text}: baseline bc settings are bc.<key>"))?;
-        let parsed: toml::Table = format!("v = {}", value.trim())
-            .parse()
-            .map_err(|e| format!("--set {text}: the value is not TOML: {e}"))?;
-        let mut table = toml::Table::try_from(&*self).expect("invariant: plain data serialises");
-        if !table.contains_key(field) {
-            let known: Vec<&str> = table.keys().map(String::as_str).collect();
-            return Err(format!(
-                "--set {text}: unknown key bc.{field}; known: {}",
-                known.join(", ")
-            ));
-        }
-        table.insert(field.to_string(), parsed["v"].clone());
-        *self = table
-            .try_into()
-            .map_err(|e| format!("--set {text}: {}", e.to_string().trim()))?;
-        Ok(())
+        super::set_field(self, "bc", text)
     }
 
     /// Checks the settings, naming the first bad one.

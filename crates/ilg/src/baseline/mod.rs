@@ -10,6 +10,7 @@
 //! ```
 
 pub mod bc;
+pub mod hrm;
 pub mod rce;
 
 use serde::{Deserialize, Serialize};
@@ -159,7 +160,7 @@ pub fn run_bc(
         };
         progress(&row, improved);
         rows.push(row);
-        write_metrics(dir, &rows)?;
+        write_rows(dir, &rows)?;
     }
     let eval = evaluate(&best, final_episodes.max(1));
     save_bc_policy(&dir.join("policy.safetensors"), &best, mt.horizon)?;
@@ -186,17 +187,6 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
         path: path.to_path_buf(),
         cause,
     }
-}
-
-fn write_metrics(dir: &Path, rows: &[BcRow]) -> Result<(), RunError> {
-    let path: PathBuf = dir.join("metrics.csv");
-    let err = |e: &dyn std::fmt::Display| RunError::Dir(format!("{}: {e}", path.display()));
-    let mut csv = csv::Writer::from_writer(Vec::new());
-    for r in rows {
-        csv.serialize(r).map_err(|e| err(&e))?;
-    }
-    let bytes = csv.into_inner().map_err(|e| err(&e))?;
-    write_atomic(&path, &bytes)
 }
 
 /// Saves a BC policy (network, standardisation, whole-task horizon) under `bc`.
@@ -235,4 +225,232 @@ pub fn bc_run_rollouts(dir: &Path, n: u64) -> Result<Option<(Task, Vec<Trajector
     let policy = PathPolicy::default().then(p, horizon);
     let paths = crate::run::eval::rollout_positions(&mut mt.env.clone(), &policy, n, EVAL_SEED);
     Ok(Some((task, paths)))
+}
+
+// ---------------------------------------------------------------------------------------
+// HRM runs.
+
+use hrm::{HrmAgent, HrmConfig, maze_reward_machine};
+
+/// What `ilg baseline hrm` was asked, in run.json.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HrmInfo {
+    /// ilg's version.
+    pub version: String,
+    /// The command line.
+    pub command: Vec<String>,
+    /// The seed.
+    pub seed: u64,
+    /// The task's name.
+    pub task: String,
+    /// Rollouts of each evaluation.
+    pub eval_episodes: usize,
+    /// The settings.
+    pub hrm: HrmConfig,
+}
+
+/// One row of an HRM run's metrics.csv (one per evaluation).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HrmRow {
+    /// Env steps so far.
+    pub env_steps: u64,
+    /// Whole-task any-time success of the greedy hierarchy.
+    #[serde(rename = "eval/success_rate")]
+    pub success_rate: f64,
+    /// Wall-clock seconds so far.
+    #[serde(rename = "time/wall_s")]
+    pub wall_s: f64,
+}
+
+/// The outcome of an HRM run, in result.json.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HrmResult {
+    /// The task.
+    pub task: String,
+    /// The seed.
+    pub seed: u64,
+    /// Env steps trained.
+    pub env_steps: u64,
+    /// Env steps of the kept (best-evaluated) hierarchy.
+    pub best_step: u64,
+    /// Any-time whole-task success of the kept hierarchy over `episodes` rollouts.
+    pub success_rate: f64,
+    /// Rollouts of that evaluation.
+    pub episodes: usize,
+    /// Steps per rollout.
+    pub horizon: usize,
+    /// Wall-clock seconds.
+    pub wall_s: f64,
+}
+
+/// Called after each evaluation (and its checkpoint) with the row; returning false stops the
+/// run there, as a kill would (then [`run_hrm`] returns `Ok(None)`).
+pub type HrmProgress<'a> = &'a mut dyn FnMut(&HrmRow) -> bool;
+
+/// Starts (`resume` false: `dir` new or empty) or continues (from `dir`'s checkpoint) an HRM
+/// run; trains to the budget, evaluating and checkpointing every `eval_every` env steps, then
+/// evaluates the best-evaluated hierarchy over `final_episodes` rollouts.
+pub fn run_hrm(
+    dir: &Path,
+    start: Option<(&Task, &str, &HrmInfo)>,
+    final_episodes: usize,
+    progress: HrmProgress,
+) -> Result<Option<HrmResult>, RunError> {
+    let (task, info) = match start {
+        Some((task, text, info)) => {
+            MazeTask::new(task).map_err(RunError::Task)?;
+            if dir.exists() && std::fs::read_dir(dir).map_err(io(dir))?.next().is_some() {
+                return Err(RunError::Dir(format!(
+                    "run directory {} already exists and is not empty: continue it with `ilg resume {}` or choose another --out",
+                    dir.display(),
+                    dir.display()
+                )));
+            }
+            std::fs::create_dir_all(dir).map_err(io(dir))?;
+            write_atomic(&dir.join("task.toml"), text.as_bytes())?;
+            let json = serde_json::to_vec_pretty(info).expect("invariant: plain data serialises");
+            write_atomic(&dir.join("run.json"), &json)?;
+            (task.clone(), info.clone())
+        }
+        None => {
+            let read =
+                |name: &str| std::fs::read_to_string(dir.join(name)).map_err(io(&dir.join(name)));
+            let info: HrmInfo = serde_json::from_str(&read("run.json")?)
+                .map_err(|e| RunError::Dir(format!("{}: {e}", dir.join("run.json").display())))?;
+            let task = Task::parse(&dir.join("task.toml"), &read("task.toml")?)
+                .map_err(|e| RunError::Task(e.to_string()))?;
+            (task, info)
+        }
+    };
+    let cfg = &info.hrm;
+    let mt = MazeTask::new(&task).map_err(RunError::Task)?;
+    let rm = maze_reward_machine(&task, &mt).map_err(RunError::Task)?;
+    let mut agent = HrmAgent::new(cfg.clone(), rm, 4, 2, info.seed);
+    let mut rows: Vec<HrmRow> = Vec::new();
+    let mut best = (agent.snapshot(), f64::NEG_INFINITY, 0u64);
+    let mut elapsed_before = 0.0;
+    let ckpt = dir.join("checkpoint.safetensors");
+    if start.is_none() && ckpt.exists() {
+        let l = Loaded::read(&ckpt)?;
+        agent.load(&l, "agent")?;
+        rows = l.meta("rows")?;
+        elapsed_before = l.meta("elapsed_s")?;
+        let (success, step): (f64, u64) = l.meta("best")?;
+        let mut b = agent.snapshot();
+        for (e, a) in b.0.iter_mut().enumerate() {
+            a.params = l.f32(&format!("best.option{e}"))?;
+        }
+        b.1.params = l.f32("best.meta")?;
+        best = (b, success, step);
+    }
+    let started = Instant::now();
+    let wall = |s: &Instant| elapsed_before + s.elapsed().as_secs_f64();
+    let mut env = mt.env.clone();
+    while agent.steps < cfg.budget_steps {
+        let next = ((agent.steps / cfg.eval_every + 1) * cfg.eval_every).min(cfg.budget_steps);
+        while agent.steps < next {
+            agent.train_episode(&mut env, mt.horizon);
+        }
+        if let Some(e) = agent
+            .options
+            .iter()
+            .position(|o| o.critic.params.iter().any(|x| !x.is_finite()))
+        {
+            return Err(RunError::Task(format!(
+                "HRM diverged: the critic of option {} has a non-finite weight at {} env steps",
+                task.ilg.edge_label(e),
+                agent.steps
+            )));
+        }
+        let success = agent.evaluate(&mt.env, mt.horizon, info.eval_episodes, EVAL_SEED);
+        if success > best.1 {
+            best = (agent.snapshot(), success, agent.steps);
+        }
+        let row = HrmRow {
+            env_steps: agent.steps,
+            success_rate: success,
+            wall_s: wall(&started),
+        };
+        rows.push(row.clone());
+        write_rows(dir, &rows)?;
+        let mut tf = TensorFile::default();
+        agent.save(&mut tf, "agent");
+        for (e, a) in best.0.0.iter().enumerate() {
+            tf.f32(format!("best.option{e}"), &a.params);
+        }
+        tf.f32("best.meta".into(), &best.0.1.params);
+        tf.meta("best".into(), &(best.1, best.2));
+        tf.meta("rows".into(), &rows);
+        tf.meta("elapsed_s".into(), &wall(&started));
+        tf.write(&ckpt)?;
+        if !progress(&row) {
+            return Ok(None);
+        }
+    }
+    agent.set_acting(&best.0.0, &best.0.1);
+    let episodes = final_episodes.max(1);
+    let success_rate = agent.evaluate(&mt.env, mt.horizon, episodes, EVAL_SEED);
+    let mut tf = TensorFile::default();
+    for (e, a) in best.0.0.iter().enumerate() {
+        tf.f32(format!("hrm.option{e}"), &a.params);
+        tf.meta(format!("hrm.option{e}.sizes"), &a.sizes);
+    }
+    tf.f32("hrm.meta".into(), &best.0.1.params);
+    tf.meta("hrm.meta.sizes".into(), &best.0.1.sizes);
+    tf.write(&dir.join("policy.safetensors"))?;
+    let result = HrmResult {
+        task: task.name.clone(),
+        seed: info.seed,
+        env_steps: agent.steps,
+        best_step: best.2,
+        success_rate,
+        episodes,
+        horizon: mt.horizon,
+        wall_s: wall(&started),
+    };
+    let json = serde_json::to_vec_pretty(&result).expect("invariant: plain data serialises");
+    write_atomic(&dir.join("result.json"), &json)?;
+    Ok(Some(result))
+}
+
+fn write_rows<T: Serialize>(dir: &Path, rows: &[T]) -> Result<(), RunError> {
+    let path: PathBuf = dir.join("metrics.csv");
+    let err = |e: &dyn std::fmt::Display| RunError::Dir(format!("{}: {e}", path.display()));
+    let mut csv = csv::Writer::from_writer(Vec::new());
+    for r in rows {
+        csv.serialize(r).map_err(|e| err(&e))?;
+    }
+    let bytes = csv.into_inner().map_err(|e| err(&e))?;
+    write_atomic(&path, &bytes)
+}
+
+/// Applies `section.key=value` (the value in TOML syntax) to the settings `cfg`, e.g.
+/// `bc.hidden=256`; unknown keys and ill-typed values are errors naming the key.
+pub fn set_field<T>(cfg: &mut T, section: &str, text: &str) -> Result<(), String>
+where
+    T: Serialize + for<'de> Deserialize<'de>,
+{
+    let (key, value) = text
+        .split_once('=')
+        .ok_or_else(|| format!("--set {text}: expected {section}.key=value"))?;
+    let field = key
+        .trim()
+        .strip_prefix(&format!("{section}."))
+        .ok_or_else(|| format!("--set {text}: these settings are {section}.<key>"))?;
+    let parsed: toml::Table = format!("v = {}", value.trim())
+        .parse()
+        .map_err(|e| format!("--set {text}: the value is not TOML: {e}"))?;
+    let mut table = toml::Table::try_from(&*cfg).expect("invariant: plain data serialises");
+    if !table.contains_key(field) {
+        let known: Vec<&str> = table.keys().map(String::as_str).collect();
+        return Err(format!(
+            "--set {text}: unknown key {section}.{field}; known: {}",
+            known.join(", ")
+        ));
+    }
+    table.insert(field.to_string(), parsed["v"].clone());
+    *cfg = table
+        .try_into()
+        .map_err(|e| format!("--set {text}: {}", e.to_string().trim()))?;
+    Ok(())
 }

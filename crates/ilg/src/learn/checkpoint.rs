@@ -175,13 +175,13 @@ impl Loaded {
     }
 }
 
-fn save_adam(tf: &mut TensorFile, p: &str, a: &Adam) {
+pub(crate) fn save_adam(tf: &mut TensorFile, p: &str, a: &Adam) {
     tf.f32(format!("{p}.m"), &a.m);
     tf.f32(format!("{p}.v"), &a.v);
     tf.meta(format!("{p}.t"), &a.t);
 }
 
-fn load_adam(l: &Loaded, p: &str, a: &mut Adam) -> Result<(), CheckpointError> {
+pub(crate) fn load_adam(l: &Loaded, p: &str, a: &mut Adam) -> Result<(), CheckpointError> {
     a.m = l.f32_len(&format!("{p}.m"), a.m.len())?;
     a.v = l.f32_len(&format!("{p}.v"), a.v.len())?;
     a.t = l.meta(&format!("{p}.t"))?;
@@ -218,7 +218,7 @@ pub fn load_ac(l: &Loaded, p: &str, cfg: AcConfig) -> Result<ActorCritic, Checkp
     Ok(ac)
 }
 
-fn save_replay(tf: &mut TensorFile, p: &str, r: &Replay) {
+pub(crate) fn save_replay(tf: &mut TensorFile, p: &str, r: &Replay) {
     tf.f32(format!("{p}.obs"), &r.obs);
     tf.f32(format!("{p}.act"), &r.act);
     tf.f32(format!("{p}.next_obs"), &r.next_obs);
@@ -239,7 +239,7 @@ fn save_replay(tf: &mut TensorFile, p: &str, r: &Replay) {
     );
 }
 
-fn load_replay(l: &Loaded, p: &str) -> Result<Replay, CheckpointError> {
+pub(crate) fn load_replay(l: &Loaded, p: &str) -> Result<Replay, CheckpointError> {
     let (obs_dim, act_dim, capacity, len, head, current_episode): (
         usize,
         usize,

@@ -6,6 +6,7 @@ pub mod adam;
 pub mod agent;
 pub mod checkpoint;
 pub mod config;
+pub mod ddpg;
 pub mod denormal;
 pub mod edge;
 pub mod gemm;

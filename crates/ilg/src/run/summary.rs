@@ -1,4 +1,4 @@
-//! `ilg table`: one row per run directory (ILG-Learn, RCE end to end, or BC), and one row per
+//! `ilg table`: one row per run directory (ILG-Learn, RCE end to end, BC or HRM), and one row per
 //! configuration (task, method, settings; any seed) with the mean, min and max success, as
 //! Markdown, so that result tables are generated from the runs, not copied by hand.
 
@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 use super::{RunError, RunInfo, RunResult};
 use crate::baseline::rce::parse_end_to_end_name;
-use crate::baseline::{BcInfo, BcResult};
+use crate::baseline::{BcInfo, BcResult, HrmInfo, HrmResult, HrmRow};
 use crate::planner::StopReason;
 
 /// What a run directory holds, in a table's terms.
@@ -19,7 +19,7 @@ pub struct RunSummary {
     pub dir: PathBuf,
     /// The task (for RCE end to end, the task it was derived from).
     pub task: String,
-    /// "ILG-Learn", "RCE end to end, N examples" or "BC (MLP), N demos".
+    /// "ILG-Learn", "RCE end to end, N examples", "BC (MLP), N demos" or "HRM".
     pub method: String,
     /// The settings that tell configurations of one method apart (overrides, or BC settings
     /// that differ from the defaults).
@@ -84,6 +84,9 @@ pub fn summarise(dir: &Path) -> Result<RunSummary, RunError> {
     let info_text = read(dir, "run.json")?;
     if let Ok(info) = serde_json::from_str::<BcInfo>(&info_text) {
         return summarise_bc(dir, info);
+    }
+    if let Ok(info) = serde_json::from_str::<HrmInfo>(&info_text) {
+        return summarise_hrm(dir, info);
     }
     let info: RunInfo = parse(dir, "run.json", &info_text)?;
     let (task, method) = match parse_end_to_end_name(&info.task) {
@@ -173,6 +176,58 @@ fn summarise_bc(dir: &Path, info: BcInfo) -> Result<RunSummary, RunError> {
         } else {
             "validation loss stopped falling".into()
         };
+    }
+    Ok(s)
+}
+
+fn summarise_hrm(dir: &Path, info: HrmInfo) -> Result<RunSummary, RunError> {
+    let (a, b) = (
+        toml::Table::try_from(crate::baseline::hrm::HrmConfig::default())
+            .expect("invariant: plain data serialises"),
+        toml::Table::try_from(&info.hrm).expect("invariant: plain data serialises"),
+    );
+    let config: Vec<String> = b
+        .iter()
+        .filter(|(k, v)| a.get(*k) != Some(v))
+        .map(|(k, v)| format!("hrm.{k}={v}"))
+        .collect();
+    let mut s = RunSummary {
+        dir: dir.to_path_buf(),
+        task: info.task.clone(),
+        method: "HRM".into(),
+        config: config.join(" "),
+        seed: info.seed,
+        success: None,
+        env_steps: None,
+        grad_steps: None,
+        queries: None,
+        illustrations: None,
+        wall_s: None,
+        stop: String::new(),
+        path: None,
+    };
+    match read(dir, "result.json") {
+        Ok(text) => {
+            let r: HrmResult = parse(dir, "result.json", &text)?;
+            s.success = Some((r.success_rate, r.episodes));
+            s.env_steps = Some(r.env_steps);
+            s.wall_s = Some(r.wall_s);
+            s.stop = format!(
+                "budget spent; kept the hierarchy of {} env steps",
+                r.best_step
+            );
+        }
+        Err(_) => {
+            let rows = read(dir, "metrics.csv").unwrap_or_default();
+            let last: Option<HrmRow> = csv::Reader::from_reader(rows.as_bytes())
+                .deserialize()
+                .filter_map(Result::ok)
+                .last();
+            s.stop = match last {
+                Some(r) => format!("unfinished: {} env steps on disk", r.env_steps),
+                None => "unfinished".into(),
+            };
+        }
     }
     Ok(s)
 }

@@ -114,3 +114,87 @@ fn rce_end_to_end_is_the_one_edge_ilg_source_to_final() {
             .contains("at least 1")
     );
 }
+
+#[test]
+fn hrm_stopped_and_resumed_equals_an_uninterrupted_run() {
+    use ilg::baseline::hrm::HrmConfig;
+    use ilg::baseline::{HrmInfo, run_hrm};
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../examples/two-rooms.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let task = Task::parse(&path, &text).unwrap();
+    let info = HrmInfo {
+        version: "test".into(),
+        command: vec![],
+        seed: 2,
+        task: task.name.clone(),
+        eval_episodes: 5,
+        hrm: HrmConfig {
+            hidden: 16,
+            meta_hidden: 8,
+            batch_size: 16,
+            meta_batch_size: 4,
+            random_steps: 300,
+            budget_steps: 1500,
+            eval_every: 500,
+            ..HrmConfig::default()
+        },
+    };
+    let (a, b) = (tmp("hrm-a"), tmp("hrm-b"));
+    let whole = run_hrm(&a, Some((&task, &text, &info)), 10, &mut |_| true)
+        .unwrap()
+        .unwrap();
+    // Stopped after the first evaluation, as a kill after its checkpoint would.
+    let mut seen = 0;
+    let stopped = run_hrm(&b, Some((&task, &text, &info)), 10, &mut |_| {
+        seen += 1;
+        false
+    })
+    .unwrap();
+    assert!(stopped.is_none() && seen == 1);
+    assert!(b.join("checkpoint.safetensors").exists() && !b.join("result.json").exists());
+    let resumed = run_hrm(&b, None, 10, &mut |_| true).unwrap().unwrap();
+    assert_eq!(whole.env_steps, 1500);
+    assert_eq!(
+        (resumed.env_steps, resumed.best_step, resumed.success_rate),
+        (whole.env_steps, whole.best_step, whole.success_rate)
+    );
+    let rows = |d: &Path| -> Vec<String> {
+        std::fs::read_to_string(d.join("metrics.csv"))
+            .unwrap()
+            .lines()
+            .map(|l| l.rsplit_once(',').unwrap().0.to_string())
+            .collect()
+    };
+    assert_eq!(rows(&a), rows(&b));
+    assert_eq!(
+        rows(&a).len(),
+        4,
+        "a header and evaluations at 500, 1000, 1500 steps"
+    );
+    // The kept hierarchy is the same, weight for weight (the files' metadata order may
+    // differ, so compare the tensors).
+    let weights = |d: &Path| {
+        let l = ilg::learn::checkpoint::Loaded::read(&d.join("policy.safetensors")).unwrap();
+        (l.f32("hrm.option0").unwrap(), l.f32("hrm.meta").unwrap())
+    };
+    assert!(weights(&a) == weights(&b), "the kept hierarchies differ");
+    // And the agents at the end of training, trained across the stop, are the same too.
+    let last = |d: &Path| {
+        let l = ilg::learn::checkpoint::Loaded::read(&d.join("checkpoint.safetensors")).unwrap();
+        (
+            l.f32("agent.option0.actor").unwrap(),
+            l.f32("agent.option0.critic").unwrap(),
+            l.f32("agent.meta").unwrap(),
+            l.f32("agent.option0.critic_opt.v").unwrap(),
+        )
+    };
+    let (la, lb) = (last(&a), last(&b));
+    assert!(la == lb, "the agents differ after the resume");
+    assert!(
+        la.0 != weights(&a).0,
+        "the actor trained after its first evaluation"
+    );
+    for d in [a, b] {
+        std::fs::remove_dir_all(d).ok();
+    }
+}

@@ -1,0 +1,591 @@
+//! HRM, hierarchical RL with reward machines (Toro Icarte et al. 2022), the paper's HRM
+//! baseline (App. D): the ILG as a reward machine, one RM state per vertex and one transition
+//! per edge (taken when the agent enters the edge's target landmark); one option per RM
+//! transition, learned with DDPG on the shaped reward −‖position − target landmark centre‖
+//! plus a bonus on entering it; a DQN meta-controller over the options of the current RM state,
+//! rewarded on reaching a final RM state. Every option learns from every transition
+//! (HRM's counterfactual experience): the shared replay holds (s, a, s') and each option
+//! computes its own reward and termination from s'.
+//!
+//! Choices where the paper is silent are in `docs/baselines.md`.
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+
+use crate::env::Env;
+use crate::env::maze::{Disk, MazeTask, PointMaze};
+use crate::learn::adam::Adam;
+use crate::learn::ddpg::{Batch, Ddpg, DdpgConfig};
+use crate::learn::denormal::FlushDenormals;
+use crate::learn::gemm::Workspace;
+use crate::learn::mlp::{Mlp, MlpCache};
+use crate::learn::replay::Replay;
+use crate::spec::{EdgeId, Ilg, VertexId};
+
+/// HRM's settings; the defaults are the paper's where it gives them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HrmConfig {
+    /// Option networks: units per hidden layer (2 layers).
+    pub hidden: usize,
+    /// Option actor learning rate.
+    pub actor_lr: f32,
+    /// Option critic learning rate.
+    pub critic_lr: f32,
+    /// Option minibatch.
+    pub batch_size: usize,
+    /// Target averaging rate (options and meta-controller).
+    pub tau: f32,
+    /// Discount (options and meta-controller).
+    pub gamma: f32,
+    /// Meta-controller: units per hidden layer (2 layers).
+    pub meta_hidden: usize,
+    /// Meta-controller learning rate.
+    pub meta_lr: f32,
+    /// Meta-controller minibatch.
+    pub meta_batch_size: usize,
+    /// ε of the meta-controller's ε-greedy choice.
+    pub epsilon: f32,
+    /// Reward of the meta-controller on reaching a final RM state.
+    pub final_reward: f32,
+    /// Bonus of an option on completing its RM transition.
+    pub option_bonus: f32,
+    /// Standard deviation of the Gaussian exploration noise on option actions.
+    pub action_noise: f64,
+    /// Env steps of uniformly random actions before learning starts.
+    pub random_steps: u64,
+    /// Transitions the shared replay holds.
+    pub replay_capacity: usize,
+    /// Env steps of training.
+    pub budget_steps: u64,
+    /// Env steps between evaluations.
+    pub eval_every: u64,
+}
+
+impl Default for HrmConfig {
+    fn default() -> Self {
+        HrmConfig {
+            hidden: 256,
+            actor_lr: 1e-4,
+            critic_lr: 1e-3,
+            batch_size: 100,
+            tau: 0.01,
+            gamma: 0.99,
+            meta_hidden: 64,
+            meta_lr: 1e-3,
+            meta_batch_size: 32,
+            epsilon: 0.1,
+            final_reward: 1000.0,
+            option_bonus: 1000.0,
+            action_noise: 0.1,
+            random_steps: 10_000,
+            replay_capacity: 1_000_000,
+            budget_steps: 10_000_000,
+            eval_every: 100_000,
+        }
+    }
+}
+
+/// The ILG as a reward machine over a maze: landmark disks per vertex.
+#[derive(Debug, Clone)]
+pub struct RewardMachine {
+    /// Edges (u, v).
+    pub edges: Vec<(VertexId, VertexId)>,
+    /// Outgoing edges per vertex.
+    pub out: Vec<Vec<EdgeId>>,
+    /// Final vertices.
+    pub finals: Vec<VertexId>,
+    /// Landmark disk per vertex.
+    pub disks: Vec<Option<Disk>>,
+    /// The start state.
+    pub source: VertexId,
+}
+
+impl RewardMachine {
+    /// The reward machine of `ilg` with landmark disks `disks`.
+    pub fn new(ilg: &Ilg, disks: Vec<Option<Disk>>) -> Self {
+        let edges: Vec<(VertexId, VertexId)> = ilg.edges.iter().map(|e| (e.from, e.to)).collect();
+        let mut out = vec![Vec::new(); ilg.len()];
+        for (k, &(u, _)) in edges.iter().enumerate() {
+            out[u].push(k);
+        }
+        RewardMachine {
+            edges,
+            out,
+            finals: ilg.finals.clone(),
+            disks,
+            source: ilg.source,
+        }
+    }
+
+    /// Vertices.
+    pub fn len(&self) -> usize {
+        self.out.len()
+    }
+
+    /// True if there are no vertices.
+    pub fn is_empty(&self) -> bool {
+        self.out.is_empty()
+    }
+
+    fn inside(&self, v: VertexId, obs: &[f32]) -> bool {
+        self.disks[v].is_some_and(|d| {
+            let (dx, dy) = (obs[0] as f64 - d.center[0], obs[1] as f64 - d.center[1]);
+            dx * dx + dy * dy <= d.radius * d.radius
+        })
+    }
+
+    /// The RM state after observing `obs` in state `u`: the target of the first outgoing
+    /// edge whose landmark holds `obs`, else `u`.
+    pub fn next(&self, u: VertexId, obs: &[f32]) -> VertexId {
+        self.out[u]
+            .iter()
+            .map(|&e| self.edges[e].1)
+            .find(|&v| self.inside(v, obs))
+            .unwrap_or(u)
+    }
+
+    /// Is `u` final?
+    pub fn is_final(&self, u: VertexId) -> bool {
+        self.finals.contains(&u)
+    }
+
+    /// Option `e`'s reward and termination for arriving at `obs`: −distance to the target
+    /// landmark's centre, plus `bonus` on entering it; it ends when the RM state would change.
+    fn option_reward(&self, e: EdgeId, obs: &[f32], bonus: f32) -> (f32, bool) {
+        let (u, v) = self.edges[e];
+        let c = self.disks[v]
+            .expect("invariant: RM targets have disks")
+            .center;
+        let (dx, dy) = (obs[0] as f64 - c[0], obs[1] as f64 - c[1]);
+        let dist = (dx * dx + dy * dy).sqrt() as f32;
+        let arrived = self.inside(v, obs);
+        let left = self.next(u, obs) != u;
+        (-dist + if arrived { bonus } else { 0.0 }, arrived || left)
+    }
+}
+
+/// The meta-controller: Q(s, RM state, option) with a target network.
+#[derive(Debug, Clone)]
+pub struct Meta {
+    /// Q: [obs, one-hot RM state] → one value per edge.
+    pub net: Mlp,
+    /// Target network.
+    pub target: Mlp,
+    /// Optimiser.
+    pub opt: Adam,
+    ws: Workspace,
+    cache: MlpCache,
+}
+
+/// An HRM agent: options, meta-controller, shared replay, meta replay, RNG.
+pub struct HrmAgent {
+    /// Settings.
+    pub cfg: HrmConfig,
+    /// The reward machine.
+    pub rm: RewardMachine,
+    /// One DDPG learner per RM transition (edge).
+    pub options: Vec<Ddpg>,
+    /// The meta-controller.
+    pub meta: Meta,
+    /// (s, a, s') of every env step.
+    pub replay: Replay,
+    /// Meta transitions: obs = [s, one-hot u], act = [option, duration k], reward = the
+    /// discounted return over the option, next_obs = [s', one-hot u'], terminal = final or
+    /// stuck.
+    pub meta_replay: Replay,
+    /// Exploration, minibatches, resets.
+    pub rng: ChaCha8Rng,
+    /// Env steps so far.
+    pub steps: u64,
+    od: usize,
+    ad: usize,
+    batch: Batch,
+}
+
+fn one_hot(obs: &[f32], u: usize, n: usize, out: &mut Vec<f32>) {
+    out.extend_from_slice(obs);
+    out.extend((0..n).map(|k| if k == u { 1.0 } else { 0.0 }));
+}
+
+impl HrmAgent {
+    /// A fresh agent for `rm` in an env with observation width `od` and action width `ad`.
+    pub fn new(cfg: HrmConfig, rm: RewardMachine, od: usize, ad: usize, seed: u64) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x4a3d_0000_0000_0001);
+        let dcfg = DdpgConfig {
+            obs_dim: od,
+            act_dim: ad,
+            hidden: cfg.hidden,
+            actor_lr: cfg.actor_lr,
+            critic_lr: cfg.critic_lr,
+            gamma: cfg.gamma,
+            tau: cfg.tau,
+        };
+        let options = (0..rm.edges.len())
+            .map(|_| Ddpg::new(dcfg, &mut rng))
+            .collect();
+        let n = rm.len();
+        let net = Mlp::new(
+            &[od + n, cfg.meta_hidden, cfg.meta_hidden, rm.edges.len()],
+            &mut rng,
+        );
+        let meta = Meta {
+            opt: Adam::new(net.params.len(), cfg.meta_lr),
+            target: net.clone(),
+            net,
+            ws: Workspace::default(),
+            cache: MlpCache::default(),
+        };
+        HrmAgent {
+            replay: Replay::new(od, ad, cfg.replay_capacity),
+            meta_replay: Replay::new(od + n, 2, 100_000),
+            cfg,
+            rm,
+            options,
+            meta,
+            rng,
+            steps: 0,
+            od,
+            ad,
+            batch: Batch::default(),
+        }
+    }
+
+    /// The greedy option at (obs, u) among u's outgoing edges, or None if u has none.
+    pub fn greedy_option(&mut self, obs: &[f32], u: VertexId) -> Option<EdgeId> {
+        let out = &self.rm.out[u];
+        if out.is_empty() {
+            return None;
+        }
+        let mut x = Vec::with_capacity(obs.len() + self.rm.len());
+        one_hot(obs, u, self.rm.len(), &mut x);
+        let m = &mut self.meta;
+        m.net.forward(&x, 1, &mut m.cache, &mut m.ws);
+        let q = m.cache.output();
+        out.iter()
+            .copied()
+            .max_by(|&a, &b| q[a].total_cmp(&q[b]).then(b.cmp(&a)))
+    }
+
+    fn choose_option(&mut self, obs: &[f32], u: VertexId) -> Option<EdgeId> {
+        let out = &self.rm.out[u];
+        if out.is_empty() {
+            return None;
+        }
+        if self.rng.random::<f32>() < self.cfg.epsilon {
+            let k = self.rng.random_range(0..out.len());
+            return Some(out[k]);
+        }
+        self.greedy_option(obs, u)
+    }
+
+    /// Trains for one episode of at most `horizon` steps from `env.reset(seed)`, never past
+    /// `budget_steps`; updates after every step once `random_steps` have passed.
+    pub fn train_episode(&mut self, env: &mut PointMaze, horizon: usize) {
+        let (od, ad) = (self.od, self.ad);
+        let seed = self.rng.random::<u64>();
+        let mut o64 = vec![0.0; od];
+        env.reset(seed, &mut o64);
+        let mut obs: Vec<f32> = o64.iter().map(|&x| x as f32).collect();
+        let mut u = self.rm.source;
+        let noise = Normal::new(0.0, self.cfg.action_noise.max(1e-12))
+            .expect("invariant: a positive standard deviation");
+        let mut option: Option<(EdgeId, Vec<f32>, VertexId, f32, usize)> = None;
+        let (mut a32, mut a64) = (vec![0.0f32; ad], vec![0.0f64; ad]);
+        let mut next64 = vec![0.0; od];
+        self.replay.end_episode();
+        for _ in 0..horizon {
+            if self.steps >= self.cfg.budget_steps {
+                break;
+            }
+            if option.is_none() {
+                let Some(e) = self.choose_option(&obs, u) else {
+                    break;
+                };
+                option = Some((e, obs.clone(), u, 0.0, 0));
+            }
+            let (e, ..) = *option.as_ref().expect("invariant: set above");
+            if self.steps < self.cfg.random_steps {
+                for a in a64.iter_mut() {
+                    *a = self.rng.random_range(-1.0..1.0);
+                }
+            } else {
+                self.options[e].act(&obs, 1, &mut a32);
+                for (a, &m) in a64.iter_mut().zip(&a32) {
+                    *a = (m as f64 + noise.sample(&mut self.rng)).clamp(-1.0, 1.0);
+                }
+            }
+            env.step(&a64, &mut next64);
+            self.steps += 1;
+            self.replay.push(&o64, &a64, 0.0, &next64, false);
+            let next: Vec<f32> = next64.iter().map(|&x| x as f32).collect();
+            let u2 = self.rm.next(u, &next);
+            let (_, _, _, ret, k) = option.as_mut().expect("invariant: set above");
+            if u2 != u && self.rm.is_final(u2) {
+                *ret += self.cfg.gamma.powi(*k as i32) * self.cfg.final_reward;
+            }
+            *k += 1;
+            if u2 != u {
+                let (e, s0, u0, ret, k) = option.take().expect("invariant: set above");
+                let done = self.rm.is_final(u2) || self.rm.out[u2].is_empty();
+                self.push_meta(&s0, u0, e, ret, k, &next, u2, done);
+            }
+            o64.copy_from_slice(&next64);
+            obs = next;
+            u = u2;
+            if self.steps > self.cfg.random_steps {
+                self.update();
+            }
+            if self.rm.is_final(u) {
+                break;
+            }
+        }
+        // An option cut off by the horizon: its return so far, not terminal.
+        if let Some((e, s0, u0, ret, k)) = option.take()
+            && k > 0
+        {
+            self.push_meta(&s0, u0, e, ret, k, &obs, u, false);
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn push_meta(
+        &mut self,
+        s0: &[f32],
+        u0: VertexId,
+        e: EdgeId,
+        ret: f32,
+        k: usize,
+        s1: &[f32],
+        u1: VertexId,
+        done: bool,
+    ) {
+        let n = self.rm.len();
+        let (mut x0, mut x1) = (Vec::new(), Vec::new());
+        one_hot(s0, u0, n, &mut x0);
+        one_hot(s1, u1, n, &mut x1);
+        let x0: Vec<f64> = x0.iter().map(|&x| x as f64).collect();
+        let x1: Vec<f64> = x1.iter().map(|&x| x as f64).collect();
+        self.meta_replay
+            .push(&x0, &[e as f64, k as f64], ret as f64, &x1, done);
+    }
+
+    /// One DDPG update per option on its counterfactual rewards, one meta-controller update.
+    fn update(&mut self) {
+        let _ftz = FlushDenormals::new();
+        let (od, ad) = (self.od, self.ad);
+        for e in 0..self.options.len() {
+            self.batch.clear();
+            for _ in 0..self.cfg.batch_size {
+                let i = self.replay.sample_index(&mut self.rng);
+                let next = self.replay.next_obs(i);
+                let (r, done) = self.rm.option_reward(e, next, self.cfg.option_bonus);
+                self.batch.obs.extend_from_slice(self.replay.obs(i));
+                self.batch.act.extend_from_slice(self.replay.action(i));
+                self.batch.next_obs.extend_from_slice(next);
+                self.batch.reward.push(r);
+                self.batch.done.push(done as u8 as f32);
+            }
+            debug_assert_eq!(self.batch.obs.len(), self.cfg.batch_size * od);
+            debug_assert_eq!(self.batch.act.len(), self.cfg.batch_size * ad);
+            self.options[e].update(&self.batch);
+        }
+        if self.meta_replay.len() >= self.cfg.meta_batch_size {
+            self.meta_update();
+        }
+    }
+
+    fn meta_update(&mut self) {
+        let b = self.cfg.meta_batch_size;
+        let (n, ne) = (self.rm.len(), self.rm.edges.len());
+        let w = self.od + n;
+        let idx: Vec<usize> = (0..b)
+            .map(|_| self.meta_replay.sample_index(&mut self.rng))
+            .collect();
+        let (mut x0, mut x1) = (Vec::with_capacity(b * w), Vec::with_capacity(b * w));
+        for &i in &idx {
+            x0.extend_from_slice(self.meta_replay.obs(i));
+            x1.extend_from_slice(self.meta_replay.next_obs(i));
+        }
+        let m = &mut self.meta;
+        m.target.forward(&x1, b, &mut m.cache, &mut m.ws);
+        let mut y = Vec::with_capacity(b);
+        for (row, &i) in idx.iter().enumerate() {
+            let x = &x1[row * w..(row + 1) * w];
+            let u1 = (0..n).find(|&k| x[self.od + k] > 0.5).unwrap_or(0);
+            let q = &m.cache.output()[row * ne..(row + 1) * ne];
+            let best = self.rm.out[u1]
+                .iter()
+                .map(|&e| q[e])
+                .fold(f32::NEG_INFINITY, f32::max);
+            let k = self.meta_replay.action(i)[1];
+            let boot = if self.meta_replay.terminal(i) || !best.is_finite() {
+                0.0
+            } else {
+                self.cfg.gamma.powf(k) * best
+            };
+            y.push(self.meta_replay.reward(i) + boot);
+        }
+        m.net.forward(&x0, b, &mut m.cache, &mut m.ws);
+        let mut dq = vec![0.0f32; b * ne];
+        for (row, &i) in idx.iter().enumerate() {
+            let e = self.meta_replay.action(i)[0] as usize;
+            let q = m.cache.output()[row * ne + e];
+            dq[row * ne + e] = 2.0 * (q - y[row]) / b as f32;
+        }
+        let mut g = vec![0.0f32; m.net.params.len()];
+        m.net
+            .backward(&mut m.cache, &dq, Some(&mut g), None, &mut m.ws);
+        m.opt.step(&mut m.net.params, &g);
+        m.target.soft_update(&m.net, self.cfg.tau);
+    }
+
+    /// Any-time whole-task success of the greedy hierarchy (ε = 0, no noise) over `episodes`
+    /// rollouts of `horizon` steps from `env.reset(seed0 + k)`; a rollout succeeds when it
+    /// enters a final landmark.
+    pub fn evaluate(
+        &mut self,
+        env: &PointMaze,
+        horizon: usize,
+        episodes: usize,
+        seed0: u64,
+    ) -> f64 {
+        let (od, ad) = (self.od, self.ad);
+        let mut env = env.clone();
+        let mut wins = 0;
+        let (mut o64, mut a64, mut a32) = (vec![0.0; od], vec![0.0; ad], vec![0.0f32; ad]);
+        for k in 0..episodes {
+            env.reset(seed0.wrapping_add(k as u64), &mut o64);
+            let mut obs: Vec<f32> = o64.iter().map(|&x| x as f32).collect();
+            let mut u = self.rm.source;
+            let mut option = None;
+            let mut won = self.rm.finals.iter().any(|&f| self.rm.inside(f, &obs));
+            for _ in 0..horizon {
+                if won {
+                    break;
+                }
+                if option.is_none() {
+                    option = self.greedy_option(&obs, u);
+                }
+                let Some(e) = option else { break };
+                self.options[e].act(&obs, 1, &mut a32);
+                for (a, &m) in a64.iter_mut().zip(&a32) {
+                    *a = m as f64;
+                }
+                env.step(&a64, &mut o64);
+                obs.clear();
+                obs.extend(o64.iter().map(|&x| x as f32));
+                let u2 = self.rm.next(u, &obs);
+                if u2 != u {
+                    option = None;
+                    u = u2;
+                }
+                won = self.rm.finals.iter().any(|&f| self.rm.inside(f, &obs));
+            }
+            wins += won as usize;
+        }
+        wins as f64 / episodes.max(1) as f64
+    }
+}
+
+/// The reward machine of a maze task.
+pub fn maze_reward_machine(
+    task: &crate::spec::Task,
+    mt: &MazeTask,
+) -> Result<RewardMachine, String> {
+    for &(_, v) in task
+        .ilg
+        .edges
+        .iter()
+        .map(|e| (e.from, e.to))
+        .collect::<Vec<_>>()
+        .iter()
+    {
+        if mt.disks[v].is_none() {
+            return Err(format!(
+                "vertex \"{}\" has no landmark: HRM needs one per RM state",
+                task.ilg.name(v)
+            ));
+        }
+    }
+    Ok(RewardMachine::new(&task.ilg, mt.disks.clone()))
+}
+
+// ---------------------------------------------------------------------------------------
+// Checkpoints: every network, optimiser, both replays, the RNG and the counters.
+
+use crate::learn::checkpoint::{
+    CheckpointError, Loaded, TensorFile, load_adam, load_replay, save_adam, save_replay,
+};
+
+impl HrmAgent {
+    /// Adds the whole agent to `tf` under `p`.
+    pub fn save(&self, tf: &mut TensorFile, p: &str) {
+        for (e, o) in self.options.iter().enumerate() {
+            let q = format!("{p}.option{e}");
+            tf.f32(format!("{q}.actor"), &o.actor.params);
+            tf.f32(format!("{q}.critic"), &o.critic.params);
+            tf.f32(format!("{q}.actor_target"), &o.actor_target.params);
+            tf.f32(format!("{q}.critic_target"), &o.critic_target.params);
+            save_adam(tf, &format!("{q}.actor_opt"), &o.actor_opt);
+            save_adam(tf, &format!("{q}.critic_opt"), &o.critic_opt);
+        }
+        tf.f32(format!("{p}.meta"), &self.meta.net.params);
+        tf.f32(format!("{p}.meta_target"), &self.meta.target.params);
+        save_adam(tf, &format!("{p}.meta_opt"), &self.meta.opt);
+        save_replay(tf, &format!("{p}.replay"), &self.replay);
+        save_replay(tf, &format!("{p}.meta_replay"), &self.meta_replay);
+        tf.meta(format!("{p}.rng"), &self.rng);
+        tf.meta(format!("{p}.steps"), &self.steps);
+    }
+
+    /// Restores an agent saved under `p` into a fresh agent of the same shape.
+    pub fn load(&mut self, l: &Loaded, p: &str) -> Result<(), CheckpointError> {
+        let read = |name: String, into: &mut Vec<f32>| -> Result<(), CheckpointError> {
+            let v = l.f32(&name)?;
+            if v.len() != into.len() {
+                return Err(CheckpointError::Invalid {
+                    path: std::path::PathBuf::from(&name),
+                    what: format!("{name} has {} values, expected {}", v.len(), into.len()),
+                });
+            }
+            *into = v;
+            Ok(())
+        };
+        for (e, o) in self.options.iter_mut().enumerate() {
+            let q = format!("{p}.option{e}");
+            read(format!("{q}.actor"), &mut o.actor.params)?;
+            read(format!("{q}.critic"), &mut o.critic.params)?;
+            read(format!("{q}.actor_target"), &mut o.actor_target.params)?;
+            read(format!("{q}.critic_target"), &mut o.critic_target.params)?;
+            load_adam(l, &format!("{q}.actor_opt"), &mut o.actor_opt)?;
+            load_adam(l, &format!("{q}.critic_opt"), &mut o.critic_opt)?;
+        }
+        read(format!("{p}.meta"), &mut self.meta.net.params)?;
+        read(format!("{p}.meta_target"), &mut self.meta.target.params)?;
+        load_adam(l, &format!("{p}.meta_opt"), &mut self.meta.opt)?;
+        self.replay = load_replay(l, &format!("{p}.replay"))?;
+        self.meta_replay = load_replay(l, &format!("{p}.meta_replay"))?;
+        self.rng = l.meta(&format!("{p}.rng"))?;
+        self.steps = l.meta(&format!("{p}.steps"))?;
+        Ok(())
+    }
+
+    /// The acting parts (option actors, meta-controller), for keeping the best.
+    pub fn snapshot(&self) -> (Vec<Mlp>, Mlp) {
+        (
+            self.options.iter().map(|o| o.actor.clone()).collect(),
+            self.meta.net.clone(),
+        )
+    }
+
+    /// Puts acting parts taken by [`HrmAgent::snapshot`] back (for evaluating them).
+    pub fn set_acting(&mut self, actors: &[Mlp], meta: &Mlp) {
+        for (o, a) in self.options.iter_mut().zip(actors) {
+            o.actor = a.clone();
+        }
+        self.meta.net = meta.clone();
+    }
+}
