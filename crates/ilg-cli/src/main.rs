@@ -166,121 +166,94 @@ enum Command {
     },
 }
 
+/// What every baseline command takes besides its own settings.
+#[derive(clap::Args)]
+struct BaselineRun {
+    /// A built-in maze task name or a path to a task file.
+    task: String,
+    /// The seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Several seeds, e.g. 0-4: one run each as child processes, --jobs at a time, in
+    /// --out/seedN.
+    #[arg(long, conflicts_with = "seed")]
+    seeds: Option<String>,
+    /// Runs at a time with --seeds (one per core by default).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Override a setting, as section.key=value (docs/baselines.md names the keys).
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+    overrides: Vec<String>,
+    /// The run directory (default runs/<task>-<baseline>-seed<N>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Rollouts of each evaluation during training (0: none, for BC).
+    #[arg(long, default_value_t = 100)]
+    eval_episodes: usize,
+    /// Rollouts of the final evaluation.
+    #[arg(long, default_value_t = 1000)]
+    final_episodes: usize,
+    /// Worker threads for the matrix products (default 1; results do not depend on it).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// No progress display; only the final summary.
+    #[arg(long)]
+    quiet: bool,
+}
+
+impl BaselineRun {
+    /// With --seeds: runs every seed as a child process into `out` (default runs/`name`).
+    fn seeds(&self, name: &str) -> Option<Result<ExitCode>> {
+        let seeds = self.seeds.as_ref()?;
+        let base = self
+            .out
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("runs").join(name));
+        Some(train_seeds(seeds, self.jobs, &base))
+    }
+
+    /// The run directory of a single seed.
+    fn dir(&self, name: &str) -> PathBuf {
+        self.out
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("runs").join(format!("{name}-seed{}", self.seed)))
+    }
+}
+
 #[derive(Subcommand)]
 enum BaselineCommand {
     /// HRM: the ILG as a reward machine; one DDPG option per edge on the shaped reward
     /// (-distance to the target landmark's centre, +1000 on entering it), a DQN meta-controller
-    /// over the current RM state's options; resumable with `ilg resume`.
+    /// over the current RM state's options; resumable with `ilg resume`. Settings: --set
+    /// hrm.key=value.
     Hrm {
-        /// A built-in maze task name or a path to a task file.
-        task: String,
-        /// The seed.
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Several seeds, e.g. 0-4: one run each as child processes, --jobs at a time, in
-        /// --out/seedN.
-        #[arg(long, conflicts_with = "seed")]
-        seeds: Option<String>,
-        /// Runs at a time with --seeds (one per core by default).
-        #[arg(long)]
-        jobs: Option<usize>,
-        /// Override a setting: hrm.key=value, e.g. hrm.budget_steps=2000000 (docs/baselines.md).
-        #[arg(long = "set", value_name = "hrm.KEY=VALUE")]
-        overrides: Vec<String>,
-        /// The run directory (default runs/<task>-hrm-seed<N>).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Rollouts of each evaluation (every hrm.eval_every env steps).
-        #[arg(long, default_value_t = 100)]
-        eval_episodes: usize,
-        /// Rollouts of the final evaluation of the best-evaluated hierarchy.
-        #[arg(long, default_value_t = 1000)]
-        final_episodes: usize,
-        /// Worker threads for the matrix products (default 1).
-        #[arg(long)]
-        threads: Option<usize>,
-        /// No progress display; only the final summary.
-        #[arg(long)]
-        quiet: bool,
+        #[command(flatten)]
+        run: BaselineRun,
     },
     /// RCE end to end: the same RCE learner from the source straight to the final landmark,
     /// with --examples examples of it and an episode as long as the whole route; run as
     /// ILG-Learn on that one-edge ILG (resumable with `ilg resume`, plotted with `ilg plot`).
+    /// Settings: --set planner.key=value / learner.key=value, as for `ilg train`.
     Rce {
-        /// A built-in maze task name or a path to a task file.
-        task: String,
+        #[command(flatten)]
+        run: BaselineRun,
         /// Examples of the final landmark (the paper: 100 and 1000).
         #[arg(long, default_value_t = 100)]
         examples: usize,
-        /// The run's seed.
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Several seeds, e.g. 0-4: one run each as child processes, --jobs at a time, in
-        /// --out/seedN.
-        #[arg(long, conflicts_with = "seed")]
-        seeds: Option<String>,
-        /// Runs at a time with --seeds (one per core by default).
-        #[arg(long)]
-        jobs: Option<usize>,
-        /// Override a parameter: section.key=value, as for `ilg train`.
-        #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
-        overrides: Vec<String>,
         /// `quick` (64 hidden units; the paper's 100k-step intervals are kept, as one
         /// estimate costs 30 whole-route episodes) or `paper` (the task file's settings).
         #[arg(long, default_value = "quick")]
         profile: String,
-        /// The run directory (default runs/<task>-rce<examples>-seed<N>).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Rollouts of the whole-task evaluation after each interval.
-        #[arg(long, default_value_t = 100)]
-        eval_episodes: usize,
-        /// Rollouts of the final evaluation printed at the end.
-        #[arg(long, default_value_t = 1000)]
-        final_episodes: usize,
-        /// Worker threads for the learner's matrix products (default 1).
-        #[arg(long)]
-        threads: Option<usize>,
-        /// No progress display; only the final summary.
-        #[arg(long)]
-        quiet: bool,
     },
     /// Behaviour cloning (MLP, 2 x 512, Huber, Adam 1e-4) on demonstrations of the scripted
     /// noisy demonstrator along the ILG's route; early stopping on held-out demonstrations.
+    /// Settings: --set bc.key=value.
     Bc {
-        /// A built-in maze task name or a path to a task file.
-        task: String,
+        #[command(flatten)]
+        run: BaselineRun,
         /// Training demonstrations (the paper's Table 1 uses 100; Table 4 1, 10, 100).
         #[arg(long, default_value_t = 100)]
         demos: usize,
-        /// The seed (demonstrations, weights, minibatches).
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        /// Several seeds, e.g. 0-4: one run each as child processes, --jobs at a time, in
-        /// --out/seedN.
-        #[arg(long, conflicts_with = "seed")]
-        seeds: Option<String>,
-        /// Runs at a time with --seeds (one per core by default).
-        #[arg(long)]
-        jobs: Option<usize>,
-        /// Override a setting: bc.key=value, e.g. bc.hidden=256 (keys: docs/baselines.md).
-        #[arg(long = "set", value_name = "bc.KEY=VALUE")]
-        overrides: Vec<String>,
-        /// The run directory (default runs/<task>-bc<demos>-seed<N>).
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Rollouts of the whole-task evaluation at each validation measurement (0: none).
-        #[arg(long, default_value_t = 100)]
-        eval_episodes: usize,
-        /// Rollouts of the final evaluation of the kept network.
-        #[arg(long, default_value_t = 1000)]
-        final_episodes: usize,
-        /// Worker threads for the matrix products (default 1; results do not depend on it).
-        #[arg(long)]
-        threads: Option<usize>,
-        /// No progress display; only the final summary.
-        #[arg(long)]
-        quiet: bool,
     },
 }
 
@@ -452,132 +425,91 @@ fn run(cli: Cli) -> Result<ExitCode> {
         }
         Command::Eval { run, episodes } => eval(&run, episodes),
         Command::Baseline {
-            command:
-                BaselineCommand::Hrm {
-                    task,
-                    seed,
-                    seeds,
-                    jobs,
-                    overrides,
-                    out,
-                    eval_episodes,
-                    final_episodes,
-                    threads,
-                    quiet,
-                },
+            command: BaselineCommand::Hrm { run },
         } => {
-            let (path, text) = Task::resolve_text(&task)?;
+            let (path, text) = Task::resolve_text(&run.task)?;
             let t = Task::parse(&path, &text).map_err(LoadError::Invalid)?;
             let mut cfg = HrmConfig::default();
-            for o in &overrides {
+            for o in &run.overrides {
                 ilg::baseline::set_field(&mut cfg, "hrm", o).map_err(anyhow::Error::msg)?;
             }
             let name = format!("{}-hrm", t.name.to_lowercase());
-            if let Some(seeds) = seeds {
-                let base = out.unwrap_or_else(|| PathBuf::from("runs").join(name));
-                return train_seeds(&seeds, jobs, &base);
+            if let Some(done) = run.seeds(&name) {
+                return done;
             }
-            set_threads(threads)?;
-            let dir =
-                out.unwrap_or_else(|| PathBuf::from("runs").join(format!("{name}-seed{seed}")));
+            set_threads(run.threads)?;
             let info = HrmInfo {
                 version: env!("CARGO_PKG_VERSION").to_string(),
                 command: std::env::args().collect(),
-                seed,
+                seed: run.seed,
                 task: t.name.clone(),
-                eval_episodes,
+                eval_episodes: run.eval_episodes,
                 hrm: cfg,
             };
-            baseline_hrm(&dir, Some((&t, &text, &info)), final_episodes, quiet)
+            let start = Some((&t, text.as_str(), &info));
+            baseline_hrm(&run.dir(&name), start, run.final_episodes, run.quiet)
         }
         Command::Baseline {
             command:
                 BaselineCommand::Rce {
-                    task,
+                    run,
                     examples,
-                    seed,
-                    seeds,
-                    jobs,
-                    overrides,
                     profile,
-                    out,
-                    eval_episodes,
-                    final_episodes,
-                    threads,
-                    quiet,
                 },
         } => {
-            let (path, text) = Task::resolve_text(&task)?;
+            let (path, text) = Task::resolve_text(&run.task)?;
             let t = Task::parse(&path, &text).map_err(LoadError::Invalid)?;
             let derived = end_to_end_task(&t, &text, examples).map_err(anyhow::Error::msg)?;
             let name = format!("{}-rce{examples}", t.name.to_lowercase());
-            if let Some(seeds) = seeds {
-                let base = out.unwrap_or_else(|| PathBuf::from("runs").join(name));
-                return train_seeds(&seeds, jobs, &base);
+            if let Some(done) = run.seeds(&name) {
+                return done;
             }
-            set_threads(threads)?;
-            let out =
-                out.or_else(|| Some(PathBuf::from("runs").join(format!("{name}-seed{seed}"))));
+            set_threads(run.threads)?;
             let job = TrainJob {
-                seed,
-                overrides,
+                seed: run.seed,
                 profile: profile_sets(&profile, RCE_QUICK_PROFILE)?,
-                out,
-                eval_episodes,
-                final_episodes,
-                quiet,
+                out: Some(run.dir(&name)),
+                overrides: run.overrides,
+                eval_episodes: run.eval_episodes,
+                final_episodes: run.final_episodes,
+                quiet: run.quiet,
             };
             let derived_path = PathBuf::from(format!("<{} as RCE end to end>", path.display()));
             train_one(&derived_path, &derived, job)
         }
         Command::Baseline {
-            command:
-                BaselineCommand::Bc {
-                    task,
-                    demos,
-                    seed,
-                    seeds,
-                    jobs,
-                    overrides,
-                    out,
-                    eval_episodes,
-                    final_episodes,
-                    threads,
-                    quiet,
-                },
+            command: BaselineCommand::Bc { run, demos },
         } => {
-            let (path, text) = Task::resolve_text(&task)?;
+            let (path, text) = Task::resolve_text(&run.task)?;
             let t = Task::parse(&path, &text).map_err(LoadError::Invalid)?;
             let mut cfg = BcConfig {
                 demos,
                 ..BcConfig::default()
             };
-            for o in &overrides {
+            for o in &run.overrides {
                 cfg.apply_override(o).map_err(anyhow::Error::msg)?;
             }
-            if let Some(seeds) = seeds {
-                let base = out.unwrap_or_else(|| {
-                    PathBuf::from("runs").join(format!("{}-bc{}", t.name.to_lowercase(), cfg.demos))
-                });
-                return train_seeds(&seeds, jobs, &base);
+            let name = format!("{}-bc{}", t.name.to_lowercase(), cfg.demos);
+            if let Some(done) = run.seeds(&name) {
+                return done;
             }
-            set_threads(threads)?;
-            let dir = out.unwrap_or_else(|| {
-                PathBuf::from("runs").join(format!(
-                    "{}-bc{}-seed{seed}",
-                    t.name.to_lowercase(),
-                    cfg.demos
-                ))
-            });
+            set_threads(run.threads)?;
             let info = BcInfo {
                 version: env!("CARGO_PKG_VERSION").to_string(),
                 command: std::env::args().collect(),
-                seed,
+                seed: run.seed,
                 task: t.name.clone(),
-                eval_episodes,
+                eval_episodes: run.eval_episodes,
                 bc: cfg,
             };
-            baseline_bc(&t, &text, &info, &dir, final_episodes, quiet)
+            baseline_bc(
+                &t,
+                &text,
+                &info,
+                &run.dir(&name),
+                run.final_episodes,
+                run.quiet,
+            )
         }
     }
 }

@@ -46,6 +46,38 @@ pub struct RunSummary {
     pub path: Option<String>,
 }
 
+impl RunSummary {
+    /// A row with nothing measured yet.
+    fn new(dir: &Path, task: &str, method: String, config: String, seed: u64) -> Self {
+        RunSummary {
+            dir: dir.to_path_buf(),
+            task: task.to_string(),
+            method,
+            config,
+            seed,
+            success: None,
+            env_steps: None,
+            grad_steps: None,
+            queries: None,
+            illustrations: None,
+            wall_s: None,
+            stop: String::new(),
+            path: None,
+        }
+    }
+}
+
+/// `section.key=value` for every setting of `actual` that differs from `defaults`.
+fn changed_settings<T: serde::Serialize>(section: &str, defaults: &T, actual: &T) -> String {
+    let table = |t: &T| toml::Table::try_from(t).expect("invariant: plain data serialises");
+    let (a, b) = (table(defaults), table(actual));
+    b.iter()
+        .filter(|(k, v)| a.get(*k) != Some(v))
+        .map(|(k, v)| format!("{section}.{k}={v}"))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
 fn read(dir: &Path, name: &str) -> Result<String, RunError> {
     let p = dir.join(name);
     std::fs::read_to_string(&p).map_err(|cause| RunError::Io { path: p, cause })
@@ -96,21 +128,8 @@ pub fn summarise(dir: &Path) -> Result<RunSummary, RunError> {
         ),
         None => (info.task.clone(), "ILG-Learn".to_string()),
     };
-    let mut s = RunSummary {
-        dir: dir.to_path_buf(),
-        task,
-        method,
-        config: info.overrides.join(" "),
-        seed: info.seed,
-        success: None,
-        env_steps: None,
-        grad_steps: None,
-        queries: None,
-        illustrations: distinct_illustrations(dir).ok(),
-        wall_s: None,
-        stop: String::new(),
-        path: None,
-    };
+    let mut s = RunSummary::new(dir, &task, method, info.overrides.join(" "), info.seed);
+    s.illustrations = distinct_illustrations(dir).ok();
     match read(dir, "result.json") {
         Ok(text) => {
             let r: RunResult = parse(dir, "result.json", &text)?;
@@ -142,30 +161,14 @@ fn summarise_bc(dir: &Path, info: BcInfo) -> Result<RunSummary, RunError> {
         demos: info.bc.demos,
         ..Default::default()
     };
-    let (a, b) = (
-        toml::Table::try_from(&defaults).expect("invariant: plain data serialises"),
-        toml::Table::try_from(&info.bc).expect("invariant: plain data serialises"),
+    let mut s = RunSummary::new(
+        dir,
+        &info.task,
+        format!("BC (MLP), {} demos", info.bc.demos),
+        changed_settings("bc", &defaults, &info.bc),
+        info.seed,
     );
-    let config: Vec<String> = b
-        .iter()
-        .filter(|(k, v)| a.get(*k) != Some(v))
-        .map(|(k, v)| format!("bc.{k}={v}"))
-        .collect();
-    let mut s = RunSummary {
-        dir: dir.to_path_buf(),
-        task: info.task.clone(),
-        method: format!("BC (MLP), {} demos", info.bc.demos),
-        config: config.join(" "),
-        seed: info.seed,
-        success: None,
-        env_steps: None,
-        grad_steps: None,
-        queries: None,
-        illustrations: None,
-        wall_s: None,
-        stop: "unfinished".into(),
-        path: None,
-    };
+    s.stop = "unfinished".into();
     if let Ok(text) = read(dir, "result.json") {
         let r: BcResult = parse(dir, "result.json", &text)?;
         s.success = Some((r.eval.success_rate, r.eval.episodes));
@@ -181,31 +184,14 @@ fn summarise_bc(dir: &Path, info: BcInfo) -> Result<RunSummary, RunError> {
 }
 
 fn summarise_hrm(dir: &Path, info: HrmInfo) -> Result<RunSummary, RunError> {
-    let (a, b) = (
-        toml::Table::try_from(crate::baseline::hrm::HrmConfig::default())
-            .expect("invariant: plain data serialises"),
-        toml::Table::try_from(&info.hrm).expect("invariant: plain data serialises"),
+    let defaults = crate::baseline::hrm::HrmConfig::default();
+    let mut s = RunSummary::new(
+        dir,
+        &info.task,
+        "HRM".into(),
+        changed_settings("hrm", &defaults, &info.hrm),
+        info.seed,
     );
-    let config: Vec<String> = b
-        .iter()
-        .filter(|(k, v)| a.get(*k) != Some(v))
-        .map(|(k, v)| format!("hrm.{k}={v}"))
-        .collect();
-    let mut s = RunSummary {
-        dir: dir.to_path_buf(),
-        task: info.task.clone(),
-        method: "HRM".into(),
-        config: config.join(" "),
-        seed: info.seed,
-        success: None,
-        env_steps: None,
-        grad_steps: None,
-        queries: None,
-        illustrations: None,
-        wall_s: None,
-        stop: String::new(),
-        path: None,
-    };
     match read(dir, "result.json") {
         Ok(text) => {
             let r: HrmResult = parse(dir, "result.json", &text)?;
