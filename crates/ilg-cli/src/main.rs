@@ -931,24 +931,36 @@ fn plot(runs: &[PathBuf], output: &Path) -> Result<ExitCode> {
     let mut groups: Vec<ilg::run::plot::CurveGroup> = Vec::new();
     let mut tasks = Vec::new();
     for dir in runs {
-        let r = MazeRun::open(dir).with_context(|| format!("reading run {}", dir.display()))?;
-        let label = if r.info.overrides.is_empty() {
-            r.task.name.clone()
+        let (task, label, curve) = if is_hrm_run(dir) {
+            let c = ilg::baseline::hrm_curve(dir)
+                .with_context(|| format!("reading run {}", dir.display()))?;
+            (c.task, c.label, c.curve)
         } else {
-            format!("{} {}", r.task.name, r.info.overrides.join(" "))
+            let r = MazeRun::open(dir).with_context(|| format!("reading run {}", dir.display()))?;
+            let label = if r.info.overrides.is_empty() {
+                r.task.name.clone()
+            } else {
+                format!("{} {}", r.task.name, r.info.overrides.join(" "))
+            };
+            let curve = r
+                .metrics
+                .iter()
+                .map(|m| (m.env_steps, m.success_rate))
+                .collect();
+            (r.task.name.clone(), label, curve)
         };
-        if !tasks.contains(&r.task.name) {
-            tasks.push(r.task.name.clone());
+        if !tasks.contains(&task) {
+            tasks.push(task);
         }
         match groups.iter_mut().find(|g| g.label == label) {
-            Some(g) => g.runs.push(r.metrics.clone()),
+            Some(g) => g.runs.push(curve),
             None => groups.push(ilg::run::plot::CurveGroup {
                 label,
-                runs: vec![r.metrics.clone()],
+                runs: vec![curve],
             }),
         }
     }
-    let title = format!("ILG-Learn: {}", tasks.join(", "));
+    let title = format!("Whole-task success: {}", tasks.join(", "));
     let svg = ilg::run::plot::curves_svg(&groups, &title).map_err(anyhow::Error::msg)?;
     ilg::run::write_atomic(output, svg.as_bytes())?;
     println!(

@@ -733,6 +733,14 @@ fn baseline_hrm_trains_resumes_and_tabulates() {
     let o = ilg(&["table", dir.to_str().unwrap()]);
     let t = text(&o.stdout);
     assert!(t.contains("| TwoRooms | HRM | hrm.budget_steps=1000 hrm.eval_every=500 hrm.hidden=16 hrm.meta_hidden=8 hrm.random_steps=300 | 0 | **"), "{t}");
+    let svg = dir.join("curves.svg");
+    let o = ilg(&["plot", dir.to_str().unwrap(), "-o", svg.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(
+        std::fs::read_to_string(&svg)
+            .unwrap()
+            .contains("TwoRooms HRM hrm.budget_steps=1000")
+    );
     let o = ilg(&[
         "baseline",
         "hrm",

@@ -454,3 +454,37 @@ where
         .map_err(|e| format!("--set {text}: {}", e.to_string().trim()))?;
     Ok(())
 }
+
+/// An HRM run's learning curve for `ilg plot`: its task, a legend label (task, "HRM", the
+/// settings that differ from the defaults) and (env steps, success) per evaluation.
+pub fn hrm_curve(dir: &Path) -> Result<LabelledCurve, RunError> {
+    let read = |name: &str| std::fs::read_to_string(dir.join(name)).map_err(io(&dir.join(name)));
+    let info: HrmInfo = serde_json::from_str(&read("run.json")?)
+        .map_err(|e| RunError::Dir(format!("{}: {e}", dir.join("run.json").display())))?;
+    let text = read("metrics.csv")?;
+    let mut curve = Vec::new();
+    for row in csv::Reader::from_reader(text.as_bytes()).deserialize::<HrmRow>() {
+        let r =
+            row.map_err(|e| RunError::Dir(format!("{}: {e}", dir.join("metrics.csv").display())))?;
+        curve.push((r.env_steps, r.success_rate));
+    }
+    let settings = crate::run::summary::changed_settings("hrm", &HrmConfig::default(), &info.hrm);
+    let label = format!("{} HRM {settings}", info.task)
+        .trim_end()
+        .to_string();
+    Ok(LabelledCurve {
+        task: info.task,
+        label,
+        curve,
+    })
+}
+
+/// A run's learning curve with its task and legend label.
+pub struct LabelledCurve {
+    /// The task.
+    pub task: String,
+    /// The legend label.
+    pub label: String,
+    /// (env steps, whole-task success) per evaluation.
+    pub curve: Vec<crate::run::plot::CurvePoint>,
+}

@@ -6,25 +6,27 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::collections::VecDeque;
 
-use super::MetricsRow;
 use crate::planner::{Planner, path_vertices};
 use crate::spec::Ilg;
 
-/// One configuration's runs (one per seed): (label, rows of each run).
+/// One evaluation of a learning curve: (all env steps so far, whole-task success).
+pub type CurvePoint = (u64, f64);
+
+/// One configuration's runs (one per seed): (label, points of each run).
 pub struct CurveGroup {
     /// Legend label.
     pub label: String,
-    /// Each seed's metrics.
-    pub runs: Vec<Vec<MetricsRow>>,
+    /// Each seed's curve, in order of env steps.
+    pub runs: Vec<Vec<CurvePoint>>,
 }
 
 /// The value of a run's success curve at env step x: the last evaluation at or before x, 0
 /// before the first; flat after the run's end.
-fn at(rows: &[MetricsRow], x: f64) -> f64 {
+fn at(rows: &[CurvePoint], x: f64) -> f64 {
     rows.iter()
-        .take_while(|r| r.env_steps as f64 <= x)
+        .take_while(|r| r.0 as f64 <= x)
         .last()
-        .map_or(0.0, |r| r.success_rate)
+        .map_or(0.0, |r| r.1)
 }
 
 /// Learning curves as SVG text.
@@ -32,7 +34,7 @@ pub fn curves_svg(groups: &[CurveGroup], title: &str) -> Result<String, String> 
     let x_max = groups
         .iter()
         .flat_map(|g| g.runs.iter().flat_map(|r| r.last()))
-        .map(|r| r.env_steps as f64)
+        .map(|r| r.0 as f64)
         .fold(1.0, f64::max);
     let mut out = String::new();
     {

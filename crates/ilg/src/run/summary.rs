@@ -68,7 +68,7 @@ impl RunSummary {
 }
 
 /// `section.key=value` for every setting of `actual` that differs from `defaults`.
-fn changed_settings<T: serde::Serialize>(section: &str, defaults: &T, actual: &T) -> String {
+pub fn changed_settings<T: serde::Serialize>(section: &str, defaults: &T, actual: &T) -> String {
     let table = |t: &T| toml::Table::try_from(t).expect("invariant: plain data serialises");
     let (a, b) = (table(defaults), table(actual));
     b.iter()
