@@ -547,6 +547,14 @@ fn baseline_bc_trains_and_rejects_bad_input() {
         text(&o.stdout)
     );
     assert!(std::fs::read_to_string(&svg).unwrap().contains("<polyline"));
+    // Commands of ILG-Learn runs say what a BC run is instead.
+    let o = ilg(&["resume", dir.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o.stderr).contains("is a BC baseline run"),
+        "{}",
+        text(&o.stderr)
+    );
     // The same directory again: refused, nothing overwritten.
     let o = ilg(&[
         "baseline",

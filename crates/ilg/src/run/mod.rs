@@ -278,8 +278,13 @@ impl MazeRun {
     pub fn open(dir: &Path) -> Result<Self, RunError> {
         let read =
             |name: &str| std::fs::read_to_string(dir.join(name)).map_err(io(&dir.join(name)));
-        let info: RunInfo = serde_json::from_str(&read("run.json")?)
-            .map_err(|e| RunError::Dir(format!("{}: {e}", dir.join("run.json").display())))?;
+        let info_text = read("run.json")?;
+        let info: RunInfo = serde_json::from_str(&info_text).map_err(|e| {
+            RunError::Dir(
+                baseline_run_note(dir, &info_text)
+                    .unwrap_or_else(|| format!("{}: {e}", dir.join("run.json").display())),
+            )
+        })?;
         let text = read("task.toml")?;
         let mut task = Task::parse(&dir.join("task.toml"), &text)
             .map_err(|e| RunError::Task(e.to_string()))?;
@@ -588,6 +593,27 @@ pub fn load_path_policy(path: &Path, p: &str) -> Result<PathPolicy<RcePolicy>, C
         policy = policy.then(RcePolicy::new(Mlp { sizes, params }), horizon);
     }
     Ok(policy)
+}
+
+/// If `dir` holds a BC or HRM baseline run, what can be done with it instead of what
+/// only an ILG-Learn run (or RCE end to end) supports.
+fn baseline_run_note(dir: &Path, info_text: &str) -> Option<String> {
+    use crate::baseline::{BcInfo, HrmInfo};
+    let d = dir.display();
+    if serde_json::from_str::<BcInfo>(info_text).is_ok() {
+        return Some(format!(
+            "{d} is a BC baseline run (`ilg baseline bc`), not an ILG-Learn run: it has no planner \
+             to resume, evaluate or draw; its result.json holds its 1000-rollout evaluation \
+             (`ilg table {d}`), `ilg render {d}` draws its rollouts"
+        ));
+    }
+    if serde_json::from_str::<HrmInfo>(info_text).is_ok() {
+        return Some(format!(
+            "{d} is an HRM baseline run (`ilg baseline hrm`), not an ILG-Learn run: `ilg resume \
+             {d}` continues it, `ilg table {d}` and `ilg plot {d}` show it"
+        ));
+    }
+    None
 }
 
 /// The newest complete checkpoint directory of a run, if any.
