@@ -938,7 +938,7 @@ fn plot(runs: &[PathBuf], output: &Path) -> Result<ExitCode> {
         } else {
             let r = MazeRun::open(dir).with_context(|| format!("reading run {}", dir.display()))?;
             let label = if r.info.overrides.is_empty() {
-                r.task.name.clone()
+                format!("{} (the task file's settings)", r.task.name)
             } else {
                 format!("{} {}", r.task.name, r.info.overrides.join(" "))
             };
