@@ -15,6 +15,7 @@
 //! leaves the last complete interval on disk and `ilg resume` continues from it exactly.
 
 pub mod eval;
+pub mod paper;
 pub mod plot;
 pub mod summary;
 

@@ -278,7 +278,7 @@ pub fn markdown(rows: &[RunSummary]) -> String {
         }
     }
     out.push_str(
-        "\n| task | method | settings | runs (finished) | mean success | min | max | median env steps |\n|---|---|---|---|---|---|---|---|\n",
+        "\n| task | method | settings | runs (finished) | mean success | min | max | median env steps | paper |\n|---|---|---|---|---|---|---|---|---|\n",
     );
     for (task, method, config) in keys {
         let group: Vec<&RunSummary> = rows
@@ -300,7 +300,7 @@ pub fn markdown(rows: &[RunSummary]) -> String {
         };
         let _ = writeln!(
             out,
-            "| {task} | {method} | {} | {} ({}) | {} | {} | {} | {} |",
+            "| {task} | {method} | {} | {} ({}) | {} | {} | {} | {} | {} |",
             if config.is_empty() { "–" } else { config },
             group.len(),
             done.len(),
@@ -312,6 +312,8 @@ pub fn markdown(rows: &[RunSummary]) -> String {
             } else {
                 thousands(steps[steps.len() / 2])
             },
+            super::paper::reported(task, method, config)
+                .map_or("–".into(), |p| format!("{p:.3}")),
         );
     }
     out
