@@ -58,7 +58,7 @@ fn setting<'a>(config: &'a str, key: &str) -> Option<&'a str> {
         .filter_map(|kv| kv.split_once('='))
         .filter(|(k, _)| *k == key)
         .map(|(_, v)| v)
-        .last()
+        .next_back()
 }
 
 /// The paper's success for a configuration as `ilg table` names it (task, method, settings),
