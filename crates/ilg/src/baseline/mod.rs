@@ -1,12 +1,16 @@
 //! Baselines the paper compares ILG-Learn with (§5, App. D), run on the same tasks and judged
-//! by the same 1000-rollout any-time whole-task success.
+//! by the same any-time whole-task success from the same evaluation starts
+//! (`docs/baselines.md`): [`rce`] (RCE end to end, an ILG-Learn run on a one-edge task file),
+//! [`bc`] (behaviour cloning with an MLP) and [`hrm`] (hierarchical RL with reward machines).
 //!
+//! A BC or HRM run directory:
 //! ```text
-//! RUN/run.json          what was asked: command, seed, task, settings
-//! RUN/task.toml         the task file as given
-//! RUN/metrics.csv       one row per validation measurement
-//! RUN/result.json       the outcome, with the evaluation of the kept network
-//! RUN/policy.safetensors the kept network and its observation standardisation
+//! RUN/run.json                what was asked: command, seed, task, settings
+//! RUN/task.toml               the task file as given
+//! RUN/metrics.csv             one row per validation measurement (BC) or evaluation (HRM)
+//! RUN/checkpoint.safetensors  HRM: the whole agent after the last evaluation (for resume)
+//! RUN/result.json             the outcome, with the evaluation of the kept policy
+//! RUN/policy.safetensors      the kept policy (BC: with its observation standardisation)
 //! ```
 
 pub mod bc;
