@@ -1,6 +1,7 @@
 //! Environments with Gymnasium semantics. The planner and learners use only [`Env`]; an env
 //! knows nothing of landmarks except through the teacher.
 
+pub mod gym;
 pub mod maze;
 pub mod pendulum;
 pub mod spec;

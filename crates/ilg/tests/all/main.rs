@@ -2,6 +2,7 @@
 
 mod baseline;
 mod env_runner;
+mod gym;
 mod learn;
 mod maze;
 mod planner;

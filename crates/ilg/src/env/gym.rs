@@ -1,0 +1,289 @@
+//! Gymnasium environments through a Python bridge: one `python3` process (the bundled
+//! `python/ilg_bridge.py`, run with `-c`) hosts every instance; each [`GymEnv`] is one instance
+//! in it, and a clone is a new instance of the same spec (as [`crate::env::VecEnv`] and the
+//! planner's estimation rollouts need). Requests and answers are JSON lines; floats cross
+//! exactly (Python writes `repr`, serde_json reads with `float_roundtrip`).
+//!
+//! The interpreter is `$ILG_PYTHON` if set, else `python3`; it needs `gymnasium` and `numpy`.
+
+use serde::{Deserialize, Serialize};
+use serde_json::{Value, json};
+use std::io::{BufRead, BufReader, Write};
+use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
+use std::sync::{Arc, Mutex};
+
+use super::{Env, Outcome};
+
+/// The bridge script, bundled so that `ilg` works from any directory.
+const SCRIPT: &str = include_str!("../../../../python/ilg_bridge.py");
+
+/// Which Gymnasium env to make, and how actions map onto it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GymSpec {
+    /// The registered id, e.g. `Pendulum-v1`.
+    pub id: String,
+    /// Keyword arguments of `gymnasium.make`.
+    #[serde(default)]
+    pub kwargs: serde_json::Map<String, Value>,
+    /// Map actions in [−1, 1] (a tanh policy's range) affinely onto the action space's bounds;
+    /// otherwise actions pass as they are.
+    #[serde(default)]
+    pub rescale_actions: bool,
+}
+
+/// Why the bridge failed.
+#[derive(Debug, thiserror::Error)]
+pub enum GymError {
+    /// The interpreter could not be started.
+    #[error(
+        "cannot start the Gymnasium bridge with `{python}`: {cause} (set ILG_PYTHON to a Python with gymnasium and numpy)"
+    )]
+    Spawn {
+        /// The interpreter.
+        python: String,
+        /// The OS error.
+        cause: std::io::Error,
+    },
+    /// The bridge process ended or its pipe broke.
+    #[error("the Gymnasium bridge stopped answering ({0}); is gymnasium installed for ILG_PYTHON?")]
+    Gone(String),
+    /// The bridge answered with an error.
+    #[error("Gymnasium ({env}): {message}")]
+    Env {
+        /// The env id.
+        env: String,
+        /// Python's message.
+        message: String,
+    },
+}
+
+struct Bridge {
+    child: Child,
+    stdin: ChildStdin,
+    stdout: BufReader<ChildStdout>,
+    next_id: u64,
+    line: String,
+}
+
+impl Bridge {
+    fn spawn() -> Result<Self, GymError> {
+        let python = std::env::var("ILG_PYTHON").unwrap_or_else(|_| "python3".into());
+        let mut child = Command::new(&python)
+            .args(["-u", "-c", SCRIPT])
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .map_err(|cause| GymError::Spawn {
+                python: python.clone(),
+                cause,
+            })?;
+        let stdin = child.stdin.take().expect("invariant: piped");
+        let stdout = BufReader::new(child.stdout.take().expect("invariant: piped"));
+        Ok(Bridge {
+            child,
+            stdin,
+            stdout,
+            next_id: 0,
+            line: String::new(),
+        })
+    }
+
+    fn call(&mut self, env: &str, req: &Value) -> Result<Value, GymError> {
+        let gone = |e: &dyn std::fmt::Display| GymError::Gone(e.to_string());
+        writeln!(self.stdin, "{req}").map_err(|e| gone(&e))?;
+        self.stdin.flush().map_err(|e| gone(&e))?;
+        self.line.clear();
+        let n = self
+            .stdout
+            .read_line(&mut self.line)
+            .map_err(|e| gone(&e))?;
+        if n == 0 {
+            return Err(GymError::Gone("end of output".into()));
+        }
+        let rep: Value = serde_json::from_str(&self.line).map_err(|e| {
+            GymError::Gone(format!("unreadable answer {:?}: {e}", self.line.trim()))
+        })?;
+        if let Some(msg) = rep.get("error").and_then(Value::as_str) {
+            return Err(GymError::Env {
+                env: env.to_string(),
+                message: msg.to_string(),
+            });
+        }
+        Ok(rep)
+    }
+}
+
+impl Drop for Bridge {
+    fn drop(&mut self) {
+        // Closing stdin ends the bridge's loop; kill in case it is stuck.
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// One Gymnasium env instance in the shared bridge process.
+pub struct GymEnv {
+    bridge: Arc<Mutex<Bridge>>,
+    id: u64,
+    spec: GymSpec,
+    obs_dim: usize,
+    act_dim: usize,
+    low: Vec<f64>,
+    high: Vec<f64>,
+}
+
+#[derive(Deserialize)]
+struct Made {
+    obs_dim: usize,
+    act_dim: usize,
+    act_low: Vec<f64>,
+    act_high: Vec<f64>,
+}
+
+#[derive(Deserialize)]
+struct Stepped {
+    obs: Vec<f64>,
+    reward: f64,
+    terminated: bool,
+    truncated: bool,
+}
+
+#[derive(Deserialize)]
+struct Observed {
+    obs: Vec<f64>,
+}
+
+fn parse<T: for<'de> Deserialize<'de>>(env: &str, v: Value) -> Result<T, GymError> {
+    serde_json::from_value(v).map_err(|e| GymError::Env {
+        env: env.to_string(),
+        message: format!("unexpected answer: {e}"),
+    })
+}
+
+impl GymEnv {
+    /// Starts a bridge process and makes the first instance of `spec` in it.
+    pub fn new(spec: GymSpec) -> Result<Self, GymError> {
+        Self::make(Arc::new(Mutex::new(Bridge::spawn()?)), spec)
+    }
+
+    fn make(bridge: Arc<Mutex<Bridge>>, spec: GymSpec) -> Result<Self, GymError> {
+        let (id, made) = {
+            let mut b = bridge
+                .lock()
+                .expect("invariant: the bridge lock is not poisoned");
+            let id = b.next_id;
+            b.next_id += 1;
+            let rep = b.call(
+                &spec.id,
+                &json!({"op": "make", "id": id, "env": spec.id, "kwargs": spec.kwargs}),
+            )?;
+            (id, parse::<Made>(&spec.id, rep)?)
+        };
+        Ok(GymEnv {
+            bridge,
+            id,
+            obs_dim: made.obs_dim,
+            act_dim: made.act_dim,
+            low: made.act_low,
+            high: made.act_high,
+            spec,
+        })
+    }
+
+    /// Another instance of the same spec in the same process.
+    pub fn try_clone(&self) -> Result<Self, GymError> {
+        Self::make(self.bridge.clone(), self.spec.clone())
+    }
+
+    fn call(&self, req: Value) -> Result<Value, GymError> {
+        self.bridge
+            .lock()
+            .expect("invariant: the bridge lock is not poisoned")
+            .call(&self.spec.id, &req)
+    }
+
+    /// Action bounds (low, high) per component.
+    pub fn action_bounds(&self) -> (&[f64], &[f64]) {
+        (&self.low, &self.high)
+    }
+
+    /// Resets with `seed`; writes the observation.
+    pub fn try_reset(&mut self, seed: u64, obs: &mut [f64]) -> Result<(), GymError> {
+        let rep = self.call(json!({"op": "reset", "id": self.id, "seed": seed}))?;
+        let o: Observed = parse(&self.spec.id, rep)?;
+        obs.copy_from_slice(&o.obs);
+        Ok(())
+    }
+
+    /// Steps with `action`; writes the next observation.
+    pub fn try_step(&mut self, action: &[f64], obs: &mut [f64]) -> Result<Outcome, GymError> {
+        let a: Vec<f64> = if self.spec.rescale_actions {
+            action
+                .iter()
+                .zip(self.low.iter().zip(&self.high))
+                .map(|(&x, (&lo, &hi))| lo + (x.clamp(-1.0, 1.0) + 1.0) * 0.5 * (hi - lo))
+                .collect()
+        } else {
+            action.to_vec()
+        };
+        let rep = self.call(json!({"op": "step", "id": self.id, "action": a}))?;
+        let s: Stepped = parse(&self.spec.id, rep)?;
+        obs.copy_from_slice(&s.obs);
+        Ok(Outcome {
+            reward: s.reward,
+            terminated: s.terminated,
+            truncated: s.truncated,
+        })
+    }
+
+    /// Sets `env.unwrapped.<attr>` to `value` (e.g. Pendulum's `state`) and writes the
+    /// observation of the new state (for replaying recorded trajectories).
+    pub fn set_state(
+        &mut self,
+        attr: &str,
+        value: &[f64],
+        obs: &mut [f64],
+    ) -> Result<(), GymError> {
+        let rep = self.call(json!({"op": "set", "id": self.id, "attr": attr, "value": value}))?;
+        let o: Observed = parse(&self.spec.id, rep)?;
+        obs.copy_from_slice(&o.obs);
+        Ok(())
+    }
+}
+
+impl Drop for GymEnv {
+    fn drop(&mut self) {
+        if let Ok(mut b) = self.bridge.lock() {
+            let _ = b.call(&self.spec.id, &json!({"op": "close", "id": self.id}));
+        }
+    }
+}
+
+impl Clone for GymEnv {
+    /// A new instance of the same spec; panics if the bridge cannot make one (it made this
+    /// one already, so that means the process died).
+    fn clone(&self) -> Self {
+        self.try_clone()
+            .unwrap_or_else(|e| panic!("cloning Gymnasium env {}: {e}", self.spec.id))
+    }
+}
+
+impl Env for GymEnv {
+    fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+    fn act_dim(&self) -> usize {
+        self.act_dim
+    }
+    /// Panics with the bridge's message if it fails (use [`GymEnv::try_reset`] to handle it).
+    fn reset(&mut self, seed: u64, obs: &mut [f64]) {
+        self.try_reset(seed, obs)
+            .unwrap_or_else(|e| panic!("resetting {}: {e}", self.spec.id))
+    }
+    /// Panics with the bridge's message if it fails (use [`GymEnv::try_step`] to handle it).
+    fn step(&mut self, action: &[f64], obs: &mut [f64]) -> Outcome {
+        self.try_step(action, obs)
+            .unwrap_or_else(|e| panic!("stepping {}: {e}", self.spec.id))
+    }
+}

@@ -1,0 +1,142 @@
+//! The Gymnasium bridge: Pendulum-v1 through it replays the recorded Gymnasium trajectories
+//! exactly; clones are independent instances; failures name the env and the cause.
+//!
+//! Needs a Python with gymnasium 1.4.0 and numpy: `$ILG_PYTHON`, else `python3`. Without one
+//! these tests say so and pass, unless `ILG_REQUIRE_GYM` is set (as `.ci/run` does, after
+//! making that Python), when they fail.
+
+use ilg::env::Env;
+use ilg::env::gym::{GymEnv, GymError, GymSpec};
+use serde::Deserialize;
+
+fn available() -> bool {
+    let python = std::env::var("ILG_PYTHON").unwrap_or_else(|_| "python3".into());
+    let ok = std::process::Command::new(&python)
+        .args(["-c", "import gymnasium, numpy"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !ok {
+        assert!(
+            std::env::var_os("ILG_REQUIRE_GYM").is_none(),
+            "ILG_REQUIRE_GYM is set but `{python}` cannot import gymnasium and numpy"
+        );
+        eprintln!("skipped: `{python}` cannot import gymnasium and numpy (set ILG_PYTHON)");
+    }
+    ok
+}
+
+fn pendulum() -> GymEnv {
+    GymEnv::new(GymSpec {
+        id: "Pendulum-v1".into(),
+        kwargs: Default::default(),
+        rescale_actions: false,
+    })
+    .unwrap()
+}
+
+#[derive(Deserialize)]
+struct Fixture {
+    episodes: Vec<Episode>,
+}
+#[derive(Deserialize)]
+struct Episode {
+    init_state: [f64; 2],
+    actions: Vec<[f64; 1]>,
+    obs: Vec<[f64; 3]>,
+    rewards: Vec<f64>,
+}
+
+#[test]
+fn pendulum_through_the_bridge_replays_the_gymnasium_fixture_exactly() {
+    if !available() {
+        return;
+    }
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/pendulum/pendulum_v1.json"
+    );
+    let f: Fixture = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let mut env = pendulum();
+    assert_eq!((env.obs_dim(), env.act_dim()), (3, 1));
+    assert_eq!(env.action_bounds(), (&[-2.0][..], &[2.0][..]));
+    let mut obs = [0.0; 3];
+    for (e, ep) in f.episodes.iter().enumerate() {
+        env.reset(e as u64, &mut obs);
+        env.set_state("state", &ep.init_state, &mut obs).unwrap();
+        for (k, a) in ep.actions.iter().enumerate() {
+            let out = env.step(a, &mut obs);
+            assert_eq!(obs, ep.obs[k], "episode {e}, step {k}: observation");
+            assert!(
+                (out.reward - ep.rewards[k]).abs() <= 1e-12,
+                "episode {e}, step {k}: reward {} vs {}",
+                out.reward,
+                ep.rewards[k]
+            );
+            assert_eq!(out.truncated, k + 1 == 200, "episode {e}, step {k}");
+            assert!(!out.terminated);
+        }
+    }
+}
+
+#[test]
+fn clones_are_independent_instances_with_seeded_resets() {
+    if !available() {
+        return;
+    }
+    let mut a = pendulum();
+    let mut b = a.clone();
+    let (mut oa, mut ob) = ([0.0; 3], [0.0; 3]);
+    a.reset(7, &mut oa);
+    b.reset(7, &mut ob);
+    assert_eq!(oa, ob, "the same seed, the same start");
+    let first = oa;
+    a.step(&[2.0], &mut oa);
+    assert_ne!(oa, first);
+    b.step(&[2.0], &mut ob);
+    assert_eq!(oa, ob, "b was not moved by a's step");
+    b.reset(8, &mut ob);
+    assert_ne!(ob, first, "another seed, another start");
+    // Rescaled actions: 1.0 maps to the upper bound, 2.0.
+    let mut c = GymEnv::new(GymSpec {
+        id: "Pendulum-v1".into(),
+        kwargs: Default::default(),
+        rescale_actions: true,
+    })
+    .unwrap();
+    let mut oc = [0.0; 3];
+    c.reset(7, &mut oc);
+    c.step(&[1.0], &mut oc);
+    assert_eq!(oc, oa);
+}
+
+#[test]
+fn bridge_failures_name_the_env_and_the_cause() {
+    if !available() {
+        return;
+    }
+    let err = |id: &str| {
+        GymEnv::new(GymSpec {
+            id: id.into(),
+            kwargs: Default::default(),
+            rescale_actions: false,
+        })
+        .err()
+        .unwrap()
+    };
+    match err("NoSuchEnv-v0") {
+        GymError::Env { env, message } => {
+            assert_eq!(env, "NoSuchEnv-v0");
+            assert!(message.contains("NoSuchEnv"), "{message}");
+        }
+        other => panic!("{other}"),
+    }
+    let e = err("CartPole-v1").to_string();
+    assert!(e.contains("only Box action spaces"), "{e}");
+    let mut env = pendulum();
+    let mut obs = [0.0; 3];
+    env.reset(0, &mut obs);
+    let e = env.try_step(&[1.0, 2.0], &mut obs).unwrap_err().to_string();
+    assert!(e.contains("Pendulum-v1") && e.contains("reshape"), "{e}");
+    // The bridge keeps serving after a failed request.
+    env.try_step(&[1.0], &mut obs).unwrap();
+}
