@@ -14,7 +14,7 @@ use ilg::env::maze::MazeTask;
 use ilg::env::maze::render::render_svg;
 use ilg::env::maze::replay::Recording;
 use ilg::planner::{Planner, Script, ScriptRunner, TraceView};
-use ilg::run::{MazeRun, QUICK_PROFILE, RunInfo};
+use ilg::run::{QUICK_PROFILE, Run, RunInfo};
 use ilg::spec::{LoadError, Task};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -348,7 +348,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Graph { run, output } => {
-            let r = MazeRun::open(&run)?;
+            let r = Run::open(&run)?;
             let title = format!(
                 "{} seed {}: the ILG after {} intervals",
                 r.task.name,
@@ -411,7 +411,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             if is_hrm_run(&run) {
                 return baseline_hrm(&run, None, final_episodes, quiet);
             }
-            let mut r = MazeRun::open(&run)?;
+            let mut r = Run::open(&run)?;
             if let Some(b) = budget_steps {
                 r.extend_budget(b)?;
                 eprintln!("{}: budget now {b} env steps", run.display());
@@ -675,7 +675,7 @@ fn train_one(path: &Path, text: &str, job: TrainJob) -> Result<ExitCode> {
         planner: t.planner.clone(),
         learner: t.learner.clone(),
     };
-    let run = MazeRun::create(t, text, info, &dir)?;
+    let run = Run::create(t, text, info, &dir)?;
     drive(run, quiet, final_episodes)
 }
 
@@ -802,7 +802,7 @@ fn set_threads(threads: Option<usize>) -> Result<()> {
         .context("starting the thread pool")
 }
 
-fn drive(mut run: MazeRun, quiet: bool, final_episodes: usize) -> Result<ExitCode> {
+fn drive(mut run: Run, quiet: bool, final_episodes: usize) -> Result<ExitCode> {
     let cfg = run.task.planner.clone();
     let bar = if quiet {
         ProgressBar::hidden()
@@ -871,7 +871,7 @@ fn drive(mut run: MazeRun, quiet: bool, final_episodes: usize) -> Result<ExitCod
 }
 
 fn eval(dir: &Path, episodes: usize) -> Result<ExitCode> {
-    let run = MazeRun::open(dir)?;
+    let run = Run::open(dir)?;
     let Some(result) = run.evaluate(episodes) else {
         println!(
             "{}: no final landmark has been reached yet: success 0",
@@ -936,7 +936,7 @@ fn plot(runs: &[PathBuf], output: &Path) -> Result<ExitCode> {
                 .with_context(|| format!("reading run {}", dir.display()))?;
             (c.task, c.label, c.curve)
         } else {
-            let r = MazeRun::open(dir).with_context(|| format!("reading run {}", dir.display()))?;
+            let r = Run::open(dir).with_context(|| format!("reading run {}", dir.display()))?;
             let label = if r.info.overrides.is_empty() {
                 format!("{} (the task file's settings)", r.task.name)
             } else {
@@ -992,7 +992,7 @@ fn render(
             t
         }
         None if is_run => {
-            let r = MazeRun::open(Path::new(task))?;
+            let r = Run::open(Path::new(task))?;
             paths.extend(r.policy_rollouts(policy_rollouts));
             r.task
         }

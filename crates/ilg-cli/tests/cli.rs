@@ -764,3 +764,17 @@ fn baseline_hrm_trains_resumes_and_tabulates() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn the_example_task_files_check() {
+    for f in ["examples/two-rooms.toml", "examples/pendulum-upright.toml"] {
+        let o = ilg(&["check", f]);
+        assert!(o.status.success(), "{f}: {}", text(&o.stderr));
+    }
+    let o = ilg(&["check", "examples/pendulum-upright.toml"]);
+    assert!(
+        text(&o.stdout).contains("gymnasium Pendulum-v1 (through the Python bridge)"),
+        "{}",
+        text(&o.stdout)
+    );
+}

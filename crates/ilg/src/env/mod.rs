@@ -5,6 +5,7 @@ pub mod gym;
 pub mod maze;
 pub mod pendulum;
 pub mod spec;
+pub mod world;
 
 use crate::spec::Landmark;
 use spec::{EnvSpec, MazeLayout, MazeLocation};
@@ -58,6 +59,27 @@ pub fn check_landmark(env: &EnvSpec, landmark: &Landmark) -> Result<(), String> 
         (EnvSpec::RobosuiteStack(_), _) => {
             Err("a robosuite-stack task takes `grasp` or `stack` landmarks".into())
         }
+        (EnvSpec::Gymnasium(_), Landmark::ObsBox { low, high }) => {
+            if low.is_empty() || low.len() != high.len() {
+                return Err(format!(
+                    "a box needs as many `low` as `high` bounds, at least one: got {} and {}",
+                    low.len(),
+                    high.len()
+                ));
+            }
+            match low
+                .iter()
+                .zip(high)
+                .position(|(l, h)| !(l.is_finite() && h.is_finite() && l <= h))
+            {
+                Some(i) => Err(format!(
+                    "box component {i}: need finite low ≤ high, got {} and {}",
+                    low[i], high[i]
+                )),
+                None => Ok(()),
+            }
+        }
+        (EnvSpec::Gymnasium(_), _) => Err("a gymnasium task takes `box` landmarks".into()),
     }
 }
 
@@ -98,6 +120,12 @@ pub fn check_env(env: &EnvSpec) -> Result<(), String> {
                 .locate(&m.start, m.maze_size_scaling)
                 .map(drop)
                 .map_err(|e| format!("start: {e}"))
+        }
+        EnvSpec::Gymnasium(g) => {
+            if g.id.trim().is_empty() {
+                return Err("id must name a registered Gymnasium env, e.g. \"Pendulum-v1\"".into());
+            }
+            Ok(())
         }
         EnvSpec::RobosuiteStack(s) => {
             if !(s.cube_size > 0.0 && s.x_range > 0.0 && s.min_separation >= 0.0) {

@@ -1,5 +1,5 @@
 //! The `[env]` section of a task file: which environment, with what settings. Tagged by kind:
-//! `[env.point-maze]` or `[env.robosuite-stack]`.
+//! `[env.point-maze]`, `[env.robosuite-stack]` or `[env.gymnasium]`.
 
 use serde::{Deserialize, Serialize};
 
@@ -11,6 +11,30 @@ pub enum EnvSpec {
     PointMaze(MazeSpec),
     /// robosuite's Stack as the paper modified it (`stack.md`), through the Python bridge.
     RobosuiteStack(StackSpec),
+    /// Any Gymnasium env with a Box action space, through the Python bridge
+    /// ([`crate::env::gym`]); landmarks are boxes in its observation space.
+    Gymnasium(GymTaskSpec),
+}
+
+/// Settings of a Gymnasium task.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GymTaskSpec {
+    /// The registered env id, e.g. `Pendulum-v1`.
+    pub id: String,
+    /// Keyword arguments of `gymnasium.make`.
+    #[serde(default)]
+    pub kwargs: toml::Table,
+    /// Map the learner's actions in [−1, 1] onto the action space's bounds (default true: the
+    /// RCE actor is tanh-squashed).
+    #[serde(default = "GymTaskSpec::default_rescale")]
+    pub rescale_actions: bool,
+}
+
+impl GymTaskSpec {
+    fn default_rescale() -> bool {
+        true
+    }
 }
 
 /// Settings of a point-mass maze.

@@ -1,10 +1,12 @@
 //! Checkpoints of the edge learner: every tensor (network weights, Adam moments, replay
 //! buffer) in one safetensors file, every scalar (counters, RNG states, Adam steps) in its
 //! metadata. Written atomically (temporary file, then rename); a loaded learner continues
-//! bit-identically (`SB3`-style save → load → compare test).
+//! bit-identically (`SB3`-style save → load → compare test). The scalars are stored as one
+//! sorted JSON object under the metadata key `ilg`, so the same contents give the same bytes
+//! (files of earlier versions, one metadata key per scalar, still load).
 
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
 use super::adam::Adam;
@@ -37,8 +39,11 @@ pub enum CheckpointError {
 #[derive(Default)]
 pub struct TensorFile {
     tensors: Vec<(String, Dtype, Vec<usize>, Vec<u8>)>,
-    meta: HashMap<String, String>,
+    meta: BTreeMap<String, String>,
 }
+
+/// The metadata key under which the scalars are stored together.
+const META_KEY: &str = "ilg";
 
 impl TensorFile {
     /// Adds an f32 tensor.
@@ -78,12 +83,13 @@ impl TensorFile {
                 (n.clone(), v)
             })
             .collect();
-        let bytes = safetensors::serialize(views, Some(self.meta.clone())).map_err(|e| {
-            CheckpointError::Invalid {
+        let all = serde_json::to_string(&self.meta).expect("invariant: strings serialise");
+        let meta = HashMap::from([(META_KEY.to_string(), all)]);
+        let bytes =
+            safetensors::serialize(views, Some(meta)).map_err(|e| CheckpointError::Invalid {
                 path: path.to_path_buf(),
                 what: e.to_string(),
-            }
-        })?;
+            })?;
         let tmp = path.with_extension("tmp");
         std::fs::write(&tmp, bytes).map_err(io)?;
         std::fs::rename(&tmp, path).map_err(io)
@@ -108,7 +114,15 @@ impl Loaded {
             path: path.to_path_buf(),
             what: e.to_string(),
         })?;
-        let meta = m.metadata().clone().unwrap_or_default();
+        let mut meta = m.metadata().clone().unwrap_or_default();
+        if let Some(all) = meta.remove(META_KEY) {
+            let inner: HashMap<String, String> =
+                serde_json::from_str(&all).map_err(|e| CheckpointError::Invalid {
+                    path: path.to_path_buf(),
+                    what: format!("metadata {META_KEY}: {e}"),
+                })?;
+            meta.extend(inner);
+        }
         Ok(Loaded {
             path: path.to_path_buf(),
             bytes,

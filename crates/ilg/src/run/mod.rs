@@ -1,4 +1,5 @@
-//! Runs of ILG-Learn on a maze task: the run directory, metrics, planner trace, teacher log,
+//! Runs of ILG-Learn on a task (a point maze, or a Gymnasium env through the Python bridge):
+//! the run directory, metrics, planner trace, teacher log,
 //! a checkpoint after every learning interval, resume, and the final path policy.
 //!
 //! ```text
@@ -24,7 +25,7 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use crate::env::maze::{MazeTask, MazeTeacher, PointMaze};
+use crate::env::world::{AnyEnv, AnyTeacher, World};
 use crate::learn::checkpoint::{CheckpointError, Loaded, TensorFile};
 use crate::learn::config::RceConfig;
 use crate::learn::edge::{RceEdgeLearner, RcePolicy};
@@ -207,16 +208,16 @@ struct RunState {
     elapsed_s: f64,
 }
 
-/// A maze run in progress.
-pub struct MazeRun {
+/// A run in progress.
+pub struct Run {
     /// The task (with overrides applied).
     pub task: Task,
     /// What was asked.
     pub info: RunInfo,
     /// The run directory.
     pub dir: PathBuf,
-    mt: MazeTask,
-    runner: EnvRunner<PointMaze, RceEdgeLearner, MazeTeacher>,
+    world: World,
+    runner: EnvRunner<AnyEnv, RceEdgeLearner, AnyTeacher>,
     /// The planner state.
     pub planner: Planner,
     /// Rows so far.
@@ -226,11 +227,11 @@ pub struct MazeRun {
     started: Instant,
 }
 
-fn maze_task(task: &Task) -> Result<MazeTask, RunError> {
-    MazeTask::new(task).map_err(RunError::Task)
+fn world(task: &Task) -> Result<World, RunError> {
+    World::new(task).map_err(RunError::Task)
 }
 
-impl MazeRun {
+impl Run {
     /// Starts a new run of `task` (whose file text is `task_text`) in the empty or new `dir`.
     pub fn create(
         task: Task,
@@ -256,16 +257,16 @@ impl MazeRun {
 
     /// A run at its start: Algorithm 1's initial state, untrained learners.
     fn fresh(task: Task, info: RunInfo, dir: &Path) -> Result<Self, RunError> {
-        let mt = maze_task(&task)?;
-        let teacher = mt.teacher(&task, info.seed).map_err(RunError::Task)?;
+        let world = world(&task)?;
+        let teacher = world.teacher(&task, info.seed).map_err(RunError::Task)?;
         let learner = RceEdgeLearner::new(info.learner.clone(), info.seed);
-        let runner = EnvRunner::new(&task.ilg, mt.env.clone(), learner, teacher, info.seed);
+        let runner = EnvRunner::new(&task.ilg, world.env.clone(), learner, teacher, info.seed);
         let planner = Planner::new(&task.ilg, &task.planner);
-        Ok(MazeRun {
+        Ok(Run {
             task,
             info,
             dir: dir.to_path_buf(),
-            mt,
+            world,
             runner,
             planner,
             metrics: Vec::new(),
@@ -294,8 +295,8 @@ impl MazeRun {
         let Some(ckpt) = latest_checkpoint(dir)? else {
             return Self::fresh(task, info, dir);
         };
-        let mt = maze_task(&task)?;
-        let teacher = mt.teacher(&task, info.seed).map_err(RunError::Task)?;
+        let world = world(&task)?;
+        let teacher = world.teacher(&task, info.seed).map_err(RunError::Task)?;
         let state_path = ckpt.join("state.json");
         let state: RunState =
             serde_json::from_str(&std::fs::read_to_string(&state_path).map_err(io(&state_path))?)
@@ -319,12 +320,12 @@ impl MazeRun {
             });
         }
         let teacher = TeacherLog::restore(teacher, state.teacher_counts, state.teacher_events);
-        let runner = EnvRunner::restore(mt.env.clone(), learner, teacher, policies, state.rng);
-        Ok(MazeRun {
+        let runner = EnvRunner::restore(world.env.clone(), learner, teacher, policies, state.rng);
+        Ok(Run {
             task,
             info,
             dir: dir.to_path_buf(),
-            mt,
+            world,
             runner,
             planner: state.planner,
             metrics: state.metrics,
@@ -418,7 +419,7 @@ impl MazeRun {
         self.finish()
     }
 
-    /// Like [`MazeRun::run`], with a final evaluation of `final_episodes` rollouts.
+    /// Like [`Run::run`], with a final evaluation of `final_episodes` rollouts.
     pub fn run_with(
         &mut self,
         final_episodes: usize,
@@ -441,9 +442,9 @@ impl MazeRun {
         let (f, policy) = self.final_policy()?;
         let g = &self.task.ilg;
         let path = path_vertices(g, self.planner.state.path[f].as_deref()?);
-        let disks = &self.mt.disks;
-        let inside = |v: VertexId, obs: &[f64]| disks[v].is_some_and(|d| d.contains(obs));
-        let mut env = self.mt.env.clone();
+        let world = &self.world;
+        let inside = |v: VertexId, obs: &[f64]| world.inside(v, obs);
+        let mut env = self.world.env.clone();
         Some(evaluate_path(
             &mut env, policy, &path, &g.finals, &inside, episodes, EVAL_SEED,
         ))
@@ -454,7 +455,7 @@ impl MazeRun {
         let Some((_, policy)) = self.final_policy() else {
             return Vec::new();
         };
-        eval::rollout_positions(&mut self.mt.env.clone(), policy, n, EVAL_SEED)
+        eval::rollout_positions(&mut self.world.env.clone(), policy, n, EVAL_SEED)
     }
 
     /// Writes result.json and policy.safetensors; the result carries an evaluation of

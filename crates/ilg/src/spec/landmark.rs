@@ -24,6 +24,26 @@ pub enum Landmark {
     /// Stack: one cube on the other, not grasped, in contact (robosuite's success test);
     /// `either` accepts both orders (StackChoice).
     Stack(StackOrder),
+    /// Gymnasium: the observations with low[i] ≤ obs[i] ≤ high[i] for every component
+    /// (`landmark = { box = { low = [...], high = [...] } }`).
+    #[serde(rename = "box")]
+    ObsBox {
+        /// Lower bounds, one per observation component.
+        low: Vec<f64>,
+        /// Upper bounds, one per observation component.
+        high: Vec<f64>,
+    },
+}
+
+impl Landmark {
+    /// For a `box` landmark: is `obs` inside it?
+    pub fn box_contains(low: &[f64], high: &[f64], obs: &[f64]) -> bool {
+        obs.len() == low.len()
+            && obs
+                .iter()
+                .zip(low.iter().zip(high))
+                .all(|(o, (l, h))| *l <= *o && *o <= *h)
+    }
 }
 
 /// One of the two cubes of the Stack family.

@@ -34,6 +34,9 @@ impl Task {
             Some(EnvSpec::RobosuiteStack(st)) => {
                 format!("robosuite-stack (outward_view {})", st.outward_view)
             }
+            Some(EnvSpec::Gymnasium(g)) => {
+                format!("gymnasium {} (through the Python bridge)", g.id)
+            }
         };
         s += &format!("  env       {env}\n");
         let names: Vec<String> = (0..g.len())

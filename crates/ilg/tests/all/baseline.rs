@@ -171,13 +171,18 @@ fn hrm_stopped_and_resumed_equals_an_uninterrupted_run() {
         4,
         "a header and evaluations at 500, 1000, 1500 steps"
     );
-    // The kept hierarchy is the same, weight for weight (the files' metadata order may
-    // differ, so compare the tensors).
+    // The kept hierarchy is the same, weight for weight.
     let weights = |d: &Path| {
         let l = ilg::learn::checkpoint::Loaded::read(&d.join("policy.safetensors")).unwrap();
         (l.f32("hrm.option0").unwrap(), l.f32("hrm.meta").unwrap())
     };
     assert!(weights(&a) == weights(&b), "the kept hierarchies differ");
+    // Byte for byte, too: the metadata is written in a fixed order.
+    assert!(
+        std::fs::read(a.join("policy.safetensors")).unwrap()
+            == std::fs::read(b.join("policy.safetensors")).unwrap(),
+        "policy.safetensors differs"
+    );
     // And the agents at the end of training, trained across the stop, are the same too.
     let last = |d: &Path| {
         let l = ilg::learn::checkpoint::Loaded::read(&d.join("checkpoint.safetensors")).unwrap();

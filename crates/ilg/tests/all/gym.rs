@@ -140,3 +140,75 @@ fn bridge_failures_name_the_env_and_the_cause() {
     // The bridge keeps serving after a failed request.
     env.try_step(&[1.0], &mut obs).unwrap();
 }
+
+/// `examples/pendulum-upright.toml` with tiny settings, as a run in `dir`.
+fn pendulum_run(dir: &std::path::Path) -> ilg::run::Run {
+    use ilg::run::{Run, RunInfo};
+    use ilg::spec::Task;
+    let path = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../examples/pendulum-upright.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut task = Task::parse(&path, &text).unwrap();
+    for o in [
+        "planner.interval_length=600",
+        "planner.budget_steps=3600",
+        "planner.estimation_queries=3",
+        "learner.hidden=16",
+        "learner.batch_size=16",
+        "learner.random_steps=200",
+    ] {
+        task.apply_override(o).unwrap();
+    }
+    let info = RunInfo {
+        version: "test".into(),
+        command: vec![],
+        seed: 4,
+        task: task.name.clone(),
+        overrides: vec![],
+        eval_episodes: 3,
+        planner: task.planner.clone(),
+        learner: task.learner.clone(),
+    };
+    Run::create(task, &text, info, dir).unwrap()
+}
+
+#[test]
+fn ilg_learn_runs_on_a_gymnasium_task_and_resumes_exactly() {
+    if !available() {
+        return;
+    }
+    use ilg::run::Run;
+    let tmp = |n: &str| {
+        let d = std::env::temp_dir().join(format!("ilg-gym-{n}-{}", std::process::id()));
+        std::fs::remove_dir_all(&d).ok();
+        d
+    };
+    let (a, b) = (tmp("a"), tmp("b"));
+    let whole = pendulum_run(&a).run(|_| {}).unwrap();
+    {
+        let mut killed = pendulum_run(&b);
+        assert!(killed.step().unwrap().is_some());
+    }
+    let rest = Run::open(&b).unwrap().run(|_| {}).unwrap();
+    let rows = |d: &std::path::Path| -> Vec<_> {
+        Run::open(d)
+            .unwrap()
+            .metrics
+            .iter()
+            .map(|m| m.without_time())
+            .collect()
+    };
+    let ra = rows(&a);
+    assert!(ra.len() >= 3, "several intervals: {}", ra.len());
+    assert_eq!(ra, rows(&b));
+    assert_eq!(whole.outcome, rest.outcome);
+    assert_eq!(whole.teacher, rest.teacher);
+    // Every interval (600 edge steps + 3 estimation episodes of 200) fits the budget, so each
+    // was estimated with success queries against the upright box.
+    assert!(ra.iter().all(|r| r.estimate.is_some()), "{ra:?}");
+    assert_eq!(whole.teacher.queries, 3 * ra.len() as u64);
+    assert_eq!(whole.teacher.illustrations, 10, "one request, served once");
+    for d in [a, b] {
+        std::fs::remove_dir_all(d).ok();
+    }
+}

@@ -1,6 +1,6 @@
 //! Runs: resume after a kill equals an uninterrupted run; run directory contents.
 
-use ilg::run::{MazeRun, RunInfo};
+use ilg::run::{Run, RunInfo};
 use ilg::spec::Task;
 use std::path::{Path, PathBuf};
 
@@ -44,7 +44,7 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
-fn start(dir: &Path) -> MazeRun {
+fn start(dir: &Path) -> Run {
     let task = Task::parse(Path::new("tiny.toml"), TINY).unwrap();
     let info = RunInfo {
         version: "test".into(),
@@ -56,7 +56,7 @@ fn start(dir: &Path) -> MazeRun {
         planner: task.planner.clone(),
         learner: task.learner.clone(),
     };
-    MazeRun::create(task, TINY, info, dir).unwrap()
+    Run::create(task, TINY, info, dir).unwrap()
 }
 
 #[test]
@@ -68,7 +68,7 @@ fn a_run_killed_after_its_first_interval_and_resumed_equals_an_uninterrupted_one
         assert!(killed.step().unwrap().is_some());
         // Dropped here: only what the first interval wrote to disk survives.
     }
-    let mut resumed = MazeRun::open(&b).unwrap();
+    let mut resumed = Run::open(&b).unwrap();
     assert_eq!(
         resumed.planner.trace.len(),
         1,
@@ -76,7 +76,7 @@ fn a_run_killed_after_its_first_interval_and_resumed_equals_an_uninterrupted_one
     );
     let rest = resumed.run(|_| {}).unwrap();
     let strip = |dir: &Path| -> Vec<_> {
-        MazeRun::open(dir)
+        Run::open(dir)
             .unwrap()
             .metrics
             .iter()
@@ -140,7 +140,7 @@ fn a_new_run_refuses_a_directory_that_holds_a_run() {
         planner: task.planner.clone(),
         learner: task.learner.clone(),
     };
-    let err = MazeRun::create(task, TINY, info, &d)
+    let err = Run::create(task, TINY, info, &d)
         .err()
         .expect("refused")
         .to_string();
@@ -165,7 +165,7 @@ fn a_tiny_two_room_task_trains_to_90_percent_success_within_its_budget() {
         learner: task.learner.clone(),
     };
     let d = tmp("two-rooms");
-    let mut run = MazeRun::create(task, &text, info, &d).unwrap();
+    let mut run = Run::create(task, &text, info, &d).unwrap();
     let result = run.run(|_| {}).unwrap();
     assert!(result.outcome.steps.total() <= budget);
     let eval = run.evaluate(500).expect("a final landmark was reached");

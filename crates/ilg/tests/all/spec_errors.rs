@@ -225,6 +225,44 @@ fn landmark_of_the_wrong_environment() {
 }
 
 #[test]
+fn gymnasium_boxes_are_checked() {
+    let gym = "\n[env.gymnasium]\nid = \"Pendulum-v1\"\n";
+    let with = |landmark: &str| {
+        format!(
+            "{}{gym}",
+            GOOD.replace(
+                "name = \"A\"",
+                &format!("name = \"A\"\nlandmark = {landmark}")
+            )
+        )
+    };
+    let src = with("{ box = { low = [0.0, 1.0], high = [1.0] } }");
+    assert_one(&src, line_of(&src, "box"), &["\"A\"", "2 and 1"]);
+    let src = with("{ box = { low = [0.0, 1.0], high = [1.0, 0.5] } }");
+    assert_one(
+        &src,
+        line_of(&src, "box"),
+        &["\"A\"", "component 1", "low ≤ high"],
+    );
+    let src = with("{ room = [0, 0] }");
+    assert_one(
+        &src,
+        line_of(&src, "room"),
+        &["\"A\"", "gymnasium", "`box`"],
+    );
+    let src = format!(
+        "{}\n[env.point-maze]\nlayout = {{ diagonal = 3 }}\nstart = {{ room = [2, 0] }}\n",
+        GOOD.replace(
+            "name = \"A\"",
+            "name = \"A\"\nlandmark = { box = { low = [0.0], high = [1.0] } }"
+        )
+    );
+    assert_one(&src, line_of(&src, "box"), &["\"A\"", "point-maze"]);
+    let good = with("{ box = { low = [0.9, -0.3, -1.0], high = [1.0, 0.3, 1.0] } }");
+    Task::parse(Path::new("good.toml"), &good).unwrap();
+}
+
+#[test]
 fn room_outside_the_maze() {
     let src = format!(
         "{}\n[env.point-maze]\nlayout = {{ diagonal = 3 }}\nstart = {{ room = [2, 0] }}\n",

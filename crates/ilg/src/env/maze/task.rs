@@ -23,7 +23,7 @@ fn maze_spec(task: &Task) -> Result<&MazeSpec, String> {
     match &task.env {
         Some(EnvSpec::PointMaze(spec)) => Ok(spec),
         _ => Err(format!(
-            "task \"{}\" is not a point-maze task: training runs point-maze tasks so far (the Stack family needs the robosuite bridge, not built yet)",
+            "task \"{}\" is not a point-maze task: training runs point-maze and gymnasium tasks so far (the Stack family needs the robosuite bridge, not built yet)",
             task.name
         )),
     }

@@ -145,7 +145,7 @@ impl Teacher for MazeTeacher {
 
 /// SplitMix64's finaliser: a fixed, well-mixing map from u64 to u64 (stable across Rust
 /// versions, unlike `DefaultHasher`), to derive the seed of an illustration request.
-fn splitmix64(mut z: u64) -> u64 {
+pub(crate) fn splitmix64(mut z: u64) -> u64 {
     z = z.wrapping_add(0x9e37_79b9_7f4a_7c15);
     z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
