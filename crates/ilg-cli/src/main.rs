@@ -998,6 +998,12 @@ fn render(
         }
         None => Task::resolve(task)?,
     };
+    if !matches!(t.env, Some(ilg::env::spec::EnvSpec::PointMaze(_))) {
+        anyhow::bail!(
+            "ilg render draws point-maze tasks; \"{}\" is not one (ilg plot and ilg graph draw any run)",
+            t.name
+        );
+    }
     let mut mt = MazeTask::new(&t).map_err(anyhow::Error::msg)?;
     if let Some(file) = rollouts {
         let text = std::fs::read_to_string(file)
