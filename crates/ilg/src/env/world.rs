@@ -8,7 +8,7 @@ use rand_chacha::ChaCha8Rng;
 use serde_json::Value;
 
 use super::gym::{GymEnv, GymSpec};
-use super::maze::teacher::splitmix64;
+use super::maze::teacher::{judge, request_seed};
 use super::maze::{Disk, MazeTask, MazeTeacher, PointMaze};
 use super::spec::EnvSpec;
 use super::{Env, Outcome};
@@ -105,12 +105,7 @@ impl Teacher for BoxTeacher {
         let Region::Box { low, high } = self.region(v)? else {
             unreachable!("invariant: a box teacher holds boxes")
         };
-        let key = path
-            .iter()
-            .fold(splitmix64(self.seed ^ splitmix64(v as u64)), |acc, &u| {
-                splitmix64(acc ^ splitmix64(u as u64 + 1))
-            });
-        let mut rng = ChaCha8Rng::seed_from_u64(key);
+        let mut rng = ChaCha8Rng::seed_from_u64(request_seed(self.seed, v, path));
         Ok((0..count)
             .map(|_| {
                 low.iter()
@@ -123,16 +118,7 @@ impl Teacher for BoxTeacher {
 
     fn query_success(&mut self, v: VertexId, rollout: &Rollout) -> Result<Verdict, TeacherError> {
         let r = self.region(v)?;
-        let n = rollout.len();
-        let success = n > 0 && r.contains(rollout.at(n - 1));
-        Ok(Verdict {
-            success,
-            entry_step: if success {
-                (0..n).find(|&t| r.contains(rollout.at(t)))
-            } else {
-                None
-            },
-        })
+        Ok(judge(rollout, |o| r.contains(o)))
     }
 }
 

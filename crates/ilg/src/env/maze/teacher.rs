@@ -103,12 +103,7 @@ impl Teacher for MazeTeacher {
     ) -> Result<Vec<Vec<f64>>, TeacherError> {
         let d = self.disk(v)?;
         // The same request gets the same answer: seed from (teacher seed, vertex, path).
-        let key = path
-            .iter()
-            .fold(splitmix64(self.seed ^ splitmix64(v as u64)), |acc, &u| {
-                splitmix64(acc ^ splitmix64(u as u64 + 1))
-            });
-        let mut rng = ChaCha8Rng::seed_from_u64(key);
+        let mut rng = ChaCha8Rng::seed_from_u64(request_seed(self.seed, v, path));
         Ok((0..count)
             .map(|k| {
                 if k == 0 {
@@ -130,16 +125,31 @@ impl Teacher for MazeTeacher {
 
     fn query_success(&mut self, v: VertexId, rollout: &Rollout) -> Result<Verdict, TeacherError> {
         let d = self.disk(v)?;
-        let n = rollout.len();
-        let success = n > 0 && d.contains(rollout.at(n - 1));
-        Ok(Verdict {
-            success,
-            entry_step: if success {
-                (0..n).find(|&t| d.contains(rollout.at(t)))
-            } else {
-                None
-            },
+        Ok(judge(rollout, |o| d.contains(o)))
+    }
+}
+
+/// The seed of an illustration request: fixed by (teacher seed, vertex, path), so the same
+/// request gets the same answer.
+pub(crate) fn request_seed(seed: u64, v: VertexId, path: &[VertexId]) -> u64 {
+    path.iter()
+        .fold(splitmix64(seed ^ splitmix64(v as u64)), |acc, &u| {
+            splitmix64(acc ^ splitmix64(u as u64 + 1))
         })
+}
+
+/// A simulated teacher's verdict on `rollout` for a landmark given by `inside`: success if
+/// the last observation is inside; the entry step is the first observation inside.
+pub(crate) fn judge(rollout: &Rollout, inside: impl Fn(&[f64]) -> bool) -> Verdict {
+    let n = rollout.len();
+    let success = n > 0 && inside(rollout.at(n - 1));
+    Verdict {
+        success,
+        entry_step: if success {
+            (0..n).find(|&t| inside(rollout.at(t)))
+        } else {
+            None
+        },
     }
 }
 
