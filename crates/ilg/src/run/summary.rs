@@ -238,12 +238,12 @@ fn opt<T>(v: Option<T>, f: impl Fn(T) -> String) -> String {
 pub fn markdown(rows: &[RunSummary]) -> String {
     let mut out = String::new();
     out.push_str(
-        "| task | method | settings | seed | success | env steps | gradient steps (kept) | queries | illustrations | wall | stop |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| task | method | settings | seed | success | env steps | gradient steps (kept) | queries | illustrations | wall | stop | path |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             r.task,
             r.method,
             if r.config.is_empty() {
@@ -267,6 +267,7 @@ pub fn markdown(rows: &[RunSummary]) -> String {
             opt(r.illustrations, thousands),
             opt(r.wall_s, |w| format!("{w:.0} s")),
             r.stop,
+            r.path.as_deref().unwrap_or("–"),
         );
     }
     // Configurations, in order of first appearance.
