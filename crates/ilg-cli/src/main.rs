@@ -9,7 +9,7 @@ use clap::{Parser, Subcommand};
 use ilg::baseline::bc::BcConfig;
 use ilg::baseline::hrm::HrmConfig;
 use ilg::baseline::rce::{RCE_QUICK_PROFILE, end_to_end_task};
-use ilg::baseline::{BcInfo, HrmInfo, run_bc, run_hrm};
+use ilg::baseline::{BcInfo, HrmInfo, RunKind, run_bc, run_hrm};
 use ilg::env::maze::MazeTask;
 use ilg::env::maze::render::render_svg;
 use ilg::env::maze::replay::Recording;
@@ -683,8 +683,7 @@ fn train_one(path: &Path, text: &str, job: TrainJob) -> Result<ExitCode> {
 fn is_hrm_run(dir: &Path) -> bool {
     std::fs::read_to_string(dir.join("run.json"))
         .ok()
-        .and_then(|t| serde_json::from_str::<HrmInfo>(&t).ok())
-        .is_some()
+        .is_some_and(|t| matches!(RunKind::of(&t), RunKind::Hrm(_)))
 }
 
 /// `ilg baseline hrm` and `ilg resume` of an HRM run: a bar over env steps, then the summary.

@@ -30,6 +30,30 @@ use crate::run::{EVAL_SEED, RunError, write_atomic};
 use crate::spec::{Task, VertexId};
 use bc::{BcConfig, BcLearner, BcPolicy, maze_demos};
 
+/// What kind of run a run.json describes: a BC or HRM baseline run (with what it was asked),
+/// or anything else (an ILG-Learn run, RCE end to end included).
+pub enum RunKind {
+    /// `ilg baseline bc`.
+    Bc(BcInfo),
+    /// `ilg baseline hrm`.
+    Hrm(HrmInfo),
+    /// `ilg train` or `ilg baseline rce`.
+    Ilg,
+}
+
+impl RunKind {
+    /// The kind of the run whose run.json reads `info_text`.
+    pub fn of(info_text: &str) -> Self {
+        if let Ok(info) = serde_json::from_str::<BcInfo>(info_text) {
+            RunKind::Bc(info)
+        } else if let Ok(info) = serde_json::from_str::<HrmInfo>(info_text) {
+            RunKind::Hrm(info)
+        } else {
+            RunKind::Ilg
+        }
+    }
+}
+
 /// What `ilg baseline bc` was asked, in run.json.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BcInfo {
@@ -219,7 +243,7 @@ pub fn load_bc_policy(path: &Path) -> Result<(BcPolicy, usize), RunError> {
 /// evaluation starts, for pictures. `None` if `dir` is not a BC run.
 pub fn bc_run_rollouts(dir: &Path, n: u64) -> Result<Option<(Task, Vec<Trajectory>)>, RunError> {
     let read = |name: &str| std::fs::read_to_string(dir.join(name)).map_err(io(&dir.join(name)));
-    if serde_json::from_str::<BcInfo>(&read("run.json")?).is_err() {
+    if !matches!(RunKind::of(&read("run.json")?), RunKind::Bc(_)) {
         return Ok(None);
     }
     let task = Task::parse(&dir.join("task.toml"), &read("task.toml")?)

@@ -600,22 +600,20 @@ pub fn load_path_policy(path: &Path, p: &str) -> Result<PathPolicy<RcePolicy>, C
 /// If `dir` holds a BC or HRM baseline run, what can be done with it instead of what
 /// only an ILG-Learn run (or RCE end to end) supports.
 fn baseline_run_note(dir: &Path, info_text: &str) -> Option<String> {
-    use crate::baseline::{BcInfo, HrmInfo};
+    use crate::baseline::RunKind;
     let d = dir.display();
-    if serde_json::from_str::<BcInfo>(info_text).is_ok() {
-        return Some(format!(
+    match RunKind::of(info_text) {
+        RunKind::Bc(_) => Some(format!(
             "{d} is a BC baseline run (`ilg baseline bc`), not an ILG-Learn run: it has no planner \
              to resume, evaluate or draw; its result.json holds its 1000-rollout evaluation \
              (`ilg table {d}`), `ilg render {d}` draws its rollouts"
-        ));
-    }
-    if serde_json::from_str::<HrmInfo>(info_text).is_ok() {
-        return Some(format!(
+        )),
+        RunKind::Hrm(_) => Some(format!(
             "{d} is an HRM baseline run (`ilg baseline hrm`), not an ILG-Learn run: `ilg resume \
              {d}` continues it, `ilg table {d}` and `ilg plot {d}` show it"
-        ));
+        )),
+        RunKind::Ilg => None,
     }
-    None
 }
 
 /// The newest complete checkpoint directory of a run, if any.

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 use super::{RunError, RunInfo, RunResult};
 use crate::baseline::rce::parse_end_to_end_name;
-use crate::baseline::{BcInfo, BcResult, HrmInfo, HrmResult, HrmRow};
+use crate::baseline::{BcInfo, BcResult, HrmInfo, HrmResult, HrmRow, RunKind};
 use crate::planner::StopReason;
 
 /// What a run directory holds, in a table's terms.
@@ -114,11 +114,10 @@ fn distinct_illustrations(dir: &Path) -> Result<u64, RunError> {
 /// Reads the run directory `dir`.
 pub fn summarise(dir: &Path) -> Result<RunSummary, RunError> {
     let info_text = read(dir, "run.json")?;
-    if let Ok(info) = serde_json::from_str::<BcInfo>(&info_text) {
-        return summarise_bc(dir, info);
-    }
-    if let Ok(info) = serde_json::from_str::<HrmInfo>(&info_text) {
-        return summarise_hrm(dir, info);
+    match RunKind::of(&info_text) {
+        RunKind::Bc(info) => return summarise_bc(dir, info),
+        RunKind::Hrm(info) => return summarise_hrm(dir, info),
+        RunKind::Ilg => {}
     }
     let info: RunInfo = parse(dir, "run.json", &info_text)?;
     let (task, method) = match parse_end_to_end_name(&info.task) {
