@@ -1,8 +1,10 @@
 //! Updates/s of one SAC and one RCE update (batch 256 replay [+ 256 examples]) at 1 thread, for
-//! obs 4 / act 2 and obs 55 / act 7; and one-observation actor latency. Used by `bench/update`.
+//! obs 4 / act 2 and obs 55 / act 7, 64 and 256 hidden units, f32 and bf16 products; and
+//! one-observation actor latency. Used by `bench/update`.
 //! `update_speed [SECONDS] [THREADS]` (threads default 1).
 
 use ilg::learn::agent::{AcConfig, ActorCritic, Combine};
+use ilg::learn::bf16::{Precision, kernel_report};
 use ilg::learn::replay::Replay;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -21,11 +23,17 @@ fn main() {
         .num_threads(threads)
         .build_global()
         .expect("first use of the global pool");
-    for (od, ad) in [(4usize, 2usize), (55, 7)] {
+    println!("# {}", kernel_report());
+    let cases = [(4usize, 2usize), (55, 7)]
+        .into_iter()
+        .flat_map(|s| [64, 256].map(move |h| (s, h)))
+        .flat_map(|c| [Precision::F32, Precision::Bf16].map(move |p| (c, p)));
+    for (((od, ad), hidden), precision) in cases {
         let cfg = AcConfig {
             obs_dim: od,
             act_dim: ad,
-            hidden: 256,
+            hidden,
+            precision,
             actor_lr: 3e-4,
             critic_lr: 3e-4,
             alpha_lr: 3e-4,
@@ -78,7 +86,8 @@ fn main() {
         }
         let lat = t.elapsed().as_secs_f64() / reps as f64 * 1e6;
         println!(
-            "{{\"obs\": {od}, \"act\": {ad}, \"threads\": {threads}, \"rce_updates_per_s\": {rce:.1}, \"sac_updates_per_s\": {sac:.1}, \"actor_latency_us\": {lat:.2}}}"
+            "{{\"obs\": {od}, \"act\": {ad}, \"hidden\": {hidden}, \"precision\": \"{}\", \"threads\": {threads}, \"rce_updates_per_s\": {rce:.1}, \"sac_updates_per_s\": {sac:.1}, \"actor_latency_us\": {lat:.2}}}",
+            precision.name()
         );
     }
 }

@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 
 use super::actor::{self, ActorSample};
 use super::adam::Adam;
+use super::bf16::Precision;
 use super::denormal::FlushDenormals;
 use super::gemm::Workspace;
 use super::mlp::{Mlp, MlpCache};
@@ -60,6 +61,8 @@ pub struct AcConfig {
     pub tau: f32,
     /// Batch size.
     pub batch: usize,
+    /// Arithmetic of the networks' matrix products.
+    pub precision: Precision,
 }
 
 /// Actor, twin critics, targets, optimisers, and the RNG for batches and noise.
@@ -126,7 +129,7 @@ impl ActorCritic {
     /// A learner with weights drawn from `seed`.
     pub fn new(cfg: AcConfig, seed: u64) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        let (od, ad, h) = (cfg.obs_dim, cfg.act_dim, cfg.hidden);
+        let (od, ad, h, precision) = (cfg.obs_dim, cfg.act_dim, cfg.hidden, cfg.precision);
         let actor = Mlp::new(&[od, h, h, 2 * ad], &mut rng);
         let critic = [
             Mlp::new(&[od + ad, h, h, 1], &mut rng),
@@ -146,7 +149,10 @@ impl ActorCritic {
             target,
             rng,
             cfg,
-            s: Scratch::default(),
+            s: Scratch {
+                ws: Workspace::new(precision),
+                ..Scratch::default()
+            },
         }
     }
 

@@ -3,6 +3,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::bf16::Precision;
+
 /// How the two target critics' values are combined in RCE's target.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -41,6 +43,9 @@ pub struct RceConfig {
     pub entropy_coef: f64,
     /// Gradient updates per environment step (the update-to-data ratio; the paper: 1).
     pub updates_per_step: f64,
+    /// Arithmetic of the networks' matrix products: "f32", or "bf16" (bf16 inputs, f32
+    /// accumulation, f32 weights, optimiser and losses; AMX tiles where the CPU has them).
+    pub precision: Precision,
 }
 
 impl Default for RceConfig {
@@ -58,6 +63,7 @@ impl Default for RceConfig {
             tau: 0.005,
             entropy_coef: 1e-4,
             updates_per_step: 1.0,
+            precision: Precision::F32,
         }
     }
 }

@@ -150,6 +150,7 @@ pub fn ac_config(cfg: &RceConfig, od: usize, ad: usize) -> AcConfig {
         gamma: cfg.gamma as f32,
         tau: cfg.tau as f32,
         batch: cfg.batch_size,
+        precision: cfg.precision,
     }
 }
 

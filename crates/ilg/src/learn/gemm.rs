@@ -1,7 +1,10 @@
 //! Single-precision matrix multiply for the small MLPs of SAC/RCE: C = [C +] op(A)·op(B), with an
 //! optional fused bias / bias+ReLU epilogue. Packed panels and an 8×32 AVX-512 micro-kernel (with
 //! a portable fallback); skinny outputs (n < 8) take a dot-product path. Single-threaded and
-//! deterministic: the summation order depends only on the shapes.
+//! deterministic: the summation order depends only on the shapes. A bf16 workspace sends large
+//! products to `bf16.rs` (AMX tiles or emulated).
+
+use super::bf16::{Bf16Scratch, Precision, gemm_bf16, takes_bf16};
 
 /// A read-only matrix view: element (i, j) is `data[i * rs + j * cs]`.
 #[derive(Clone, Copy)]
@@ -74,16 +77,59 @@ const NR: usize = 32;
 /// K block: a packed B panel of KC × NR floats is 32 KB.
 const KC: usize = 256;
 
-/// Scratch space for packed panels, reused across calls (no allocation in the hot loop).
+/// Scratch space for packed panels, reused across calls (no allocation in the hot loop), and
+/// the precision of the products run with it.
 #[derive(Default, Debug, Clone)]
 pub struct Workspace {
     a: Vec<f32>,
     b: Vec<f32>,
+    precision: Precision,
+    bf16: Bf16Scratch,
 }
 
-/// C (row-major m×n) = (accumulate ? C : 0) + A·B, then the epilogue; A is m×k, B is k×n.
+impl Workspace {
+    /// A workspace whose products use `precision` (`Default` is f32).
+    pub fn new(precision: Precision) -> Self {
+        Workspace {
+            precision,
+            ..Workspace::default()
+        }
+    }
+
+    /// The precision of the products.
+    pub fn precision(&self) -> Precision {
+        self.precision
+    }
+}
+
+/// C (row-major m×n) = (accumulate ? C : 0) + A·B, then the epilogue; A is m×k, B is k×n. In
+/// a bf16 workspace, products of at least 16 × 16 × 32 take the bf16 path (`bf16.rs`).
 #[allow(clippy::too_many_arguments)]
 pub fn gemm(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: MatRef,
+    b: MatRef,
+    c: &mut [f32],
+    accumulate: bool,
+    epi: Epilogue,
+    ws: &mut Workspace,
+) {
+    if ws.precision == Precision::Bf16 && takes_bf16(m, n, k) {
+        let mut s = std::mem::take(&mut ws.bf16);
+        gemm_bf16(m, n, k, a, b, c, accumulate, epi, &mut s, |ra, rb, c| {
+            gemm_f32(m, n, k, ra, rb, c, accumulate, epi, ws)
+        });
+        ws.bf16 = s;
+        return;
+    }
+    gemm_f32(m, n, k, a, b, c, accumulate, epi, ws)
+}
+
+/// The f32 product.
+#[allow(clippy::too_many_arguments)]
+fn gemm_f32(
     m: usize,
     n: usize,
     k: usize,

@@ -4,6 +4,7 @@
 pub mod actor;
 pub mod adam;
 pub mod agent;
+pub mod bf16;
 pub mod checkpoint;
 pub mod config;
 pub mod ddpg;

@@ -5,6 +5,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::agent::{AcConfig, ActorCritic, Combine};
+use super::bf16::Precision;
 use super::replay::Replay;
 use crate::env::Env;
 
@@ -31,6 +32,8 @@ pub struct SacConfig {
     pub eval_every: u64,
     /// Evaluation episodes.
     pub eval_episodes: usize,
+    /// Arithmetic of the networks' matrix products.
+    pub precision: Precision,
 }
 
 impl Default for SacConfig {
@@ -46,6 +49,7 @@ impl Default for SacConfig {
             action_scale: 1.0,
             eval_every: 5_000,
             eval_episodes: 10,
+            precision: Precision::F32,
         }
     }
 }
@@ -100,6 +104,7 @@ pub fn train_sac<E: Env>(env: &mut E, eval_env: &mut E, cfg: &SacConfig, seed: u
             gamma: cfg.gamma,
             tau: cfg.tau,
             batch: cfg.batch,
+            precision: cfg.precision,
         },
         seed,
     );

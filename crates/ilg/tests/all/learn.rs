@@ -18,6 +18,7 @@ fn small(od: usize, ad: usize, seed: u64) -> ActorCritic {
             gamma: 0.99,
             tau: 0.005,
             batch: 8,
+            precision: ilg::learn::bf16::Precision::F32,
         },
         seed,
     )
