@@ -2,7 +2,10 @@
 the reference implementation's stack. Same architecture as ilg: actor obs->256->256->2A
 (tanh-Gaussian, std = 1e-3 + softplus), twin classifier critics (obs+act)->256->256->1 with
 targets, Adam 3e-4, batch 256 replay windows + 256 success examples, n = 10, max combinator.
-Prints JSON lines: updates/s per size and one-observation actor latency."""
+With precision "bf16", every matrix product takes bf16 inputs and accumulates in f32
+(`preferred_element_type=float32`), the same mixed precision as ilg's `learner.precision = "bf16"`;
+weights, Adam and losses stay f32. Prints JSON lines: updates/s per (size, width, precision) and
+one-observation actor latency."""
 import json
 import sys
 import time
@@ -11,7 +14,8 @@ import jax
 import jax.numpy as jnp
 
 SECS = float(sys.argv[1]) if len(sys.argv) > 1 else 3.0
-B, H, N_STEP, GAMMA, TAU, LR, ENT = 256, 256, 10, 0.99, 0.005, 3e-4, 1e-4
+B, N_STEP, GAMMA, TAU, LR, ENT = 256, 10, 0.99, 0.005, 3e-4, 1e-4
+BF16 = False
 
 
 def glorot(key, i, o):
@@ -24,11 +28,18 @@ def init_mlp(key, sizes):
     return [(glorot(k, i, o), jnp.zeros(o)) for k, i, o in zip(keys, sizes[:-1], sizes[1:])]
 
 
+def dot(x, w):
+    if BF16:
+        return jnp.dot(x.astype(jnp.bfloat16), w.astype(jnp.bfloat16),
+                       preferred_element_type=jnp.float32)
+    return x @ w
+
+
 def mlp(params, x):
     for w, b in params[:-1]:
-        x = jax.nn.relu(x @ w + b)
+        x = jax.nn.relu(dot(x, w) + b)
     w, b = params[-1]
-    return x @ w + b
+    return dot(x, w) + b
 
 
 def actor_sample(params, obs, key, ad):
@@ -104,7 +115,8 @@ def make_update(od, ad):
     return jax.jit(update)
 
 
-for od, ad in [(4, 2), (55, 7)]:
+for od, ad, H, BF16 in [(od, ad, h, p) for od, ad in [(4, 2), (55, 7)] for h in [64, 256]
+                        for p in [False, True]]:
     key = jax.random.PRNGKey(0)
     ks = jax.random.split(key, 8)
     actor = init_mlp(ks[0], [od, H, H, 2 * ad])
@@ -131,4 +143,5 @@ for od, ad in [(4, 2), (55, 7)]:
     for _ in range(reps):
         act(state[0], o).block_until_ready()
     lat = (time.perf_counter() - t0) / reps * 1e6
-    print(json.dumps({"obs": od, "act": ad, "rce_updates_per_s": ups, "actor_latency_us": lat}))
+    print(json.dumps({"obs": od, "act": ad, "hidden": H, "precision": "bf16" if BF16 else "f32",
+                      "rce_updates_per_s": ups, "actor_latency_us": lat}), flush=True)

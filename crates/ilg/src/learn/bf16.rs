@@ -333,43 +333,136 @@ mod amx {
         accumulate: bool,
         epi: Epilogue,
     ) {
-        // Palette 1, all eight tiles 16 rows × 64 bytes.
+        configure();
+        // Two scratch blocks: the epilogue of one block runs while the tile unit sums the
+        // next (its tiles are stored only after that epilogue), so vector and tile work overlap
+        // instead of the epilogue's loads waiting on the tile stores just before them.
+        let mut t = [[0.0f32; 1024]; 2];
+        let mut pending: Option<(usize, usize, usize)> = None;
+        // Blocks whose sums are the output as they are go straight to C.
+        let direct = matches!(epi, Epilogue::None) && !accumulate;
+        let finish = |t: &[f32; 1024], i0: usize, j0: usize, out: &mut [f32]| {
+            if i0 + 32 <= m && j0 + 32 <= n {
+                // SAFETY: the whole block lies in `out` (and the mask).
+                unsafe { store_full(t, i0, j0, n, out, lo * 32, accumulate, epi) };
+            } else {
+                store_block(t, i0, j0, m, n, out, lo * 32, accumulate, epi);
+            }
+        };
+        let mut slot = 0;
+        // Row blocks outermost: one A panel pair (2·kb KB) stays in L1 while B streams from
+        // L2, and C (and a mask) is swept row block by row block, in order.
+        for bi in lo..hi {
+            let a0 = pa[(2 * bi) * kb * TILE..].as_ptr();
+            let a1 = pa[(2 * bi + 1) * kb * TILE..].as_ptr();
+            for bj in 0..nb {
+                let b0 = pb[(2 * bj) * kb * TILE..].as_ptr();
+                let b1 = pb[(2 * bj + 1) * kb * TILE..].as_ptr();
+                let (i0, j0) = (bi * 32, bj * 32);
+                // SAFETY: the tile configuration is loaded; each pointer starts kb whole tiles.
+                unsafe { kernel_sum(kb, a0, a1, b0, b1) };
+                if let Some((ps, pi, pj)) = pending.take() {
+                    finish(&t[ps], pi, pj, out);
+                }
+                if direct && i0 + 32 <= m && j0 + 32 <= n {
+                    let at = (i0 - lo * 32) * n + j0;
+                    debug_assert!(out.len() >= at + 31 * n + 32);
+                    // SAFETY: the 32 × 32 block at `at` (row stride n) lies in `out`.
+                    unsafe { kernel_store(out[at..].as_mut_ptr(), n) };
+                } else {
+                    // SAFETY: t[slot] holds 32 × 32 f32.
+                    unsafe { kernel_store(t[slot].as_mut_ptr(), 32) };
+                    pending = Some((slot, i0, j0));
+                    slot = 1 - slot;
+                }
+            }
+        }
+        if let Some((ps, pi, pj)) = pending {
+            finish(&t[ps], pi, pj, out);
+        }
+    }
+
+    /// `store_block` for a whole 32 × 32 block, 16 lanes at a time.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn store_full(
+        t: &[f32; 1024],
+        i0: usize,
+        j0: usize,
+        n: usize,
+        c: &mut [f32],
+        row0: usize,
+        accumulate: bool,
+        epi: Epilogue,
+    ) {
+        debug_assert!(c.len() >= (i0 + 31 - row0) * n + j0 + 32);
+        // SAFETY (caller): rows i0..i0+32, columns j0..j0+32 of C (and of the mask) exist.
+        unsafe {
+            let zero = _mm512_setzero_ps();
+            let (b0, b1) = match epi {
+                Epilogue::Bias(b) | Epilogue::BiasRelu(b) => (
+                    _mm512_loadu_ps(b.as_ptr().add(j0)),
+                    _mm512_loadu_ps(b.as_ptr().add(j0 + 16)),
+                ),
+                _ => (zero, zero),
+            };
+            for r in 0..32 {
+                let dst = c.as_mut_ptr().add((i0 + r - row0) * n + j0);
+                for (h, bias) in [(0, b0), (16, b1)] {
+                    let mut v = _mm512_loadu_ps(t.as_ptr().add(32 * r + h));
+                    if accumulate {
+                        v = _mm512_add_ps(_mm512_loadu_ps(dst.add(h)), v);
+                    }
+                    v = match epi {
+                        Epilogue::None => v,
+                        Epilogue::Bias(_) => _mm512_add_ps(v, bias),
+                        Epilogue::BiasRelu(_) => _mm512_max_ps(_mm512_add_ps(v, bias), zero),
+                        Epilogue::MaskBy(mask) => {
+                            let mm = _mm512_loadu_ps(mask.as_ptr().add((i0 + r) * n + j0 + h));
+                            let keep = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(mm, zero);
+                            _mm512_maskz_mov_ps(keep, v)
+                        }
+                    };
+                    _mm512_storeu_ps(dst.add(h), v);
+                }
+            }
+        }
+    }
+
+    thread_local! {
+        /// Whether this thread has loaded the tile configuration (it stays loaded: every
+        /// product uses the same one, and nothing else in the process uses tiles).
+        static CONFIGURED: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+    }
+
+    /// Loads the tile configuration on this thread once: palette 1, all eight tiles
+    /// 16 rows × 64 bytes.
+    fn configure() {
+        if CONFIGURED.get() {
+            return;
+        }
         let mut cfg = [0u8; 64];
         cfg[0] = 1;
         for t in 0..8 {
             cfg[16 + 2 * t] = 64;
             cfg[48 + t] = 16;
         }
-        let mut t = [0.0f32; 1024];
-        // SAFETY: a valid palette-1 configuration.
+        // SAFETY: a valid palette-1 configuration; AMX was granted before any product ran.
         unsafe { asm!("ldtilecfg [{}]", in(reg) cfg.as_ptr(), options(nostack, readonly)) };
-        // Column blocks outermost: one B panel pair (2·kb KB) stays in L1 while A streams.
-        for bj in 0..nb {
-            let b0 = pb[(2 * bj) * kb * TILE..].as_ptr();
-            let b1 = pb[(2 * bj + 1) * kb * TILE..].as_ptr();
-            for bi in lo..hi {
-                let a0 = pa[(2 * bi) * kb * TILE..].as_ptr();
-                let a1 = pa[(2 * bi + 1) * kb * TILE..].as_ptr();
-                // SAFETY: each pointer starts kb whole tiles; t holds 32 × 32 f32.
-                unsafe { kernel(kb, a0, a1, b0, b1, &mut t) };
-                store_block(&t, bi * 32, bj * 32, m, n, out, lo * 32, accumulate, epi);
-            }
-        }
-        // SAFETY: releases the tile state set above (so context switches stay cheap).
-        unsafe { asm!("tilerelease", options(nostack, nomem)) };
+        CONFIGURED.set(true);
     }
 
-    /// t (32×32, row stride 128 bytes) = Σ over kb k blocks of [A0; A1]·[B0 B1].
+    /// tmm0..tmm3 = the 32×32 block Σ over kb k blocks of [A0; A1]·[B0 B1] (tmm0, tmm1 the
+    /// top row of tiles). Tile registers live across `asm!` blocks: nothing else in the
+    /// process uses them.
     #[inline(always)]
-    unsafe fn kernel(
+    unsafe fn kernel_sum(
         kb: usize,
         a0: *const u16,
         a1: *const u16,
         b0: *const u16,
         b1: *const u16,
-        t: &mut [f32; 1024],
     ) {
-        let tp = t.as_mut_ptr();
         // SAFETY (caller): the tile configuration is loaded; pointers cover kb tiles each.
         unsafe {
             asm!(
@@ -392,221 +485,256 @@ mod amx {
                 "add {b1}, 1024",
                 "dec {kb}",
                 "jnz 2b",
-                "tilestored [{t} + {s128}*1], tmm0",
-                "tilestored [{t1} + {s128}*1], tmm1",
-                "tilestored [{t2} + {s128}*1], tmm2",
-                "tilestored [{t3} + {s128}*1], tmm3",
                 a0 = inout(reg) a0 => _,
                 a1 = inout(reg) a1 => _,
                 b0 = inout(reg) b0 => _,
                 b1 = inout(reg) b1 => _,
                 kb = inout(reg) kb => _,
                 s64 = in(reg) 64usize,
-                s128 = in(reg) 128usize,
-                t = in(reg) tp,
+                options(nostack, readonly),
+            );
+        }
+    }
+
+    /// Stores tmm0..tmm3 as the 32×32 f32 block at `tp` (row stride `ld` floats).
+    #[inline(always)]
+    unsafe fn kernel_store(tp: *mut f32, ld: usize) {
+        // SAFETY (caller): the block at tp lies in writable memory.
+        unsafe {
+            asm!(
+                "tilestored [{t0} + {ld4}*1], tmm0",
+                "tilestored [{t1} + {ld4}*1], tmm1",
+                "tilestored [{t2} + {ld4}*1], tmm2",
+                "tilestored [{t3} + {ld4}*1], tmm3",
+                ld4 = in(reg) ld * 4,
+                t0 = in(reg) tp,
                 t1 = in(reg) tp.add(16),
-                t2 = in(reg) tp.add(512),
-                t3 = in(reg) tp.add(528),
+                t2 = in(reg) tp.add(16 * ld),
+                t3 = in(reg) tp.add(16 * ld + 16),
                 options(nostack),
             );
         }
     }
 
-    /// Loads `count` (≤ 16) floats from `src` (zeros past them), or zeros when `count` is 0.
-    #[target_feature(enable = "avx512f,avx512bw,avx512bf16")]
-    #[inline]
+    /// Loads `count` (≤ 16) floats from `src` at `at` (zeros past them; all zeros when
+    /// `count` is 0).
+    #[inline(always)]
     unsafe fn load(src: &[f32], at: usize, count: usize) -> __m512 {
-        if count == 0 {
-            return _mm512_setzero_ps();
-        }
         let count = count.min(16);
-        let mask: __mmask16 = if count == 16 {
-            0xffff
-        } else {
-            (1u16 << count) - 1
-        };
-        debug_assert!(at + count <= src.len());
-        // SAFETY: the mask covers count elements from `at`, all inside `src`.
-        unsafe { _mm512_maskz_loadu_ps(mask, src.as_ptr().add(at)) }
+        let mask: __mmask16 = ((1u32 << count) - 1) as u16;
+        debug_assert!(count == 0 || at + count <= src.len());
+        // SAFETY: the mask covers count elements from `at`, all inside `src`; a zero mask
+        // reads nothing.
+        unsafe { _mm512_maskz_loadu_ps(mask, src.as_ptr().wrapping_add(at)) }
     }
 
     /// 32 bf16: the low 16 from `lo`, the high 16 from `hi`.
-    #[target_feature(enable = "avx512f,avx512bw,avx512bf16")]
-    #[inline]
+    #[inline(always)]
     unsafe fn cvt(lo: __m512, hi: __m512) -> __m512i {
         // SAFETY: same-size reinterpretation of a vector register.
         unsafe { std::mem::transmute::<__m512bh, __m512i>(_mm512_cvtne2ps_pbh(hi, lo)) }
     }
 
     /// 16 lo and 16 hi bf16 lanes (as `cvt` packs them) reordered into 16 (lo, hi) pairs.
-    #[target_feature(enable = "avx512f,avx512bw,avx512bf16")]
-    #[inline]
+    #[inline(always)]
     unsafe fn interleave(v: __m512i) -> __m512i {
-        let idx = _mm512_set_epi16(
-            31, 15, 30, 14, 29, 13, 28, 12, 27, 11, 26, 10, 25, 9, 24, 8, 23, 7, 22, 6, 21, 5, 20,
-            4, 19, 3, 18, 2, 17, 1, 16, 0,
-        );
-        _mm512_permutexvar_epi16(idx, v)
+        // SAFETY: register-only intrinsics of AVX-512BW, which every caller enables.
+        unsafe {
+            let idx = _mm512_set_epi16(
+                31, 15, 30, 14, 29, 13, 28, 12, 27, 11, 26, 10, 25, 9, 24, 8, 23, 7, 22, 6, 21, 5,
+                20, 4, 19, 3, 18, 2, 17, 1, 16, 0,
+            );
+            _mm512_permutexvar_epi16(idx, v)
+        }
     }
 
-    /// Transposes 16 rows of 16 32-bit lanes in place.
-    #[target_feature(enable = "avx512f,avx512bw,avx512bf16")]
-    #[inline]
-    pub(super) unsafe fn transpose16(r: &mut [__m512i; 16]) {
-        let mut t = [_mm512_setzero_si512(); 16];
-        for i in 0..8 {
-            t[2 * i] = _mm512_unpacklo_epi32(r[2 * i], r[2 * i + 1]);
-            t[2 * i + 1] = _mm512_unpackhi_epi32(r[2 * i], r[2 * i + 1]);
-        }
-        for g in 0..4 {
-            let b = 4 * g;
-            r[b] = _mm512_unpacklo_epi64(t[b], t[b + 2]);
-            r[b + 1] = _mm512_unpackhi_epi64(t[b], t[b + 2]);
-            r[b + 2] = _mm512_unpacklo_epi64(t[b + 1], t[b + 3]);
-            r[b + 3] = _mm512_unpackhi_epi64(t[b + 1], t[b + 3]);
-        }
-        for h in 0..2 {
-            let b = 8 * h;
-            for i in 0..4 {
-                t[b + i] = _mm512_shuffle_i32x4::<0x88>(r[b + i], r[b + 4 + i]);
-                t[b + 4 + i] = _mm512_shuffle_i32x4::<0xdd>(r[b + i], r[b + 4 + i]);
+    /// Stores 32 bf16 as row r of the tile at `dst`.
+    #[inline(always)]
+    unsafe fn put(dst: &mut [u16], r: usize, v: __m512i) {
+        debug_assert!(dst.len() >= 32 * r + 32);
+        // SAFETY: row r is dst[32r..32r+32].
+        unsafe { _mm512_storeu_si512(dst.as_mut_ptr().add(32 * r).cast(), v) };
+    }
+
+    /// Writes the transpose of the 16 × 16 matrix of 32-bit lanes in `m` (row i at
+    /// m[16i..16i+16]) as the 16 rows of the tile at `dst`.
+    #[inline(always)]
+    pub(super) unsafe fn transpose_into(m: &[u32; 256], dst: &mut [u16]) {
+        // SAFETY: 16 loads inside `m`, register shuffles, 16 stores inside the tile.
+        unsafe {
+            let ld = |i: usize| _mm512_loadu_si512(m.as_ptr().add(16 * i).cast());
+            let (r0, r1, r2, r3) = (ld(0), ld(1), ld(2), ld(3));
+            let (r4, r5, r6, r7) = (ld(4), ld(5), ld(6), ld(7));
+            let (r8, r9, ra, rb) = (ld(8), ld(9), ld(10), ld(11));
+            let (rc, rd, re, rf) = (ld(12), ld(13), ld(14), ld(15));
+            // 32-bit, then 64-bit interleaves within 128-bit lanes.
+            let (t0, t1) = (_mm512_unpacklo_epi32(r0, r1), _mm512_unpackhi_epi32(r0, r1));
+            let (t2, t3) = (_mm512_unpacklo_epi32(r2, r3), _mm512_unpackhi_epi32(r2, r3));
+            let (t4, t5) = (_mm512_unpacklo_epi32(r4, r5), _mm512_unpackhi_epi32(r4, r5));
+            let (t6, t7) = (_mm512_unpacklo_epi32(r6, r7), _mm512_unpackhi_epi32(r6, r7));
+            let (t8, t9) = (_mm512_unpacklo_epi32(r8, r9), _mm512_unpackhi_epi32(r8, r9));
+            let (ta, tb) = (_mm512_unpacklo_epi32(ra, rb), _mm512_unpackhi_epi32(ra, rb));
+            let (tc, td) = (_mm512_unpacklo_epi32(rc, rd), _mm512_unpackhi_epi32(rc, rd));
+            let (te, tf) = (_mm512_unpacklo_epi32(re, rf), _mm512_unpackhi_epi32(re, rf));
+            let (u0, u1) = (_mm512_unpacklo_epi64(t0, t2), _mm512_unpackhi_epi64(t0, t2));
+            let (u2, u3) = (_mm512_unpacklo_epi64(t1, t3), _mm512_unpackhi_epi64(t1, t3));
+            let (u4, u5) = (_mm512_unpacklo_epi64(t4, t6), _mm512_unpackhi_epi64(t4, t6));
+            let (u6, u7) = (_mm512_unpacklo_epi64(t5, t7), _mm512_unpackhi_epi64(t5, t7));
+            let (u8, u9) = (_mm512_unpacklo_epi64(t8, ta), _mm512_unpackhi_epi64(t8, ta));
+            let (ua, ub) = (_mm512_unpacklo_epi64(t9, tb), _mm512_unpackhi_epi64(t9, tb));
+            let (uc, ud) = (_mm512_unpacklo_epi64(tc, te), _mm512_unpackhi_epi64(tc, te));
+            let (ue, uf) = (_mm512_unpacklo_epi64(td, tf), _mm512_unpackhi_epi64(td, tf));
+            // 128-bit lanes: two rounds of shuffles across the four lanes.
+            let (v0, v4) = (
+                _mm512_shuffle_i32x4::<0x88>(u0, u4),
+                _mm512_shuffle_i32x4::<0xdd>(u0, u4),
+            );
+            let (v1, v5) = (
+                _mm512_shuffle_i32x4::<0x88>(u1, u5),
+                _mm512_shuffle_i32x4::<0xdd>(u1, u5),
+            );
+            let (v2, v6) = (
+                _mm512_shuffle_i32x4::<0x88>(u2, u6),
+                _mm512_shuffle_i32x4::<0xdd>(u2, u6),
+            );
+            let (v3, v7) = (
+                _mm512_shuffle_i32x4::<0x88>(u3, u7),
+                _mm512_shuffle_i32x4::<0xdd>(u3, u7),
+            );
+            let (v8, vc) = (
+                _mm512_shuffle_i32x4::<0x88>(u8, uc),
+                _mm512_shuffle_i32x4::<0xdd>(u8, uc),
+            );
+            let (v9, vd) = (
+                _mm512_shuffle_i32x4::<0x88>(u9, ud),
+                _mm512_shuffle_i32x4::<0xdd>(u9, ud),
+            );
+            let (va, ve) = (
+                _mm512_shuffle_i32x4::<0x88>(ua, ue),
+                _mm512_shuffle_i32x4::<0xdd>(ua, ue),
+            );
+            let (vb, vf) = (
+                _mm512_shuffle_i32x4::<0x88>(ub, uf),
+                _mm512_shuffle_i32x4::<0xdd>(ub, uf),
+            );
+            let lo = [v0, v1, v2, v3, v4, v5, v6, v7];
+            let hi = [v8, v9, va, vb, vc, vd, ve, vf];
+            for i in 0..8 {
+                put(dst, i, _mm512_shuffle_i32x4::<0x88>(lo[i], hi[i]));
+                put(dst, 8 + i, _mm512_shuffle_i32x4::<0xdd>(lo[i], hi[i]));
             }
         }
-        for i in 0..8 {
-            r[i] = _mm512_shuffle_i32x4::<0x88>(t[i], t[8 + i]);
-            r[8 + i] = _mm512_shuffle_i32x4::<0xdd>(t[i], t[8 + i]);
-        }
     }
 
-    #[target_feature(enable = "avx512f,avx512bw,avx512bf16")]
-    #[inline]
-    unsafe fn store_rows(rows: &[__m512i; 16], dst: &mut [u16]) {
-        debug_assert!(dst.len() >= 512);
-        for (r, v) in rows.iter().enumerate() {
-            // SAFETY: row r is dst[32r..32r+32], inside dst.
-            unsafe { _mm512_storeu_si512(dst.as_mut_ptr().add(32 * r).cast(), *v) };
-        }
+    /// Stores `v` as row i of the 16 × 16 lane matrix `m`.
+    #[inline(always)]
+    unsafe fn put_lanes(m: *mut [u32; 256], i: usize, v: __m512i) {
+        debug_assert!(i < 16);
+        // SAFETY (caller): m points to 256 writable lanes; row i is lanes 16i..16i+16.
+        unsafe { _mm512_storeu_si512(m.cast::<u32>().add(16 * i).cast(), v) };
     }
 
     /// A tile: rows i0..i0+16, k k0..k0+32 of A as bf16 (zeros outside m × k).
     #[target_feature(enable = "avx512f,avx512bw,avx512bf16")]
     #[inline]
     unsafe fn pack_a_tile(m: usize, k: usize, a: MatRef, i0: usize, k0: usize, dst: &mut [u16]) {
-        let mut rows = [_mm512_setzero_si512(); 16];
         let kn = k.saturating_sub(k0);
+        let mn = m.saturating_sub(i0).min(16);
         if a.cs == 1 {
             // Row-major A: each tile row is 32 consecutive elements of one row.
-            for (r, row) in rows.iter_mut().enumerate() {
-                let i = i0 + r;
-                if i < m {
-                    let at = i * a.rs + k0;
-                    // SAFETY: loads stay inside row i's first k elements.
-                    unsafe {
-                        *row = cvt(
-                            load(a.data, at, kn.min(16)),
-                            load(a.data, at + 16, kn.saturating_sub(16)),
-                        );
-                    }
-                }
+            for r in 0..16 {
+                let at = (i0 + r) * a.rs + k0;
+                let (c0, c1) = if r < mn {
+                    (kn.min(16), kn.saturating_sub(16))
+                } else {
+                    (0, 0)
+                };
+                // SAFETY: loads stay inside row i's first k elements.
+                unsafe { put(dst, r, cvt(load(a.data, at, c0), load(a.data, at + 16, c1))) };
             }
         } else if a.rs == 1 {
             // Transposed A: the 16 rows of a tile are contiguous at each k. Pair k steps 2p and
             // 2p+1 into 16 (i) 32-bit lanes, then transpose to 16 rows of 16 pairs.
-            let mn = m.saturating_sub(i0).min(16);
-            for (p, row) in rows.iter_mut().enumerate() {
+            // Every row is written below before it is read: no need to clear it.
+            let mut lanes = std::mem::MaybeUninit::<[u32; 256]>::uninit();
+            for p in 0..16 {
                 let (ka, kb) = (k0 + 2 * p, k0 + 2 * p + 1);
-                // SAFETY: loads stay inside column ka / kb's first m elements.
+                let ca = if ka < k { mn } else { 0 };
+                let cb = if kb < k { mn } else { 0 };
+                // SAFETY: loads stay inside columns ka / kb's first m elements.
                 unsafe {
-                    let lo = if ka < k {
-                        load(a.data, ka * a.cs + i0, mn)
-                    } else {
-                        _mm512_setzero_ps()
-                    };
-                    let hi = if kb < k {
-                        load(a.data, kb * a.cs + i0, mn)
-                    } else {
-                        _mm512_setzero_ps()
-                    };
-                    *row = interleave(cvt(lo, hi));
+                    let lo = load(a.data, ka * a.cs + i0, ca);
+                    let hi = load(a.data, kb * a.cs + i0, cb);
+                    put_lanes(lanes.as_mut_ptr(), p, interleave(cvt(lo, hi)));
                 }
             }
-            // SAFETY: plain register shuffles.
-            unsafe { transpose16(&mut rows) };
+            // SAFETY: all 16 rows of `lanes` were written above; dst is one tile.
+            unsafe { transpose_into(lanes.assume_init_ref(), dst) };
         } else {
-            for (r, row) in rows.iter_mut().enumerate() {
-                let mut v = [0u16; 32];
-                for (kk, x) in v.iter_mut().enumerate() {
+            for r in 0..16 {
+                for kk in 0..32 {
                     let (i, kx) = (i0 + r, k0 + kk);
-                    if i < m && kx < k {
-                        *x = to_bf16(a.data[i * a.rs + kx * a.cs]);
-                    }
+                    dst[32 * r + kk] = if i < m && kx < k {
+                        to_bf16(a.data[i * a.rs + kx * a.cs])
+                    } else {
+                        0
+                    };
                 }
-                // SAFETY: 64 bytes read from a 64-byte array.
-                *row = unsafe { _mm512_loadu_si512(v.as_ptr().cast()) };
             }
         }
-        // SAFETY: dst is one 512-element tile.
-        unsafe { store_rows(&rows, dst) };
     }
 
     /// B tile: k k0..k0+32 (as 16 pairs), columns j0..j0+16 of B in VNNI order.
     #[target_feature(enable = "avx512f,avx512bw,avx512bf16")]
     #[inline]
     unsafe fn pack_b_tile(k: usize, n: usize, b: MatRef, j0: usize, k0: usize, dst: &mut [u16]) {
-        let mut rows = [_mm512_setzero_si512(); 16];
         let nn = n.saturating_sub(j0).min(16);
         let kn = k.saturating_sub(k0);
         if b.cs == 1 {
             // Row-major B: interleave rows 2p and 2p+1.
-            for (p, row) in rows.iter_mut().enumerate() {
+            for p in 0..16 {
                 let (ka, kb) = (k0 + 2 * p, k0 + 2 * p + 1);
+                let ca = if ka < k { nn } else { 0 };
+                let cb = if kb < k { nn } else { 0 };
                 // SAFETY: loads stay inside rows ka / kb's first n elements.
                 unsafe {
-                    let lo = if ka < k {
-                        load(b.data, ka * b.rs + j0, nn)
-                    } else {
-                        _mm512_setzero_ps()
-                    };
-                    let hi = if kb < k {
-                        load(b.data, kb * b.rs + j0, nn)
-                    } else {
-                        _mm512_setzero_ps()
-                    };
-                    *row = interleave(cvt(lo, hi));
+                    let lo = load(b.data, ka * b.rs + j0, ca);
+                    let hi = load(b.data, kb * b.rs + j0, cb);
+                    put(dst, p, interleave(cvt(lo, hi)));
                 }
             }
         } else if b.rs == 1 {
             // Transposed B: column j's 32 k values are contiguous and already in pair order;
             // transpose 16 columns × 16 pairs to 16 pair rows × 16 columns.
-            for (j, row) in rows.iter_mut().enumerate() {
-                if j < nn {
-                    let at = (j0 + j) * b.cs + k0;
-                    // SAFETY: loads stay inside column j's first k elements.
-                    unsafe {
-                        *row = cvt(
-                            load(b.data, at, kn.min(16)),
-                            load(b.data, at + 16, kn.saturating_sub(16)),
-                        );
-                    }
+            // Every row is written below before it is read: no need to clear it.
+            let mut lanes = std::mem::MaybeUninit::<[u32; 256]>::uninit();
+            for j in 0..16 {
+                let at = (j0 + j) * b.cs + k0;
+                let (c0, c1) = if j < nn {
+                    (kn.min(16), kn.saturating_sub(16))
+                } else {
+                    (0, 0)
+                };
+                // SAFETY: loads stay inside column j's first k elements.
+                unsafe {
+                    let v = cvt(load(b.data, at, c0), load(b.data, at + 16, c1));
+                    put_lanes(lanes.as_mut_ptr(), j, v);
                 }
             }
-            // SAFETY: plain register shuffles.
-            unsafe { transpose16(&mut rows) };
+            // SAFETY: all 16 rows of `lanes` were written above; dst is one tile.
+            unsafe { transpose_into(lanes.assume_init_ref(), dst) };
         } else {
-            for (p, row) in rows.iter_mut().enumerate() {
-                let mut v = [0u16; 32];
-                for (e, x) in v.iter_mut().enumerate() {
+            for p in 0..16 {
+                for e in 0..32 {
                     let (kx, j) = (k0 + 2 * p + e % 2, j0 + e / 2);
-                    if kx < k && j < n {
-                        *x = to_bf16(b.data[kx * b.rs + j * b.cs]);
-                    }
+                    dst[32 * p + e] = if kx < k && j < n {
+                        to_bf16(b.data[kx * b.rs + j * b.cs])
+                    } else {
+                        0
+                    };
                 }
-                // SAFETY: 64 bytes read from a 64-byte array.
-                *row = unsafe { _mm512_loadu_si512(v.as_ptr().cast()) };
             }
         }
-        // SAFETY: dst is one 512-element tile.
-        unsafe { store_rows(&rows, dst) };
     }
 
     #[cfg(test)]
@@ -614,20 +742,18 @@ mod amx {
         use super::*;
 
         #[test]
-        fn transpose16_transposes() {
+        fn transpose_into_transposes() {
             if !std::is_x86_feature_detected!("avx512f") {
                 return;
             }
-            let src: Vec<i32> = (0..256).collect();
-            let mut r = [unsafe { _mm512_setzero_si512() }; 16];
-            for (i, v) in r.iter_mut().enumerate() {
-                *v = unsafe { _mm512_loadu_si512(src[16 * i..].as_ptr().cast()) };
-            }
-            unsafe { transpose16(&mut r) };
-            for (i, v) in r.iter().enumerate() {
-                let row: [i32; 16] = unsafe { std::mem::transmute(*v) };
-                for (j, x) in row.iter().enumerate() {
-                    assert_eq!(*x, (16 * j + i) as i32, "row {i} col {j}");
+            let src: Vec<u32> = (0..256).collect();
+            let m: [u32; 256] = src.try_into().unwrap();
+            let mut dst = [0u16; 512];
+            unsafe { transpose_into(&m, &mut dst) };
+            for i in 0..16 {
+                for j in 0..16 {
+                    let lane = dst[32 * i + 2 * j] as u32 | (dst[32 * i + 2 * j + 1] as u32) << 16;
+                    assert_eq!(lane, (16 * j + i) as u32, "row {i} col {j}");
                 }
             }
         }

@@ -210,7 +210,9 @@ fn gemm_impl<const AVX512: bool>(
     if n < 8 || k == 0 {
         return skinny(m, n, k, a, b, c, accumulate, epi);
     }
-    if m <= 2 && b.cs == 1 {
+    // A single k step (the backward pass through a one-unit output layer) is an outer product:
+    // row by row, bit-identical to the tiled kernel (one rounding per element either way).
+    if (m <= 2 || k == 1) && b.cs == 1 {
         return short(m, n, k, a, b, c, accumulate, epi);
     }
     let (mp, np) = (m.div_ceil(MR), n.div_ceil(NR));
