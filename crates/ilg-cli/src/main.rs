@@ -13,14 +13,21 @@ use ilg::baseline::{BcInfo, HrmInfo, RunKind, run_bc, run_hrm};
 use ilg::env::maze::MazeTask;
 use ilg::env::maze::render::render_svg;
 use ilg::env::maze::replay::Recording;
+use ilg::learn::bf16::kernel_report;
 use ilg::planner::{Planner, Script, ScriptRunner, TraceView};
 use ilg::run::{QUICK_PROFILE, Run, RunInfo};
 use ilg::spec::{LoadError, Task};
 use indicatif::{ProgressBar, ProgressStyle};
 
+/// `ilg --version`: the version, then which matrix-product kernels this machine runs.
+fn long_version() -> &'static str {
+    static TEXT: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    TEXT.get_or_init(|| format!("{}\n{}", env!("CARGO_PKG_VERSION"), kernel_report()))
+}
+
 /// Teach long-horizon tasks with Illustrated Landmark Graphs; learn them with ILG-Learn.
 #[derive(Parser)]
-#[command(name = "ilg", version, about)]
+#[command(name = "ilg", version, long_version = long_version(), about)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -662,6 +669,13 @@ fn train_one(path: &Path, text: &str, job: TrainJob) -> Result<ExitCode> {
     for o in &overrides {
         t.apply_override(o).map_err(anyhow::Error::msg)?;
     }
+    if !quiet {
+        eprintln!(
+            "learner.precision = {}; {}",
+            t.learner.precision.name(),
+            kernel_report()
+        );
+    }
     let dir = out.unwrap_or_else(|| {
         PathBuf::from("runs").join(format!("{}-seed{seed}", t.name.to_lowercase()))
     });
@@ -674,6 +688,7 @@ fn train_one(path: &Path, text: &str, job: TrainJob) -> Result<ExitCode> {
         eval_episodes,
         planner: t.planner.clone(),
         learner: t.learner.clone(),
+        kernels: kernel_report(),
     };
     let run = Run::create(t, text, info, &dir)?;
     drive(run, quiet, final_episodes)

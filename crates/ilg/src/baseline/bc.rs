@@ -17,6 +17,7 @@ use std::cell::RefCell;
 
 use crate::env::maze::{Demo, MazeTask};
 use crate::learn::adam::Adam;
+use crate::learn::bf16::Precision;
 use crate::learn::denormal::FlushDenormals;
 use crate::learn::gemm::Workspace;
 use crate::learn::mlp::{Mlp, MlpCache};
@@ -46,6 +47,8 @@ pub struct BcConfig {
     pub patience: usize,
     /// Gradient steps at most.
     pub max_steps: usize,
+    /// Arithmetic of the network's matrix products: "f32" or "bf16" (as `learner.precision`).
+    pub precision: Precision,
 }
 
 impl Default for BcConfig {
@@ -61,6 +64,7 @@ impl Default for BcConfig {
             eval_every: 500,
             patience: 10,
             max_steps: 100_000,
+            precision: Precision::F32,
         }
     }
 }
@@ -321,6 +325,7 @@ impl BcLearner {
         standardise(&mut val.obs, &mean, &std);
         let adam = Adam::new(net.params.len(), cfg.lr);
         let grads = vec![0.0; net.params.len()];
+        let ws = Workspace::new(cfg.precision);
         BcLearner {
             cfg,
             net,
@@ -333,7 +338,7 @@ impl BcLearner {
             od,
             ad,
             steps: 0,
-            ws: Workspace::default(),
+            ws,
             cache: MlpCache::default(),
             grads,
             xb: Vec::new(),

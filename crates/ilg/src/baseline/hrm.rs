@@ -17,6 +17,7 @@ use serde::{Deserialize, Serialize};
 use crate::env::Env;
 use crate::env::maze::{Disk, MazeTask, PointMaze};
 use crate::learn::adam::Adam;
+use crate::learn::bf16::Precision;
 use crate::learn::ddpg::{Batch, Ddpg, DdpgConfig};
 use crate::learn::denormal::FlushDenormals;
 use crate::learn::gemm::Workspace;
@@ -62,6 +63,8 @@ pub struct HrmConfig {
     pub budget_steps: u64,
     /// Env steps between evaluations.
     pub eval_every: u64,
+    /// Arithmetic of the networks' matrix products: "f32" or "bf16" (as `learner.precision`).
+    pub precision: Precision,
 }
 
 impl Default for HrmConfig {
@@ -84,6 +87,7 @@ impl Default for HrmConfig {
             replay_capacity: 1_000_000,
             budget_steps: 10_000_000,
             eval_every: 100_000,
+            precision: Precision::F32,
         }
     }
 }
@@ -222,6 +226,7 @@ impl HrmAgent {
             critic_lr: cfg.critic_lr,
             gamma: cfg.gamma,
             tau: cfg.tau,
+            precision: cfg.precision,
         };
         let options = (0..rm.edges.len())
             .map(|_| Ddpg::new(dcfg, &mut rng))
@@ -235,7 +240,7 @@ impl HrmAgent {
             opt: Adam::new(net.params.len(), cfg.meta_lr),
             target: net.clone(),
             net,
-            ws: Workspace::default(),
+            ws: Workspace::new(cfg.precision),
             cache: MlpCache::default(),
         };
         HrmAgent {

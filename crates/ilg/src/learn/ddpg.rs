@@ -6,6 +6,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::adam::Adam;
+use super::bf16::Precision;
 use super::denormal::FlushDenormals;
 use super::gemm::Workspace;
 use super::mlp::{Mlp, MlpCache};
@@ -27,6 +28,9 @@ pub struct DdpgConfig {
     pub gamma: f32,
     /// Target averaging rate.
     pub tau: f32,
+    /// Arithmetic of the networks' matrix products.
+    #[serde(default)]
+    pub precision: Precision,
 }
 
 /// One minibatch, row after row.
@@ -126,7 +130,7 @@ impl Ddpg {
             critic_target: critic.clone(),
             actor,
             critic,
-            ws: Workspace::default(),
+            ws: Workspace::new(cfg.precision),
             ca: MlpCache::default(),
             cc: MlpCache::default(),
             x: Vec::new(),
@@ -232,6 +236,7 @@ mod tests {
             critic_lr: 1e-3,
             gamma: 0.99,
             tau: 0.01,
+            precision: Precision::F32,
         };
         let mut ddpg = Ddpg::new(cfg, &mut rng);
         let mut b = Batch::default();

@@ -108,6 +108,10 @@ pub struct RunInfo {
     pub planner: PlannerConfig,
     /// The learner's resolved parameters.
     pub learner: RceConfig,
+    /// The matrix-product kernels active on the machine that started the run
+    /// (`ilg::learn::bf16::kernel_report`); empty in runs from before it was recorded.
+    #[serde(default)]
+    pub kernels: String,
 }
 
 /// One row of `metrics.csv` (written after every interval).

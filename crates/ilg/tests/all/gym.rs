@@ -168,6 +168,7 @@ fn pendulum_run(dir: &std::path::Path) -> ilg::run::Run {
         eval_episodes: 3,
         planner: task.planner.clone(),
         learner: task.learner.clone(),
+        kernels: String::new(),
     };
     Run::create(task, &text, info, dir).unwrap()
 }

@@ -227,3 +227,61 @@ fn a_batched_policy_acts_like_one_row_at_a_time() {
         }
     }
 }
+
+/// An RCE learner wide enough (64 units, batch 32) that its products take the bf16 path.
+fn wide(precision: ilg::learn::bf16::Precision, seed: u64) -> ActorCritic {
+    ActorCritic::new(
+        AcConfig {
+            obs_dim: 4,
+            act_dim: 2,
+            hidden: 64,
+            actor_lr: 3e-4,
+            critic_lr: 3e-4,
+            alpha_lr: 3e-4,
+            init_alpha: 1.0,
+            gamma: 0.99,
+            tau: 0.005,
+            batch: 32,
+            precision,
+        },
+        seed,
+    )
+}
+
+/// Twenty RCE updates; returns the actor's and first critic's parameters.
+fn rce_updates(mut ac: ActorCritic) -> (Vec<f32>, Vec<f32>) {
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let r = replay(4, 2, &mut rng);
+    let examples: Vec<Vec<f32>> = (0..5)
+        .map(|_| (0..4).map(|_| rng.random_range(-1.0..1.0)).collect())
+        .collect();
+    for _ in 0..20 {
+        let idx = ac.sample_batch(&r, 32);
+        ac.rce_critic(&r, &idx, 10, Combine::Max, &examples);
+        ac.actor_step(&r, &idx, 1e-4, Combine::Max, true);
+        ac.soft_update();
+    }
+    (ac.actor.params.clone(), ac.critic[0].params.clone())
+}
+
+#[test]
+fn bf16_updates_are_deterministic_and_close_to_f32() {
+    use ilg::learn::bf16::Precision;
+    let bf = rce_updates(wide(Precision::Bf16, 4));
+    assert_eq!(
+        bf,
+        rce_updates(wide(Precision::Bf16, 4)),
+        "same seed, same bits"
+    );
+    let f = rce_updates(wide(Precision::F32, 4));
+    assert_ne!(bf, f, "bf16 products must change the arithmetic");
+    // Twenty small Adam steps from the same start: bf16 rounding moves each parameter by far
+    // less than the steps themselves (lr 3e-4 · 20 = 6e-3 at most).
+    let worst =
+        bf.0.iter()
+            .chain(&bf.1)
+            .zip(f.0.iter().chain(&f.1))
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+    assert!(worst < 3e-3, "bf16 and f32 parameters differ by {worst}");
+}

@@ -55,6 +55,7 @@ fn start(dir: &Path) -> Run {
         eval_episodes: 5,
         planner: task.planner.clone(),
         learner: task.learner.clone(),
+        kernels: String::new(),
     };
     Run::create(task, TINY, info, dir).unwrap()
 }
@@ -139,6 +140,7 @@ fn a_new_run_refuses_a_directory_that_holds_a_run() {
         eval_episodes: 5,
         planner: task.planner.clone(),
         learner: task.learner.clone(),
+        kernels: String::new(),
     };
     let err = Run::create(task, TINY, info, &d)
         .err()
@@ -163,6 +165,7 @@ fn a_tiny_two_room_task_trains_to_90_percent_success_within_its_budget() {
         eval_episodes: 100,
         planner: task.planner.clone(),
         learner: task.learner.clone(),
+        kernels: String::new(),
     };
     let d = tmp("two-rooms");
     let mut run = Run::create(task, &text, info, &d).unwrap();
