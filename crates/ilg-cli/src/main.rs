@@ -9,13 +9,13 @@ use clap::{Parser, Subcommand};
 use ilg::baseline::bc::BcConfig;
 use ilg::baseline::hrm::HrmConfig;
 use ilg::baseline::rce::{RCE_QUICK_PROFILE, end_to_end_task};
-use ilg::baseline::{BcInfo, HrmInfo, RunKind, run_bc, run_hrm};
-use ilg::env::maze::MazeTask;
-use ilg::env::maze::render::render_svg;
-use ilg::env::maze::replay::Recording;
+use ilg::baseline::{BcInfo, HrmInfo, run_bc, run_hrm};
+use ilg::env::maze::recording::Recording;
 use ilg::learn::bf16::kernel_report;
 use ilg::planner::{Planner, Script, ScriptRunner, TraceView};
-use ilg::run::{QUICK_PROFILE, Run, RunInfo};
+use ilg::report::render::render_svg;
+use ilg::run::maze_task::MazeTask;
+use ilg::run::{QUICK_PROFILE, Run, RunInfo, RunKind};
 use ilg::spec::{LoadError, Task};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -347,11 +347,11 @@ fn run(cli: Cli) -> Result<ExitCode> {
             let rows = runs
                 .iter()
                 .map(|d| {
-                    ilg::run::summary::summarise(d)
+                    ilg::report::table::summarise(d)
                         .with_context(|| format!("reading run {}", d.display()))
                 })
                 .collect::<Result<Vec<_>>>()?;
-            print!("{}", ilg::run::summary::markdown(&rows));
+            print!("{}", ilg::report::table::markdown(&rows));
             Ok(ExitCode::SUCCESS)
         }
         Command::Graph { run, output } => {
@@ -362,7 +362,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 r.info.seed,
                 r.planner.trace.len()
             );
-            let svg = ilg::run::plot::graph_svg(&r.task.ilg, &r.planner, &title)
+            let svg = ilg::report::plot::graph_svg(&r.task.ilg, &r.planner, &title)
                 .map_err(anyhow::Error::msg)?;
             let out = output.unwrap_or_else(|| run.join("graph.svg"));
             ilg::run::write_atomic(&out, svg.as_bytes())?;
@@ -438,7 +438,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
             let t = Task::parse(&path, &text).map_err(LoadError::Invalid)?;
             let mut cfg = HrmConfig::default();
             for o in &run.overrides {
-                ilg::baseline::set_field(&mut cfg, "hrm", o).map_err(anyhow::Error::msg)?;
+                ilg::spec::overrides::apply(&mut cfg, "hrm", o)?;
             }
             let name = format!("{}-hrm", t.name.to_lowercase());
             if let Some(done) = run.seeds(&name) {
@@ -494,7 +494,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
                 ..BcConfig::default()
             };
             for o in &run.overrides {
-                cfg.apply_override(o).map_err(anyhow::Error::msg)?;
+                cfg.apply_override(o)?;
             }
             let name = format!("{}-bc{}", t.name.to_lowercase(), cfg.demos);
             if let Some(done) = run.seeds(&name) {
@@ -667,7 +667,7 @@ fn train_one(path: &Path, text: &str, job: TrainJob) -> Result<ExitCode> {
     all.extend(overrides);
     let overrides = all;
     for o in &overrides {
-        t.apply_override(o).map_err(anyhow::Error::msg)?;
+        t.apply_override(o)?;
     }
     if !quiet {
         eprintln!(
@@ -696,9 +696,7 @@ fn train_one(path: &Path, text: &str, job: TrainJob) -> Result<ExitCode> {
 
 /// True if `dir` holds an HRM run.
 fn is_hrm_run(dir: &Path) -> bool {
-    std::fs::read_to_string(dir.join("run.json"))
-        .ok()
-        .is_some_and(|t| matches!(RunKind::of(&t), RunKind::Hrm(_)))
+    RunKind::read(dir).is_ok_and(|(kind, _)| kind == RunKind::Hrm)
 }
 
 /// `ilg baseline hrm` and `ilg resume` of an HRM run: a bar over env steps, then the summary.
@@ -942,7 +940,7 @@ fn replay(fixture: &Path) -> Result<ExitCode> {
 }
 
 fn plot(runs: &[PathBuf], output: &Path) -> Result<ExitCode> {
-    let mut groups: Vec<ilg::run::plot::CurveGroup> = Vec::new();
+    let mut groups: Vec<ilg::report::plot::CurveGroup> = Vec::new();
     let mut tasks = Vec::new();
     for dir in runs {
         let (task, label, curve) = if is_hrm_run(dir) {
@@ -968,14 +966,14 @@ fn plot(runs: &[PathBuf], output: &Path) -> Result<ExitCode> {
         }
         match groups.iter_mut().find(|g| g.label == label) {
             Some(g) => g.runs.push(curve),
-            None => groups.push(ilg::run::plot::CurveGroup {
+            None => groups.push(ilg::report::plot::CurveGroup {
                 label,
                 runs: vec![curve],
             }),
         }
     }
     let title = format!("Whole-task success: {}", tasks.join(", "));
-    let svg = ilg::run::plot::curves_svg(&groups, &title).map_err(anyhow::Error::msg)?;
+    let svg = ilg::report::plot::curves_svg(&groups, &title).map_err(anyhow::Error::msg)?;
     ilg::run::write_atomic(output, svg.as_bytes())?;
     println!(
         "wrote {} ({} runs in {} groups)",
@@ -1012,7 +1010,7 @@ fn render(
         }
         None => Task::resolve(task)?,
     };
-    if !matches!(t.env, Some(ilg::env::spec::EnvSpec::PointMaze(_))) {
+    if !matches!(t.env, Some(ilg::env::config::EnvSpec::PointMaze(_))) {
         anyhow::bail!(
             "ilg render draws point-maze tasks; \"{}\" is not one (ilg plot and ilg graph draw any run)",
             t.name

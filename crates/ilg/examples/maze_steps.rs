@@ -3,8 +3,8 @@
 //! (little-endian f64 pairs) repeatedly for at least a second and prints steps/s as JSON.
 
 use ilg::env::Env;
+use ilg::env::config::{MazeLayout, MazeLocation, MazeSpec};
 use ilg::env::maze::{MazeMap, PointMaze};
-use ilg::env::spec::{MazeLayout, MazeLocation, MazeSpec};
 use std::time::Instant;
 
 fn main() {

@@ -4,9 +4,9 @@
 //! `cargo run --release --example rce_open_room -- SEED [TRAIN_STEPS]`
 
 use ilg::env::Env;
-use ilg::env::maze::MazeTask;
 use ilg::learn::edge::RceEdgeLearner;
 use ilg::planner::{EnvRunner, Planner, Policy};
+use ilg::run::maze_task::MazeTask;
 use ilg::spec::Task;
 use std::path::Path;
 use std::time::Instant;

@@ -15,13 +15,15 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use std::cell::RefCell;
 
-use crate::env::maze::{Demo, MazeTask};
+use crate::env::maze::Demo;
 use crate::learn::adam::Adam;
 use crate::learn::bf16::Precision;
 use crate::learn::denormal::FlushDenormals;
 use crate::learn::gemm::Workspace;
 use crate::learn::mlp::{Mlp, MlpCache};
 use crate::planner::Policy;
+use crate::run::maze_task::MazeTask;
+use crate::spec::overrides::{self, OverrideError};
 
 /// Settings of behaviour cloning; the defaults are the paper's where it gives them.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -70,9 +72,9 @@ impl Default for BcConfig {
 }
 
 impl BcConfig {
-    /// Applies `bc.key=value` (the value in TOML syntax), e.g. `bc.hidden=256`.
-    pub fn apply_override(&mut self, text: &str) -> Result<(), String> {
-        super::set_field(self, "bc", text)
+    /// Applies `bc.key=value`, e.g. `bc.hidden=256` (`spec::overrides`).
+    pub fn apply_override(&mut self, text: &str) -> Result<(), OverrideError> {
+        overrides::apply(self, "bc", text)
     }
 
     /// Checks the settings, naming the first bad one.

@@ -15,7 +15,8 @@ use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
 use crate::env::Env;
-use crate::env::maze::{Disk, MazeTask, PointMaze};
+use crate::env::maze::{Disk, PointMaze};
+use crate::graph::{EdgeId, Ilg, VertexId};
 use crate::learn::adam::Adam;
 use crate::learn::bf16::Precision;
 use crate::learn::ddpg::{Batch, Ddpg, DdpgConfig};
@@ -23,7 +24,7 @@ use crate::learn::denormal::FlushDenormals;
 use crate::learn::gemm::Workspace;
 use crate::learn::mlp::{Mlp, MlpCache};
 use crate::learn::replay::Replay;
-use crate::spec::{EdgeId, Ilg, VertexId};
+use crate::run::maze_task::MazeTask;
 
 /// HRM's settings; the defaults are the paper's where it gives them.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

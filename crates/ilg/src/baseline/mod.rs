@@ -21,38 +21,16 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use crate::env::maze::MazeTask;
+use crate::graph::VertexId;
 use crate::learn::checkpoint::{Loaded, TensorFile};
 use crate::learn::mlp::Mlp;
 use crate::planner::PathPolicy;
+use crate::run::dir::io;
 use crate::run::eval::{EvalResult, Trajectory, evaluate_path};
-use crate::run::{EVAL_SEED, RunError, write_atomic};
-use crate::spec::{Task, VertexId};
+use crate::run::maze_task::MazeTask;
+use crate::run::{self, EVAL_SEED, RunError, RunKind, write_atomic};
+use crate::spec::Task;
 use bc::{BcConfig, BcLearner, BcPolicy, maze_demos};
-
-/// What kind of run a run.json describes: a BC or HRM baseline run (with what it was asked),
-/// or anything else (an ILG-Learn run, RCE end to end included).
-pub enum RunKind {
-    /// `ilg baseline bc`.
-    Bc(BcInfo),
-    /// `ilg baseline hrm`.
-    Hrm(HrmInfo),
-    /// `ilg train` or `ilg baseline rce`.
-    Ilg,
-}
-
-impl RunKind {
-    /// The kind of the run whose run.json reads `info_text`.
-    pub fn of(info_text: &str) -> Self {
-        if let Ok(info) = serde_json::from_str::<BcInfo>(info_text) {
-            RunKind::Bc(info)
-        } else if let Ok(info) = serde_json::from_str::<HrmInfo>(info_text) {
-            RunKind::Hrm(info)
-        } else {
-            RunKind::Ilg
-        }
-    }
-}
 
 /// What `ilg baseline bc` was asked, in run.json.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -132,16 +110,7 @@ pub fn run_bc(
 ) -> Result<BcResult, RunError> {
     info.bc.validate().map_err(RunError::Task)?;
     let mt = MazeTask::new(task).map_err(RunError::Task)?;
-    if dir.exists() && std::fs::read_dir(dir).map_err(io(dir))?.next().is_some() {
-        return Err(RunError::Dir(format!(
-            "run directory {} already exists and is not empty: choose another --out",
-            dir.display()
-        )));
-    }
-    std::fs::create_dir_all(dir).map_err(io(dir))?;
-    write_atomic(&dir.join("task.toml"), task_text.as_bytes())?;
-    let json = serde_json::to_vec_pretty(info).expect("invariant: plain data serialises");
-    write_atomic(&dir.join("run.json"), &json)?;
+    run::dir::create(dir, RunKind::Bc, task_text, info, &[])?;
 
     let started = Instant::now();
     let data = maze_demos(&mt, &info.bc, info.seed).map_err(RunError::Task)?;
@@ -210,13 +179,6 @@ pub fn run_bc(
     Ok(result)
 }
 
-fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
-    move |cause| RunError::Io {
-        path: path.to_path_buf(),
-        cause,
-    }
-}
-
 /// Saves a BC policy (network, standardisation, whole-task horizon) under `bc`.
 pub fn save_bc_policy(path: &Path, p: &BcPolicy, horizon: usize) -> Result<(), RunError> {
     let mut tf = TensorFile::default();
@@ -243,7 +205,7 @@ pub fn load_bc_policy(path: &Path) -> Result<(BcPolicy, usize), RunError> {
 /// evaluation starts, for pictures. `None` if `dir` is not a BC run.
 pub fn bc_run_rollouts(dir: &Path, n: u64) -> Result<Option<(Task, Vec<Trajectory>)>, RunError> {
     let read = |name: &str| std::fs::read_to_string(dir.join(name)).map_err(io(&dir.join(name)));
-    if !matches!(RunKind::of(&read("run.json")?), RunKind::Bc(_)) {
+    if RunKind::read(dir)?.0 != RunKind::Bc {
         return Ok(None);
     }
     let task = Task::parse(&dir.join("task.toml"), &read("task.toml")?)
@@ -327,17 +289,7 @@ pub fn run_hrm(
     let (task, info) = match start {
         Some((task, text, info)) => {
             MazeTask::new(task).map_err(RunError::Task)?;
-            if dir.exists() && std::fs::read_dir(dir).map_err(io(dir))?.next().is_some() {
-                return Err(RunError::Dir(format!(
-                    "run directory {} already exists and is not empty: continue it with `ilg resume {}` or choose another --out",
-                    dir.display(),
-                    dir.display()
-                )));
-            }
-            std::fs::create_dir_all(dir).map_err(io(dir))?;
-            write_atomic(&dir.join("task.toml"), text.as_bytes())?;
-            let json = serde_json::to_vec_pretty(info).expect("invariant: plain data serialises");
-            write_atomic(&dir.join("run.json"), &json)?;
+            run::dir::create(dir, RunKind::Hrm, text, info, &[])?;
             (task.clone(), info.clone())
         }
         None => {
@@ -452,37 +404,6 @@ fn write_rows<T: Serialize>(dir: &Path, rows: &[T]) -> Result<(), RunError> {
     write_atomic(&path, &bytes)
 }
 
-/// Applies `section.key=value` (the value in TOML syntax) to the settings `cfg`, e.g.
-/// `bc.hidden=256`; unknown keys and ill-typed values are errors naming the key.
-pub fn set_field<T>(cfg: &mut T, section: &str, text: &str) -> Result<(), String>
-where
-    T: Serialize + for<'de> Deserialize<'de>,
-{
-    let (key, value) = text
-        .split_once('=')
-        .ok_or_else(|| format!("--set {text}: expected {section}.key=value"))?;
-    let field = key
-        .trim()
-        .strip_prefix(&format!("{section}."))
-        .ok_or_else(|| format!("--set {text}: these settings are {section}.<key>"))?;
-    let parsed: toml::Table = format!("v = {}", value.trim())
-        .parse()
-        .map_err(|e| format!("--set {text}: the value is not TOML: {e}"))?;
-    let mut table = toml::Table::try_from(&*cfg).expect("invariant: plain data serialises");
-    if !table.contains_key(field) {
-        let known: Vec<&str> = table.keys().map(String::as_str).collect();
-        return Err(format!(
-            "--set {text}: unknown key {section}.{field}; known: {}",
-            known.join(", ")
-        ));
-    }
-    table.insert(field.to_string(), parsed["v"].clone());
-    *cfg = table
-        .try_into()
-        .map_err(|e| format!("--set {text}: {}", e.to_string().trim()))?;
-    Ok(())
-}
-
 /// An HRM run's learning curve for `ilg plot`: its task, a legend label (task, "HRM", the
 /// settings that differ from the defaults) and (env steps, success) per evaluation.
 pub fn hrm_curve(dir: &Path) -> Result<LabelledCurve, RunError> {
@@ -496,7 +417,8 @@ pub fn hrm_curve(dir: &Path) -> Result<LabelledCurve, RunError> {
             row.map_err(|e| RunError::Dir(format!("{}: {e}", dir.join("metrics.csv").display())))?;
         curve.push((r.env_steps, r.success_rate));
     }
-    let settings = crate::run::summary::changed_settings("hrm", &HrmConfig::default(), &info.hrm);
+    let settings =
+        crate::spec::overrides::changed_settings("hrm", &HrmConfig::default(), &info.hrm);
     let label = format!("{} HRM {settings}", info.task)
         .trim_end()
         .to_string();
@@ -514,5 +436,5 @@ pub struct LabelledCurve {
     /// The legend label.
     pub label: String,
     /// (env steps, whole-task success) per evaluation.
-    pub curve: Vec<crate::run::plot::CurvePoint>,
+    pub curve: Vec<crate::run::CurvePoint>,
 }

@@ -16,8 +16,8 @@ use super::gemm::Workspace;
 use super::mlp::{Mlp, MlpCache};
 use super::replay::Replay;
 use crate::env::Env;
+use crate::graph::EdgeId;
 use crate::planner::{EdgeLearner, IntervalJob, LearnError, Policy};
-use crate::spec::EdgeId;
 
 /// A frozen edge policy: the actor's mean action tanh(μ(s)).
 #[derive(Debug)]

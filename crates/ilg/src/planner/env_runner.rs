@@ -10,7 +10,7 @@ use super::{
     Policy, StepKind, path_vertices,
 };
 use crate::env::{Env, Outcome, VecEnv};
-use crate::spec::{EdgeId, Ilg};
+use crate::graph::{EdgeId, Ilg};
 use crate::teacher::{Rollout, Teacher, TeacherLog};
 
 /// Why an edge learner failed.

@@ -21,7 +21,7 @@ pub use trace::{IntervalRecord, TraceView};
 
 use serde::{Deserialize, Serialize};
 
-use crate::spec::{EdgeId, Ilg, VertexId};
+use crate::graph::{EdgeId, Ilg, VertexId};
 use crate::teacher::TeacherError;
 
 /// Environment steps by what they were spent on.

@@ -4,7 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::PlannerConfig;
-use crate::spec::{EdgeId, Ilg, VertexId};
+use crate::graph::{EdgeId, Ilg, VertexId};
 
 /// Everything Algorithm 1 and 2 keep between learning intervals.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -19,7 +19,8 @@ use toml::Spanned;
 use super::{
     Budget, IntervalResult, IntervalRunner, PlanError, PlannerConfig, PlannerState, StepKind,
 };
-use crate::spec::{Diagnostic, EdgeId, Ilg, SpecErrors};
+use crate::diag::{Diagnostic, SpecErrors};
+use crate::graph::{EdgeId, Ilg};
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]

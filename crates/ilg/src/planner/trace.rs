@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use super::select::PlannerState;
 use super::{PlanOutcome, StepCounts, StopReason};
-use crate::spec::{EdgeId, Ilg, VertexId};
+use crate::graph::{EdgeId, Ilg, VertexId};
 
 /// The planner's sets as they stood when an edge was selected.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

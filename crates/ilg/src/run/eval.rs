@@ -5,8 +5,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::env::{Env, Outcome, VecEnv};
+use crate::graph::VertexId;
 use crate::planner::{PathPolicy, Policy};
-use crate::spec::VertexId;
 
 /// What an evaluation measured.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

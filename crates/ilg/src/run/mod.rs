@@ -15,26 +15,31 @@
 //! Every file is written whole and atomically (temporary file, then rename), so a killed run
 //! leaves the last complete interval on disk and `ilg resume` continues from it exactly.
 
+pub mod dir;
 pub mod eval;
-pub mod paper;
-pub mod plot;
-pub mod summary;
+pub mod maze_task;
+pub mod world;
+
+use dir::io;
+pub use dir::{RunError, RunKind, write_atomic};
 
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use crate::env::world::{AnyEnv, AnyTeacher, World};
+use crate::env::any::AnyEnv;
+use crate::graph::VertexId;
 use crate::learn::checkpoint::{CheckpointError, Loaded, TensorFile};
 use crate::learn::config::RceConfig;
 use crate::learn::edge::{RceEdgeLearner, RcePolicy};
 use crate::learn::mlp::Mlp;
 use crate::planner::{
-    EnvRunner, PathPolicy, PlanError, PlanOutcome, Planner, PlannerConfig, ProgressFn,
-    path_vertices,
+    EnvRunner, PathPolicy, PlanOutcome, Planner, PlannerConfig, ProgressFn, path_vertices,
 };
-use crate::spec::{Task, VertexId};
+use crate::run::world::World;
+use crate::spec::Task;
+use crate::teacher::region::AnyTeacher;
 use crate::teacher::{TeacherCounts, TeacherEvent, TeacherLog};
 use eval::{EvalResult, evaluate_path};
 
@@ -47,47 +52,11 @@ use eval::{EvalResult, evaluate_path};
 /// `--profile paper` uses the task file as written.
 pub const QUICK_PROFILE: &[&str] = &["learner.hidden=64", "planner.interval_length=20000"];
 
+/// One point of a learning curve: (env steps, whole-task success).
+pub type CurvePoint = (u64, f64);
+
 /// Seeds of evaluation rollouts start here (fixed, so every evaluation sees the same starts).
 pub const EVAL_SEED: u64 = 1 << 40;
-
-/// Why a run failed.
-#[derive(Debug, thiserror::Error)]
-pub enum RunError {
-    /// File system trouble.
-    #[error("{path}: {cause}")]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// The OS error.
-        cause: std::io::Error,
-    },
-    /// The run directory is not usable.
-    #[error("{0}")]
-    Dir(String),
-    /// A checkpoint could not be read or written.
-    #[error(transparent)]
-    Checkpoint(#[from] CheckpointError),
-    /// The planner or learner failed.
-    #[error(transparent)]
-    Plan(#[from] PlanError),
-    /// The task cannot run here.
-    #[error("{0}")]
-    Task(String),
-}
-
-fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
-    move |cause| RunError::Io {
-        path: path.to_path_buf(),
-        cause,
-    }
-}
-
-/// Writes `bytes` to `path` through a temporary file and a rename.
-pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), RunError> {
-    let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, bytes).map_err(io(&tmp))?;
-    std::fs::rename(&tmp, path).map_err(io(path))
-}
 
 /// What `ilg train` was asked, recorded in `run.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -243,19 +212,10 @@ impl Run {
         info: RunInfo,
         dir: &Path,
     ) -> Result<Self, RunError> {
-        if dir.exists() && std::fs::read_dir(dir).map_err(io(dir))?.next().is_some() {
-            return Err(RunError::Dir(format!(
-                "run directory {} already exists and is not empty: continue it with `ilg resume {}` or choose another --out",
-                dir.display(),
-                dir.display()
-            )));
-        }
+        dir::ensure_new(dir)?;
         // Build everything first, so a task that cannot run leaves no directory behind.
         let run = Self::fresh(task, info, dir)?;
-        std::fs::create_dir_all(dir.join("checkpoints")).map_err(io(dir))?;
-        write_atomic(&dir.join("task.toml"), task_text.as_bytes())?;
-        let json = serde_json::to_vec_pretty(&run.info).expect("invariant: plain data serialises");
-        write_atomic(&dir.join("run.json"), &json)?;
+        dir::create(dir, RunKind::Ilg, task_text, &run.info, &["checkpoints"])?;
         Ok(run)
     }
 
@@ -284,13 +244,12 @@ impl Run {
     pub fn open(dir: &Path) -> Result<Self, RunError> {
         let read =
             |name: &str| std::fs::read_to_string(dir.join(name)).map_err(io(&dir.join(name)));
-        let info_text = read("run.json")?;
-        let info: RunInfo = serde_json::from_str(&info_text).map_err(|e| {
-            RunError::Dir(
-                baseline_run_note(dir, &info_text)
-                    .unwrap_or_else(|| format!("{}: {e}", dir.join("run.json").display())),
-            )
-        })?;
+        let (kind, info_text) = RunKind::read(dir)?;
+        if let Some(note) = baseline_run_note(dir, kind) {
+            return Err(RunError::Dir(note));
+        }
+        let info: RunInfo = serde_json::from_str(&info_text)
+            .map_err(|e| RunError::Dir(format!("{}: {e}", dir.join("run.json").display())))?;
         let text = read("task.toml")?;
         let mut task = Task::parse(&dir.join("task.toml"), &text)
             .map_err(|e| RunError::Task(e.to_string()))?;
@@ -603,16 +562,15 @@ pub fn load_path_policy(path: &Path, p: &str) -> Result<PathPolicy<RcePolicy>, C
 
 /// If `dir` holds a BC or HRM baseline run, what can be done with it instead of what
 /// only an ILG-Learn run (or RCE end to end) supports.
-fn baseline_run_note(dir: &Path, info_text: &str) -> Option<String> {
-    use crate::baseline::RunKind;
+fn baseline_run_note(dir: &Path, kind: RunKind) -> Option<String> {
     let d = dir.display();
-    match RunKind::of(info_text) {
-        RunKind::Bc(_) => Some(format!(
+    match kind {
+        RunKind::Bc => Some(format!(
             "{d} is a BC baseline run (`ilg baseline bc`), not an ILG-Learn run: it has no planner \
              to resume, evaluate or draw; its result.json holds its 1000-rollout evaluation \
              (`ilg table {d}`), `ilg render {d}` draws its rollouts"
         )),
-        RunKind::Hrm(_) => Some(format!(
+        RunKind::Hrm => Some(format!(
             "{d} is an HRM baseline run (`ilg baseline hrm`), not an ILG-Learn run: `ilg resume \
              {d}` continues it, `ilg table {d}` and `ilg plot {d}` show it"
         )),

@@ -15,15 +15,13 @@
 //! ```
 
 mod builtin;
-mod diag;
-mod graph;
-mod landmark;
-mod summary;
+mod check;
+mod describe;
+pub mod overrides;
+
+pub use overrides::{Override, OverrideError};
 
 pub use builtin::{BUILTIN, builtin};
-pub use diag::{Diagnostic, SpecErrors};
-pub use graph::{Edge, EdgeId, Ilg, Vertex, VertexId};
-pub use landmark::{Cube, Landmark, StackOrder};
 
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
@@ -31,7 +29,9 @@ use std::ops::Range;
 use std::path::{Path, PathBuf};
 use toml::Spanned;
 
-use crate::env::spec::EnvSpec;
+use crate::diag::{Diagnostic, SpecErrors};
+use crate::env::config::EnvSpec;
+use crate::graph::{Edge, Ilg, Landmark, Vertex, VertexId};
 use crate::learn::config::RceConfig;
 use crate::planner::PlannerConfig;
 
@@ -154,50 +154,28 @@ impl Task {
         Ok((path.to_path_buf(), text))
     }
 
-    /// Applies `section.key=value` (sections `planner` and `learner`; the value in TOML syntax,
-    /// or a bare word for a string) and re-checks the section's ranges.
-    pub fn apply_override(&mut self, spec: &str) -> Result<(), String> {
-        let (key, value) = spec
-            .split_once('=')
-            .ok_or_else(|| format!("--set {spec}: expected section.key=value"))?;
-        let (section, field) = key.trim().split_once('.').ok_or_else(|| {
-            format!("--set {spec}: expected section.key=value, e.g. planner.interval_length=20000")
-        })?;
-        let value = value.trim();
-        let parsed: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {value}")) {
-            Ok(mut t) => t.remove("v").expect("invariant: the key was just written"),
-            Err(_) => toml::Value::String(value.to_string()),
-        };
-        fn set<T: Serialize + serde::de::DeserializeOwned>(
-            cfg: &mut T,
-            section: &str,
-            field: &str,
-            value: toml::Value,
-        ) -> Result<(), String> {
-            let mut table = toml::Table::try_from(&*cfg).map_err(|e| e.to_string())?;
-            table.insert(field.to_string(), value);
-            *cfg = table.try_into().map_err(|e: toml::de::Error| {
-                format!("--set {section}.{field}: {}", e.message())
-            })?;
-            Ok(())
-        }
-        let bad = match section {
+    /// Applies `section.key=value` to the `planner` or `learner` settings (`overrides.rs`) and
+    /// re-checks the section's ranges.
+    pub fn apply_override(&mut self, text: &str) -> Result<(), OverrideError> {
+        let o = Override::parse(text)?;
+        let bad = match o.section.as_str() {
             "planner" => {
-                set(&mut self.planner, section, field, parsed)?;
+                o.set(&mut self.planner)?;
                 self.planner.check()
             }
             "learner" => {
-                set(&mut self.learner, section, field, parsed)?;
+                o.set(&mut self.learner)?;
                 self.learner.check()
             }
-            other => {
-                return Err(format!(
-                    "--set {spec}: unknown section `{other}` (use planner or learner)"
-                ));
+            _ => {
+                return Err(OverrideError::UnknownSection {
+                    text: text.to_string(),
+                    known: "planner.<key> or learner.<key>".into(),
+                });
             }
         };
-        match bad.first() {
-            Some((_, msg)) => Err(format!("--set {spec}: {msg}")),
+        match bad.into_iter().next() {
+            Some((_, msg)) => Err(o.invalid(msg)),
             None => Ok(()),
         }
     }
@@ -315,7 +293,7 @@ impl Task {
         let env = raw.env.as_ref().map(|e| e.get_ref().clone());
         for v in &raw.ilg.vertices {
             if let (Some(lm), Some(env)) = (&v.landmark, &env)
-                && let Err(msg) = crate::env::check_landmark(env, lm.get_ref())
+                && let Err(msg) = check::check_landmark(env, lm.get_ref())
             {
                 errors.push(at(
                     Some(lm.span()),
@@ -324,7 +302,7 @@ impl Task {
             }
         }
         if let Some(env) = &raw.env
-            && let Err(msg) = crate::env::check_env(env.get_ref())
+            && let Err(msg) = check::check_env(env.get_ref())
         {
             errors.push(at(Some(env.span()), format!("[env]: {msg}")));
         }

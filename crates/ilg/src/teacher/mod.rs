@@ -3,7 +3,10 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::spec::VertexId;
+use crate::graph::VertexId;
+
+pub mod maze;
+pub mod region;
 
 /// The observations of one rollout segment, flat: step t is `obs[t*dim..(t+1)*dim]`, t = 0 the
 /// state before the segment's first action.

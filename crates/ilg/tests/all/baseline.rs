@@ -74,11 +74,14 @@ fn bc_settings_are_checked_by_name() {
     let mut c = BcConfig::default();
     c.apply_override("bc.hidden=128").unwrap();
     assert_eq!(c.hidden, 128);
-    let e = c.apply_override("bc.hiden=128").unwrap_err();
+    let e = c.apply_override("bc.hiden=128").unwrap_err().to_string();
     assert!(e.contains("bc.hiden") && e.contains("hidden"), "{e}");
-    let e = c.apply_override("bc.lr=\"fast\"").unwrap_err();
+    let e = c.apply_override("bc.lr=\"fast\"").unwrap_err().to_string();
     assert!(e.contains("bc.lr=\"fast\""), "{e}");
-    let e = c.apply_override("learner.hidden=1").unwrap_err();
+    let e = c
+        .apply_override("learner.hidden=1")
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("bc.<key>"), "{e}");
     c.apply_override("bc.demos=0").unwrap();
     assert!(c.validate().unwrap_err().contains("bc.demos"));

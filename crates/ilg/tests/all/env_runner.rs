@@ -2,8 +2,9 @@
 //! steps (App. D.1), step accounting, teacher counts, the budget, determinism.
 
 use ilg::env::{Env, Outcome};
+use ilg::graph::{EdgeId, VertexId};
 use ilg::planner::{EdgeLearner, EnvRunner, IntervalJob, LearnError, Planner, Policy, StopReason};
-use ilg::spec::{EdgeId, Task, VertexId};
+use ilg::spec::Task;
 use ilg::teacher::{Rollout, Teacher, TeacherError, TeacherEvent, Verdict};
 use std::path::Path;
 

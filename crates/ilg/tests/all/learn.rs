@@ -131,9 +131,9 @@ fn same_seed_gives_bit_identical_losses() {
 }
 
 mod checkpoint {
-    use ilg::env::maze::MazeTask;
     use ilg::learn::edge::{RceEdgeLearner, rce_update};
     use ilg::planner::{EnvRunner, Planner};
+    use ilg::run::maze_task::MazeTask;
     use ilg::spec::Task;
     use std::path::Path;
 

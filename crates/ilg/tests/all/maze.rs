@@ -1,7 +1,7 @@
 //! The maze family: the demonstrator, the simulated teacher, the env's reset.
 
 use ilg::env::Env;
-use ilg::env::maze::MazeTask;
+use ilg::run::maze_task::MazeTask;
 use ilg::spec::Task;
 use ilg::teacher::{Rollout, Teacher};
 

@@ -1,10 +1,11 @@
 //! The planner (Algorithms 1–3, `planner.md`) on scripted and exact estimates.
 
+use ilg::graph::{EdgeId, Ilg};
 use ilg::planner::{
     Budget, IntervalResult, IntervalRunner, PlanError, Planner, PlannerConfig, PlannerState,
     Script, ScriptRunner, StepCounts, StopReason,
 };
-use ilg::spec::{EdgeId, Ilg, Task};
+use ilg::spec::Task;
 use std::path::Path;
 
 /// A task with the given vertices and edges (and optional explicit finals), no env.

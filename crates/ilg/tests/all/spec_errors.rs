@@ -1,6 +1,7 @@
 //! Every invalid-task case gives an error naming the line and the offending name or field.
 
-use ilg::spec::{SpecErrors, Task};
+use ilg::diag::SpecErrors;
+use ilg::spec::Task;
 use std::path::Path;
 
 const GOOD: &str = r#"name = "t"

@@ -5,7 +5,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::{MazeMap, State, Walls};
-use crate::env::spec::MazeSpec;
+use crate::env::config::MazeSpec;
 use crate::env::{Env, Outcome};
 
 /// A point-mass maze episode (Gymnasium-Robotics' PointMaze, continuing, no time limit).

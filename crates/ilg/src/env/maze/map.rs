@@ -1,7 +1,7 @@
 //! Maze maps: a grid of wall and free cells, built from text or by the paper's rules
 //! (`point-maze.md`: 5×5-cell rooms with 1-cell walls, pitch 6; 1-cell doors at wall midpoints).
 
-use crate::env::spec::{MazeLayout, MazeLocation};
+use crate::env::config::{MazeLayout, MazeLocation};
 
 /// Cells per room side plus one wall (the paper's room pitch).
 pub const ROOM_PITCH: usize = 6;

@@ -2,17 +2,14 @@
 //! Rust, equal to MuJoCo 3.x step for step (`reference/point-maze.md`).
 
 pub mod demo;
+pub mod disk;
 pub mod env;
 pub mod map;
 pub mod physics;
-pub mod render;
-pub mod replay;
-pub mod task;
-pub mod teacher;
+pub mod recording;
 
 pub use demo::{Demo, Demonstrator};
+pub use disk::Disk;
 pub use env::PointMaze;
 pub use map::MazeMap;
 pub use physics::{State, Walls};
-pub use task::MazeTask;
-pub use teacher::{Disk, MazeTeacher, landmark_disks};

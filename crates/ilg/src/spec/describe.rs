@@ -1,7 +1,7 @@
 //! The summary `ilg check` prints: vertices, edges, source→final paths, diameter.
 
 use super::Task;
-use crate::env::spec::{EnvSpec, MazeLayout};
+use crate::env::config::{EnvSpec, MazeLayout};
 
 /// How many source→final paths the summary lists by name before it only counts.
 const LISTED_PATHS: usize = 8;

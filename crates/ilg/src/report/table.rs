@@ -7,10 +7,11 @@ use std::collections::BTreeSet;
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
 
-use super::{RunError, RunInfo, RunResult};
 use crate::baseline::rce::parse_end_to_end_name;
-use crate::baseline::{BcInfo, BcResult, HrmInfo, HrmResult, HrmRow, RunKind};
+use crate::baseline::{BcInfo, BcResult, HrmInfo, HrmResult, HrmRow};
 use crate::planner::StopReason;
+use crate::run::{RunError, RunInfo, RunKind, RunResult};
+use crate::spec::overrides::changed_settings;
 
 /// What a run directory holds, in a table's terms.
 #[derive(Debug, Clone, PartialEq)]
@@ -67,17 +68,6 @@ impl RunSummary {
     }
 }
 
-/// `section.key=value` for every setting of `actual` that differs from `defaults`.
-pub fn changed_settings<T: serde::Serialize>(section: &str, defaults: &T, actual: &T) -> String {
-    let table = |t: &T| toml::Table::try_from(t).expect("invariant: plain data serialises");
-    let (a, b) = (table(defaults), table(actual));
-    b.iter()
-        .filter(|(k, v)| a.get(*k) != Some(v))
-        .map(|(k, v)| format!("{section}.{k}={v}"))
-        .collect::<Vec<_>>()
-        .join(" ")
-}
-
 fn read(dir: &Path, name: &str) -> Result<String, RunError> {
     let p = dir.join(name);
     std::fs::read_to_string(&p).map_err(|cause| RunError::Io { path: p, cause })
@@ -113,10 +103,10 @@ fn distinct_illustrations(dir: &Path) -> Result<u64, RunError> {
 
 /// Reads the run directory `dir`.
 pub fn summarise(dir: &Path) -> Result<RunSummary, RunError> {
-    let info_text = read(dir, "run.json")?;
-    match RunKind::of(&info_text) {
-        RunKind::Bc(info) => return summarise_bc(dir, info),
-        RunKind::Hrm(info) => return summarise_hrm(dir, info),
+    let (kind, info_text) = RunKind::read(dir)?;
+    match kind {
+        RunKind::Bc => return summarise_bc(dir, parse(dir, "run.json", &info_text)?),
+        RunKind::Hrm => return summarise_hrm(dir, parse(dir, "run.json", &info_text)?),
         RunKind::Ilg => {}
     }
     let info: RunInfo = parse(dir, "run.json", &info_text)?;

@@ -4,7 +4,8 @@
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use super::{Disk, MazeTask};
+use crate::env::maze::Disk;
+use crate::run::maze_task::MazeTask;
 use crate::spec::Task;
 
 /// Pixels per map cell.

@@ -1,9 +1,11 @@
 //! A maze task assembled from a task file: the env, the landmark disks, the simulated teacher,
 //! and the demonstrator along the ILG's shortest source→final route.
 
-use super::{Demonstrator, Disk, MazeTeacher, PointMaze, landmark_disks};
-use crate::env::spec::{EnvSpec, MazeSpec};
-use crate::spec::{Task, VertexId};
+use crate::env::config::{EnvSpec, MazeSpec};
+use crate::env::maze::{Demonstrator, Disk, PointMaze};
+use crate::graph::VertexId;
+use crate::spec::Task;
+use crate::teacher::maze::{MazeTeacher, landmark_disks};
 
 /// Everything a maze task needs at run time.
 #[derive(Debug, Clone)]

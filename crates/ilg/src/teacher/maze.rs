@@ -5,27 +5,10 @@
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::MazeMap;
-use crate::env::spec::{MazeLocation, MazeSpec};
-use crate::spec::{Ilg, Landmark, VertexId};
+use crate::env::config::{MazeLocation, MazeSpec};
+use crate::env::maze::{Disk, MazeMap};
+use crate::graph::{Ilg, Landmark, VertexId};
 use crate::teacher::{Rollout, Teacher, TeacherError, Verdict};
-
-/// A landmark disk (metres).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Disk {
-    /// Centre (x, y).
-    pub center: [f64; 2],
-    /// Radius.
-    pub radius: f64,
-}
-
-impl Disk {
-    /// True if position (x, y) is in the disk.
-    pub fn contains(&self, p: &[f64]) -> bool {
-        let (dx, dy) = (p[0] - self.center[0], p[1] - self.center[1]);
-        (dx * dx + dy * dy).sqrt() <= self.radius
-    }
-}
 
 /// The disk of every vertex that has a maze landmark.
 pub fn landmark_disks(ilg: &Ilg, spec: &MazeSpec) -> Result<Vec<Option<Disk>>, String> {

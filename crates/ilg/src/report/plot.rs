@@ -6,11 +6,10 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::collections::VecDeque;
 
+use crate::graph::Ilg;
 use crate::planner::{Planner, path_vertices};
-use crate::spec::Ilg;
 
-/// One evaluation of a learning curve: (all env steps so far, whole-task success).
-pub type CurvePoint = (u64, f64);
+pub use crate::run::CurvePoint;
 
 /// One configuration's runs (one per seed): (label, points of each run).
 pub struct CurveGroup {

@@ -1,0 +1,9 @@
+//! The ground floor: an Illustrated Landmark Graph ([`Ilg`]: vertices, edges, source, finals,
+//! paths) and the landmark definitions its vertices carry ([`Landmark`]). Everything else may
+//! use this; it uses nothing of the crate.
+
+mod ilg;
+mod landmark;
+
+pub use ilg::{Edge, EdgeId, Ilg, Vertex, VertexId};
+pub use landmark::{Cube, Landmark, StackOrder};

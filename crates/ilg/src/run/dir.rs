@@ -1,0 +1,129 @@
+//! The run directory's one owner: creating it (refusing a non-empty one, writing task.toml and
+//! run.json with the run's kind tag), reading its kind back, and writing every file atomically.
+//! ILG-Learn runs (`run/mod.rs`) and the baselines (`baseline/`) all go through here.
+
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+use crate::learn::checkpoint::CheckpointError;
+use crate::planner::PlanError;
+
+/// Why a run failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// File system trouble.
+    #[error("{path}: {cause}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        cause: std::io::Error,
+    },
+    /// The run directory is not usable.
+    #[error("{0}")]
+    Dir(String),
+    /// A checkpoint could not be read or written.
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+    /// The planner or learner failed.
+    #[error(transparent)]
+    Plan(#[from] PlanError),
+    /// The task cannot run here.
+    #[error("{0}")]
+    Task(String),
+}
+
+pub(crate) fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
+    move |cause| RunError::Io {
+        path: path.to_path_buf(),
+        cause,
+    }
+}
+
+/// Writes `bytes` to `path` through a temporary file and a rename.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), RunError> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, bytes).map_err(io(&tmp))?;
+    std::fs::rename(&tmp, path).map_err(io(path))
+}
+
+/// What made a run directory, written as `"kind"` at the top of its run.json.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RunKind {
+    /// `ilg train`, or `ilg baseline rce` (ILG-Learn on the one-edge ILG).
+    Ilg,
+    /// `ilg baseline bc`.
+    Bc,
+    /// `ilg baseline hrm`.
+    Hrm,
+}
+
+impl RunKind {
+    /// The kind of the run whose run.json reads `info_text`: its `kind` tag; run.json files
+    /// written before the tag existed are told apart by their settings section (`bc`, `hrm`,
+    /// else ILG-Learn's `planner`).
+    pub fn of(info_text: &str) -> Result<RunKind, String> {
+        #[derive(Deserialize)]
+        struct Head {
+            kind: Option<RunKind>,
+            bc: Option<serde::de::IgnoredAny>,
+            hrm: Option<serde::de::IgnoredAny>,
+        }
+        let head: Head = serde_json::from_str(info_text).map_err(|e| e.to_string())?;
+        Ok(match head {
+            Head { kind: Some(k), .. } => k,
+            Head { bc: Some(_), .. } => RunKind::Bc,
+            Head { hrm: Some(_), .. } => RunKind::Hrm,
+            _ => RunKind::Ilg,
+        })
+    }
+
+    /// The kind of the run in `dir`, and its run.json text.
+    pub fn read(dir: &Path) -> Result<(RunKind, String), RunError> {
+        let path = dir.join("run.json");
+        let text = std::fs::read_to_string(&path).map_err(io(&path))?;
+        let kind = RunKind::of(&text)
+            .map_err(|e| RunError::Dir(format!("{}: not a run.json: {e}", path.display())))?;
+        Ok((kind, text))
+    }
+}
+
+/// Refuses a `dir` that exists and holds anything (a run not to be overwritten).
+pub fn ensure_new(dir: &Path) -> Result<(), RunError> {
+    if dir.exists() && std::fs::read_dir(dir).map_err(io(dir))?.next().is_some() {
+        return Err(RunError::Dir(format!(
+            "run directory {} already exists and is not empty: continue it with `ilg resume {}` \
+             or choose another --out",
+            dir.display(),
+            dir.display()
+        )));
+    }
+    Ok(())
+}
+
+/// Makes the run directory `dir` (and its `subdirs`): task.toml holds `task_text`, run.json
+/// the kind tag followed by `info`.
+pub fn create(
+    dir: &Path,
+    kind: RunKind,
+    task_text: &str,
+    info: &impl Serialize,
+    subdirs: &[&str],
+) -> Result<(), RunError> {
+    ensure_new(dir)?;
+    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    for s in subdirs {
+        std::fs::create_dir_all(dir.join(s)).map_err(io(dir))?;
+    }
+    write_atomic(&dir.join("task.toml"), task_text.as_bytes())?;
+    #[derive(Serialize)]
+    struct Tagged<'a, T> {
+        kind: RunKind,
+        #[serde(flatten)]
+        info: &'a T,
+    }
+    let json = serde_json::to_vec_pretty(&Tagged { kind, info })
+        .expect("invariant: plain data serialises");
+    write_atomic(&dir.join("run.json"), &json)
+}

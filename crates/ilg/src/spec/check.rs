@@ -1,0 +1,113 @@
+//! Checks of a task file's `[env.*]` section and of each landmark against it; their messages
+//! become diagnostics with file and line (`diag.rs`).
+
+use crate::env::config::{EnvSpec, MazeLayout, MazeLocation, MazeSpec};
+use crate::env::maze::MazeMap;
+use crate::graph::Landmark;
+
+/// Checks that `landmark` makes sense in `env`: its kind, and for mazes that it names a room
+/// or free cell of the map.
+pub fn check_landmark(env: &EnvSpec, landmark: &Landmark) -> Result<(), String> {
+    match (env, landmark) {
+        (EnvSpec::PointMaze(m), Landmark::Room(rc)) => maze_map(m)
+            .and_then(|map| map.locate(&MazeLocation::Room(*rc), m.maze_size_scaling))
+            .map(drop),
+        (EnvSpec::PointMaze(m), Landmark::Cell(ij)) => maze_map(m)
+            .and_then(|map| map.locate(&MazeLocation::Cell(*ij), m.maze_size_scaling))
+            .map(drop),
+        (EnvSpec::PointMaze(_), Landmark::Disk { radius, .. }) => {
+            if *radius > 0.0 && radius.is_finite() {
+                Ok(())
+            } else {
+                Err(format!("disk radius must be > 0, got {radius}"))
+            }
+        }
+        (EnvSpec::RobosuiteStack(_), Landmark::Grasp(_) | Landmark::Stack(_)) => Ok(()),
+        (EnvSpec::PointMaze(_), _) => {
+            Err("a point-maze task takes `room`, `cell` or `disk` landmarks".into())
+        }
+        (EnvSpec::RobosuiteStack(_), _) => {
+            Err("a robosuite-stack task takes `grasp` or `stack` landmarks".into())
+        }
+        (EnvSpec::Gymnasium(_), Landmark::ObsBox { low, high }) => {
+            if low.is_empty() || low.len() != high.len() {
+                return Err(format!(
+                    "a box needs as many `low` as `high` bounds, at least one: got {} and {}",
+                    low.len(),
+                    high.len()
+                ));
+            }
+            match low
+                .iter()
+                .zip(high)
+                .position(|(l, h)| !(l.is_finite() && h.is_finite() && l <= h))
+            {
+                Some(i) => Err(format!(
+                    "box component {i}: need finite low ≤ high, got {} and {}",
+                    low[i], high[i]
+                )),
+                None => Ok(()),
+            }
+        }
+        (EnvSpec::Gymnasium(_), _) => Err("a gymnasium task takes `box` landmarks".into()),
+    }
+}
+
+fn maze_map(m: &MazeSpec) -> Result<MazeMap, String> {
+    if let MazeLayout::Diagonal(0) | MazeLayout::RoomGrid(0) = m.layout {
+        return Err("a generated layout needs at least 1 room per side".into());
+    }
+    let map = MazeMap::from_layout(&m.layout)?;
+    if map.rows == 0 || map.cols == 0 {
+        return Err("the map is empty".into());
+    }
+    Ok(map)
+}
+
+/// Checks the env settings on their own.
+pub fn check_env(env: &EnvSpec) -> Result<(), String> {
+    match env {
+        EnvSpec::PointMaze(m) => {
+            if !(m.maze_size_scaling > 0.0 && m.maze_size_scaling.is_finite()) {
+                return Err(format!(
+                    "maze_size_scaling must be > 0, got {}",
+                    m.maze_size_scaling
+                ));
+            }
+            if !(m.landmark_radius > 0.0 && m.landmark_radius.is_finite()) {
+                return Err(format!(
+                    "landmark_radius must be > 0, got {}",
+                    m.landmark_radius
+                ));
+            }
+            if !(m.reset_noise >= 0.0 && m.reset_noise <= 0.5) {
+                return Err(format!(
+                    "reset_noise must be in [0, 0.5], got {}",
+                    m.reset_noise
+                ));
+            }
+            maze_map(m)?
+                .locate(&m.start, m.maze_size_scaling)
+                .map(drop)
+                .map_err(|e| format!("start: {e}"))
+        }
+        EnvSpec::Gymnasium(g) => {
+            if g.id.trim().is_empty() {
+                return Err("id must name a registered Gymnasium env, e.g. \"Pendulum-v1\"".into());
+            }
+            Ok(())
+        }
+        EnvSpec::RobosuiteStack(s) => {
+            if !(s.cube_size > 0.0 && s.x_range > 0.0 && s.min_separation >= 0.0) {
+                return Err("cube_size and x_range must be > 0, min_separation ≥ 0".into());
+            }
+            if s.min_separation >= 2.0 * s.x_range {
+                return Err(format!(
+                    "min_separation {} cannot be met inside ±x_range {}",
+                    s.min_separation, s.x_range
+                ));
+            }
+            Ok(())
+        }
+    }
+}
