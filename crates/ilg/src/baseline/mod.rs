@@ -28,7 +28,7 @@ use crate::planner::PathPolicy;
 use crate::run::dir::io;
 use crate::run::eval::{EvalResult, Trajectory, evaluate_path};
 use crate::run::maze_task::MazeTask;
-use crate::run::{self, EVAL_SEED, RunError, RunKind, write_atomic};
+use crate::run::{self, EVAL_SEED, LabelledCurve, RunError, RunKind, write_atomic};
 use crate::spec::Task;
 use bc::{BcConfig, BcLearner, BcPolicy, maze_demos};
 
@@ -427,14 +427,4 @@ pub fn hrm_curve(dir: &Path) -> Result<LabelledCurve, RunError> {
         label,
         curve,
     })
-}
-
-/// A run's learning curve with its task and legend label.
-pub struct LabelledCurve {
-    /// The task.
-    pub task: String,
-    /// The legend label.
-    pub label: String,
-    /// (env steps, whole-task success) per evaluation.
-    pub curve: Vec<crate::run::CurvePoint>,
 }

@@ -5,11 +5,13 @@
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::collections::VecDeque;
+use std::path::Path;
 
 use crate::graph::Ilg;
 use crate::planner::{Planner, path_vertices};
 
 pub use crate::run::CurvePoint;
+use crate::run::{LabelledCurve, Run, RunError, RunKind};
 
 /// One configuration's runs (one per seed): (label, points of each run).
 pub struct CurveGroup {
@@ -291,4 +293,36 @@ pub fn graph_svg(g: &Ilg, planner: &Planner, title: &str) -> Result<String, Stri
         root.present().map_err(err)?;
     }
     Ok(out)
+}
+
+/// The learning curve of the run in `dir`, whatever made it (ILG-Learn, RCE end to end, HRM).
+pub fn run_curve(dir: &Path) -> Result<LabelledCurve, RunError> {
+    match RunKind::read(dir)?.0 {
+        RunKind::Hrm => crate::baseline::hrm_curve(dir),
+        RunKind::Ilg => Ok(Run::open(dir)?.curve()),
+        RunKind::Bc => Err(RunError::Dir(format!(
+            "{} is a BC run: it has no learning curve (`ilg table` shows its success)",
+            dir.display()
+        ))),
+    }
+}
+
+/// Curves of one label (task and settings) in one group, in the order first seen; and the
+/// tasks, in the same order.
+pub fn group_curves(curves: Vec<LabelledCurve>) -> (Vec<CurveGroup>, Vec<String>) {
+    let mut groups: Vec<CurveGroup> = Vec::new();
+    let mut tasks = Vec::new();
+    for c in curves {
+        if !tasks.contains(&c.task) {
+            tasks.push(c.task);
+        }
+        match groups.iter_mut().find(|g| g.label == c.label) {
+            Some(g) => g.runs.push(c.curve),
+            None => groups.push(CurveGroup {
+                label: c.label,
+                runs: vec![c.curve],
+            }),
+        }
+    }
+    (groups, tasks)
 }

@@ -127,3 +127,53 @@ pub fn create(
         .expect("invariant: plain data serialises");
     write_atomic(&dir.join("run.json"), &json)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_kind_is_the_tag_or_for_old_run_json_the_settings_section() {
+        let of = |t: &str| RunKind::of(t).unwrap();
+        assert_eq!(of(r#"{"kind": "hrm", "seed": 0}"#), RunKind::Hrm);
+        assert_eq!(of(r#"{"kind": "ilg", "bc": 1}"#), RunKind::Ilg);
+        // run.json files from before the tag.
+        assert_eq!(of(r#"{"seed": 0, "bc": {"demos": 100}}"#), RunKind::Bc);
+        assert_eq!(of(r#"{"seed": 0, "hrm": {"hidden": 256}}"#), RunKind::Hrm);
+        assert_eq!(of(r#"{"seed": 0, "planner": {}}"#), RunKind::Ilg);
+        assert!(RunKind::of(r#"{"kind": "dqn"}"#).is_err());
+        assert!(RunKind::of("not json").is_err());
+    }
+
+    #[test]
+    fn create_tags_run_json_and_refuses_a_used_directory() {
+        let dir = std::env::temp_dir().join(format!("ilg-dir-{}", std::process::id()));
+        std::fs::remove_dir_all(&dir).ok();
+        #[derive(Serialize)]
+        struct Info {
+            seed: u64,
+        }
+        create(
+            &dir,
+            RunKind::Bc,
+            "name = \"x\"",
+            &Info { seed: 3 },
+            &["checkpoints"],
+        )
+        .unwrap();
+        let (kind, text) = RunKind::read(&dir).unwrap();
+        assert_eq!(kind, RunKind::Bc);
+        assert!(
+            text.trim_start()
+                .starts_with("{\n  \"kind\": \"bc\",\n  \"seed\": 3"),
+            "{text}"
+        );
+        assert!(dir.join("checkpoints").is_dir());
+        let e = create(&dir, RunKind::Bc, "", &Info { seed: 3 }, &[]).unwrap_err();
+        assert!(
+            e.to_string().contains("already exists and is not empty"),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}

@@ -55,6 +55,16 @@ pub const QUICK_PROFILE: &[&str] = &["learner.hidden=64", "planner.interval_leng
 /// One point of a learning curve: (env steps, whole-task success).
 pub type CurvePoint = (u64, f64);
 
+/// A run's learning curve with its task and legend label.
+pub struct LabelledCurve {
+    /// The task.
+    pub task: String,
+    /// The legend label.
+    pub label: String,
+    /// (env steps, whole-task success) per evaluation.
+    pub curve: Vec<CurvePoint>,
+}
+
 /// Seeds of evaluation rollouts start here (fixed, so every evaluation sees the same starts).
 pub const EVAL_SEED: u64 = 1 << 40;
 
@@ -238,6 +248,24 @@ impl Run {
             elapsed_before: 0.0,
             started: Instant::now(),
         })
+    }
+
+    /// The run's learning curve, labelled by task and overrides (`ilg plot`'s legend).
+    pub fn curve(&self) -> LabelledCurve {
+        let label = if self.info.overrides.is_empty() {
+            format!("{} (the task file's settings)", self.task.name)
+        } else {
+            format!("{} {}", self.task.name, self.info.overrides.join(" "))
+        };
+        LabelledCurve {
+            task: self.task.name.clone(),
+            label,
+            curve: self
+                .metrics
+                .iter()
+                .map(|m| (m.env_steps, m.success_rate))
+                .collect(),
+        }
     }
 
     /// Opens the run in `dir` at its latest checkpoint (or at the start, if it has none).

@@ -1,0 +1,274 @@
+//! The command line: every subcommand and its arguments (parsed by clap, then dispatched by
+//! `main.rs` to `commands/`).
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+use ilg::learn::bf16::kernel_report;
+use std::process::ExitCode;
+
+use crate::commands::train::train_seeds;
+
+/// `ilg --version`: the version, then which matrix-product kernels this machine runs.
+fn long_version() -> &'static str {
+    static TEXT: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    TEXT.get_or_init(|| format!("{}\n{}", env!("CARGO_PKG_VERSION"), kernel_report()))
+}
+
+/// Teach long-horizon tasks with Illustrated Landmark Graphs; learn them with ILG-Learn.
+#[derive(Parser)]
+#[command(name = "ilg", version, long_version = long_version(), about)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Subcommand)]
+pub enum Command {
+    /// Validate a task file and print a summary of its ILG.
+    Check {
+        /// A built-in task name (e.g. diagonal-maze-3x3) or a path to a task file.
+        task: String,
+    },
+    /// Dry-run the planner on scripted estimates: how will it spend effort on this ILG?
+    Plan {
+        /// A built-in task name or a path to a task file.
+        task: String,
+        /// The script: each edge's estimate, interval by interval (see `ilg::planner::Script`).
+        #[arg(long)]
+        simulate: PathBuf,
+        /// Print the trace as JSON lines (one record per interval, then the outcome).
+        #[arg(long)]
+        json: bool,
+    },
+    /// Train ILG-Learn on a task: writes a run directory (metrics, trace, teacher log,
+    /// checkpoints, final policy) and prints the success rate.
+    Train(TrainArgs),
+    /// Train a baseline of the paper's comparison on a task (`docs/baselines.md`).
+    Baseline {
+        #[command(subcommand)]
+        command: BaselineCommand,
+    },
+    /// Continue a killed or stopped run from its last checkpoint.
+    Resume(ResumeArgs),
+    /// Evaluate a run's final path policy: any-time whole-task success and per-landmark reach.
+    Eval {
+        /// The run directory.
+        run: PathBuf,
+        /// Rollouts.
+        #[arg(long, default_value_t = 1000)]
+        episodes: usize,
+    },
+    /// Draw a maze task as SVG: walls, landmark disks, the ILG's edges, and trajectories.
+    Render {
+        /// A built-in maze task name, a path to a task file, or a run directory (then its
+        /// final policy's rollouts are drawn too).
+        task: String,
+        /// Where to write the SVG.
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Trajectories to draw: JSON, a list of rollouts, each a list of observations whose
+        /// first two components are (x, y).
+        #[arg(long)]
+        rollouts: Option<PathBuf>,
+        /// Also draw this many rollouts of the scripted noisy demonstrator.
+        #[arg(long, default_value_t = 0)]
+        demos: u64,
+        /// For a run directory: this many rollouts of its final path policy.
+        #[arg(long, default_value_t = 5)]
+        policy_rollouts: u64,
+    },
+    /// Learning curves of runs as SVG: whole-task success against env steps; runs of one
+    /// configuration (same task and overrides, any seed) as a mean line with a min–max band.
+    Plot {
+        /// Run directories.
+        #[arg(required = true)]
+        runs: Vec<PathBuf>,
+        /// Where to write the SVG.
+        #[arg(short, long, default_value = "curves.svg")]
+        output: PathBuf,
+    },
+    /// A Markdown table of runs (ILG-Learn, RCE end to end, BC): one row per run, then one per
+    /// configuration (task, method, settings) with the mean, min and max success.
+    Table {
+        /// Run directories.
+        #[arg(required = true)]
+        runs: Vec<PathBuf>,
+    },
+    /// The ILG of a run as SVG: each edge's intervals and best estimate, the explored tree,
+    /// the chosen path.
+    Graph {
+        /// The run directory.
+        run: PathBuf,
+        /// Where to write the SVG (default RUN/graph.svg).
+        #[arg(short, long)]
+        output: Option<PathBuf>,
+    },
+    /// Environment tools.
+    Env {
+        #[command(subcommand)]
+        command: EnvCommand,
+    },
+}
+
+/// `ilg train`.
+#[derive(clap::Args)]
+pub struct TrainArgs {
+    /// A built-in task name (e.g. diagonal-maze-3x3) or a path to a task file.
+    pub task: String,
+    /// The run's seed (weights, resets, illustrations, exploration).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Several seeds, e.g. 0-4 or 0,2,5: one run each, as child processes, --jobs at a
+    /// time (one per core by default), in --out/seedN.
+    #[arg(long, conflicts_with = "seed")]
+    pub seeds: Option<String>,
+    /// Runs at a time with --seeds.
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Override a parameter: section.key=value, e.g. planner.interval_length=20000.
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+    pub overrides: Vec<String>,
+    /// The run directory (default runs/<task>-seed<N>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Rollouts of the whole-task evaluation after each interval.
+    #[arg(long, default_value_t = 100)]
+    pub eval_episodes: usize,
+    /// Rollouts of the final evaluation printed at the end.
+    #[arg(long, default_value_t = 1000)]
+    pub final_episodes: usize,
+    /// A named set of overrides applied before --set: `quick` (64 hidden units, 20k-step
+    /// intervals; minutes per maze run) or `paper` (the task file as written: for the
+    /// built-in tasks, the paper's Table 3).
+    #[arg(long, default_value = "quick")]
+    pub profile: String,
+    /// Worker threads for the learner's matrix products (default 1; results do not depend on it).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// No progress display; only the final summary.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// `ilg resume`.
+#[derive(clap::Args)]
+pub struct ResumeArgs {
+    /// The run directory.
+    pub run: PathBuf,
+    /// Rollouts of the final evaluation printed at the end.
+    #[arg(long, default_value_t = 1000)]
+    pub final_episodes: usize,
+    /// Raise the run's global step budget and continue a run that had spent it (the
+    /// interval the old budget cut short keeps its partial training; recorded in run.json).
+    #[arg(long)]
+    pub budget_steps: Option<u64>,
+    /// Worker threads for the learner's matrix products (default 1; results do not depend on it).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// No progress display; only the final summary.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// What every baseline command takes besides its own settings.
+#[derive(clap::Args)]
+pub struct BaselineRun {
+    /// A built-in maze task name or a path to a task file.
+    pub task: String,
+    /// The seed.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Several seeds, e.g. 0-4: one run each as child processes, --jobs at a time, in
+    /// --out/seedN.
+    #[arg(long, conflicts_with = "seed")]
+    pub seeds: Option<String>,
+    /// Runs at a time with --seeds (one per core by default).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Override a setting, as section.key=value (docs/baselines.md names the keys).
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+    pub overrides: Vec<String>,
+    /// The run directory (default runs/<task>-<baseline>-seed<N>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Rollouts of each evaluation during training (0: none, for BC).
+    #[arg(long, default_value_t = 100)]
+    pub eval_episodes: usize,
+    /// Rollouts of the final evaluation.
+    #[arg(long, default_value_t = 1000)]
+    pub final_episodes: usize,
+    /// Worker threads for the matrix products (default 1; results do not depend on it).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// No progress display; only the final summary.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+impl BaselineRun {
+    /// With --seeds: runs every seed as a child process into `out` (default runs/`name`).
+    pub fn seeds(&self, name: &str) -> Option<Result<ExitCode>> {
+        let seeds = self.seeds.as_ref()?;
+        let base = self
+            .out
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("runs").join(name));
+        Some(train_seeds(seeds, self.jobs, &base))
+    }
+
+    /// The run directory of a single seed.
+    pub fn dir(&self, name: &str) -> PathBuf {
+        self.out
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("runs").join(format!("{name}-seed{}", self.seed)))
+    }
+}
+
+#[derive(Subcommand)]
+pub enum BaselineCommand {
+    /// HRM: the ILG as a reward machine; one DDPG option per edge on the shaped reward
+    /// (-distance to the target landmark's centre, +1000 on entering it), a DQN meta-controller
+    /// over the current RM state's options; resumable with `ilg resume`. Settings: --set
+    /// hrm.key=value.
+    Hrm {
+        #[command(flatten)]
+        run: BaselineRun,
+    },
+    /// RCE end to end: the same RCE learner from the source straight to the final landmark,
+    /// with --examples examples of it and an episode as long as the whole route; run as
+    /// ILG-Learn on that one-edge ILG (resumable with `ilg resume`, plotted with `ilg plot`).
+    /// Settings: --set planner.key=value / learner.key=value, as for `ilg train`.
+    Rce {
+        #[command(flatten)]
+        run: BaselineRun,
+        /// Examples of the final landmark (the paper: 100 and 1000).
+        #[arg(long, default_value_t = 100)]
+        examples: usize,
+        /// `quick` (64 hidden units; the paper's 100k-step intervals are kept, as one
+        /// estimate costs 30 whole-route episodes) or `paper` (the task file's settings).
+        #[arg(long, default_value = "quick")]
+        profile: String,
+    },
+    /// Behaviour cloning (MLP, 2 x 512, Huber, Adam 1e-4) on demonstrations of the scripted
+    /// noisy demonstrator along the ILG's route; early stopping on held-out demonstrations.
+    /// Settings: --set bc.key=value.
+    Bc {
+        #[command(flatten)]
+        run: BaselineRun,
+        /// Training demonstrations (the paper's Table 1 uses 100; Table 4 1, 10, 100).
+        #[arg(long, default_value_t = 100)]
+        demos: usize,
+    },
+}
+
+#[derive(Subcommand)]
+pub enum EnvCommand {
+    /// Replay a trajectory file recorded from MuJoCo's PointMaze and report the deviations:
+    /// exit 0 within 1e-12 per step (re-synced) and 1e-6 open loop over the first 200 steps.
+    Replay {
+        /// The recording (JSON; schema in crates/ilg/tests/data/pointmaze/README.md).
+        fixture: PathBuf,
+    },
+}

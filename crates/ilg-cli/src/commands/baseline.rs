@@ -1,0 +1,220 @@
+//! `ilg baseline rce|bc|hrm`: the paper's baselines, each a normal run directory.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::Result;
+use ilg::baseline::bc::BcConfig;
+use ilg::baseline::hrm::HrmConfig;
+use ilg::baseline::rce::{RCE_QUICK_PROFILE, end_to_end_task};
+use ilg::baseline::{BcInfo, HrmInfo, run_bc, run_hrm};
+use ilg::run::RunKind;
+use ilg::spec::{LoadError, Task};
+use indicatif::{ProgressBar, ProgressStyle};
+
+use crate::args::{BaselineCommand, BaselineRun};
+use crate::commands::train::{TrainJob, profile_sets, set_threads, train_one};
+
+/// `ilg baseline ...`.
+pub fn baseline(command: BaselineCommand) -> Result<ExitCode> {
+    match command {
+        BaselineCommand::Hrm { run } => hrm(run),
+        BaselineCommand::Rce {
+            run,
+            examples,
+            profile,
+        } => rce(run, examples, &profile),
+        BaselineCommand::Bc { run, demos } => bc(run, demos),
+    }
+}
+
+fn hrm(run: BaselineRun) -> Result<ExitCode> {
+    let (path, text) = Task::resolve_text(&run.task)?;
+    let t = Task::parse(&path, &text).map_err(LoadError::Invalid)?;
+    let mut cfg = HrmConfig::default();
+    for o in &run.overrides {
+        ilg::spec::overrides::apply(&mut cfg, "hrm", o)?;
+    }
+    let name = format!("{}-hrm", t.name.to_lowercase());
+    if let Some(done) = run.seeds(&name) {
+        return done;
+    }
+    set_threads(run.threads)?;
+    let info = HrmInfo {
+        version: env!("CARGO_PKG_VERSION").to_string(),
+        command: std::env::args().collect(),
+        seed: run.seed,
+        task: t.name.clone(),
+        eval_episodes: run.eval_episodes,
+        hrm: cfg,
+    };
+    let start = Some((&t, text.as_str(), &info));
+    baseline_hrm(&run.dir(&name), start, run.final_episodes, run.quiet)
+}
+
+fn rce(run: BaselineRun, examples: usize, profile: &str) -> Result<ExitCode> {
+    let (path, text) = Task::resolve_text(&run.task)?;
+    let t = Task::parse(&path, &text).map_err(LoadError::Invalid)?;
+    let derived = end_to_end_task(&t, &text, examples).map_err(anyhow::Error::msg)?;
+    let name = format!("{}-rce{examples}", t.name.to_lowercase());
+    if let Some(done) = run.seeds(&name) {
+        return done;
+    }
+    set_threads(run.threads)?;
+    let job = TrainJob {
+        seed: run.seed,
+        profile: profile_sets(profile, RCE_QUICK_PROFILE)?,
+        out: Some(run.dir(&name)),
+        overrides: run.overrides,
+        eval_episodes: run.eval_episodes,
+        final_episodes: run.final_episodes,
+        quiet: run.quiet,
+    };
+    let derived_path = PathBuf::from(format!("<{} as RCE end to end>", path.display()));
+    train_one(&derived_path, &derived, job)
+}
+
+fn bc(run: BaselineRun, demos: usize) -> Result<ExitCode> {
+    let (path, text) = Task::resolve_text(&run.task)?;
+    let t = Task::parse(&path, &text).map_err(LoadError::Invalid)?;
+    let mut cfg = BcConfig {
+        demos,
+        ..BcConfig::default()
+    };
+    for o in &run.overrides {
+        cfg.apply_override(o)?;
+    }
+    let name = format!("{}-bc{}", t.name.to_lowercase(), cfg.demos);
+    if let Some(done) = run.seeds(&name) {
+        return done;
+    }
+    set_threads(run.threads)?;
+    let info = BcInfo {
+        version: env!("CARGO_PKG_VERSION").to_string(),
+        command: std::env::args().collect(),
+        seed: run.seed,
+        task: t.name.clone(),
+        eval_episodes: run.eval_episodes,
+        bc: cfg,
+    };
+    baseline_bc(
+        &t,
+        &text,
+        &info,
+        &run.dir(&name),
+        run.final_episodes,
+        run.quiet,
+    )
+}
+
+/// True if `dir` holds an HRM run.
+pub(crate) fn is_hrm_run(dir: &Path) -> bool {
+    RunKind::read(dir).is_ok_and(|(kind, _)| kind == RunKind::Hrm)
+}
+
+/// `ilg baseline hrm` and `ilg resume` of an HRM run: a bar over env steps, then the summary.
+pub(crate) fn baseline_hrm(
+    dir: &Path,
+    start: Option<(&Task, &str, &HrmInfo)>,
+    final_episodes: usize,
+    quiet: bool,
+) -> Result<ExitCode> {
+    let budget = match start {
+        Some((_, _, info)) => info.hrm.budget_steps,
+        None => {
+            let text = std::fs::read_to_string(dir.join("run.json"))?;
+            serde_json::from_str::<HrmInfo>(&text)?.hrm.budget_steps
+        }
+    };
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(budget)
+    };
+    bar.set_style(
+        ProgressStyle::with_template("HRM [{bar:30}] {pos}/{len} env steps, ETA {eta} | {msg}")
+            .expect("invariant: valid template")
+            .progress_chars("=> "),
+    );
+    let b = bar.clone();
+    let mut progress = move |row: &ilg::baseline::HrmRow| {
+        b.set_position(row.env_steps);
+        b.set_message(format!("whole-task success {:.2}", row.success_rate));
+        true
+    };
+    let r = run_hrm(dir, start, final_episodes, &mut progress)?
+        .expect("invariant: the progress callback never stops the run");
+    bar.finish_and_clear();
+    println!(
+        "{} HRM seed {}: whole-task success {:.3} over {} rollouts (horizon {}) of the hierarchy \
+         evaluated best (at {} env steps) in {} env steps; {:.0} s; run directory {}",
+        r.task,
+        r.seed,
+        r.success_rate,
+        r.episodes,
+        r.horizon,
+        r.best_step,
+        r.env_steps,
+        r.wall_s,
+        dir.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `ilg baseline bc`: trains with a spinner naming the step and losses, prints the summary.
+pub(crate) fn baseline_bc(
+    t: &Task,
+    text: &str,
+    info: &BcInfo,
+    dir: &Path,
+    final_episodes: usize,
+    quiet: bool,
+) -> Result<ExitCode> {
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(info.bc.max_steps as u64)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "BC [{bar:30}] {pos}/{len} gradient steps (stops early), {elapsed} | {msg}",
+        )
+        .expect("invariant: valid template")
+        .progress_chars("=> "),
+    );
+    bar.set_message(format!("{} demonstrations of {}", info.bc.demos, info.task));
+    let b = bar.clone();
+    let mut progress = move |row: &ilg::baseline::BcRow, best: bool| {
+        b.set_position(row.step as u64);
+        let success = row
+            .success_rate
+            .map_or(String::new(), |s| format!("  whole-task success {s:.2}"));
+        b.set_message(format!(
+            "train loss {:.5}  val loss {:.5}{}{success}",
+            row.train_loss,
+            row.val_loss,
+            if best { " (best)" } else { "" }
+        ));
+    };
+    let r = run_bc(t, text, info, dir, final_episodes, &mut progress)?;
+    bar.finish_and_clear();
+    println!(
+        "{} BC seed {}: whole-task success {:.3} over {} rollouts (horizon {}); {} demonstrations \
+         ({} pairs, {} validation pairs), kept the network of step {} of {} (validation loss \
+         {:.5}); {:.0} s; run directory {}",
+        r.task,
+        r.seed,
+        r.eval.success_rate,
+        r.eval.episodes,
+        r.eval.horizon,
+        r.demos,
+        r.train_pairs,
+        r.val_pairs,
+        r.best_step,
+        r.steps,
+        r.best_val_loss,
+        r.wall_s,
+        dir.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}

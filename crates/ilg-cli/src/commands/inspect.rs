@@ -1,0 +1,192 @@
+//! Commands that read tasks and runs: `check`, `plan`, `eval`, `table`, `plot`, `graph`,
+//! `render`.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use ilg::planner::{Planner, Script, ScriptRunner, TraceView};
+use ilg::report::render::render_svg;
+use ilg::run::Run;
+use ilg::run::maze_task::MazeTask;
+use ilg::spec::{LoadError, Task};
+
+/// `ilg check`.
+pub fn check(task: &str) -> Result<ExitCode> {
+    let t = Task::resolve(task)?;
+    for w in &t.warnings {
+        eprintln!("warning: {w}");
+    }
+    print!("ok: {}", t.summary());
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `ilg plan`.
+pub fn plan(task: &str, simulate: &Path, json: bool) -> Result<ExitCode> {
+    let t = Task::resolve(task)?;
+    let script = load_script(simulate, &t)?;
+    let mut runner = ScriptRunner::new(&t.ilg, script);
+    let mut planner = Planner::new(&t.ilg, &t.planner);
+    let view = TraceView { ilg: &t.ilg };
+    while let Some(rec) = planner.step(&t.ilg, &t.planner, &mut runner)? {
+        if json {
+            println!("{}", serde_json::to_string(rec)?);
+        } else {
+            print!("{}", view.record(rec));
+        }
+    }
+    let outcome = planner.outcome(&t.ilg);
+    if json {
+        println!("{}", serde_json::to_string(&outcome)?);
+    } else {
+        print!("{}", view.outcome(&outcome, t.planner.success_threshold));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `ilg table`.
+pub fn table(runs: &[PathBuf]) -> Result<ExitCode> {
+    let rows = runs
+        .iter()
+        .map(|d| {
+            ilg::report::table::summarise(d).with_context(|| format!("reading run {}", d.display()))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    print!("{}", ilg::report::table::markdown(&rows));
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `ilg graph`.
+pub fn graph(run: &Path, output: Option<PathBuf>) -> Result<ExitCode> {
+    let r = Run::open(run)?;
+    let title = format!(
+        "{} seed {}: the ILG after {} intervals",
+        r.task.name,
+        r.info.seed,
+        r.planner.trace.len()
+    );
+    let svg = ilg::report::plot::graph_svg(&r.task.ilg, &r.planner, &title)
+        .map_err(anyhow::Error::msg)?;
+    let out = output.unwrap_or_else(|| run.join("graph.svg"));
+    ilg::run::write_atomic(&out, svg.as_bytes())?;
+    println!("wrote {}", out.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+pub(crate) fn eval(dir: &Path, episodes: usize) -> Result<ExitCode> {
+    let run = Run::open(dir)?;
+    let Some(result) = run.evaluate(episodes) else {
+        println!(
+            "{}: no final landmark has been reached yet: success 0",
+            dir.display()
+        );
+        return Ok(ExitCode::SUCCESS);
+    };
+    let g = &run.task.ilg;
+    println!(
+        "{}: whole-task any-time success {:.3} over {} rollouts of {} steps",
+        dir.display(),
+        result.success_rate,
+        result.episodes,
+        result.horizon
+    );
+    for (v, r) in &result.reach {
+        println!("  reach {:>10} {r:.3}", g.name(*v));
+    }
+    let json = serde_json::to_vec_pretty(&result)?;
+    ilg::run::write_atomic(&dir.join("eval.json"), &json)?;
+    Ok(ExitCode::SUCCESS)
+}
+
+pub(crate) fn plot(runs: &[PathBuf], output: &Path) -> Result<ExitCode> {
+    let curves = runs
+        .iter()
+        .map(|d| {
+            ilg::report::plot::run_curve(d).with_context(|| format!("reading run {}", d.display()))
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let (groups, tasks) = ilg::report::plot::group_curves(curves);
+    let title = format!("Whole-task success: {}", tasks.join(", "));
+    let svg = ilg::report::plot::curves_svg(&groups, &title).map_err(anyhow::Error::msg)?;
+    ilg::run::write_atomic(output, svg.as_bytes())?;
+    println!(
+        "wrote {} ({} runs in {} groups)",
+        output.display(),
+        runs.len(),
+        groups.len()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+pub(crate) fn render(
+    task: &str,
+    output: &Path,
+    rollouts: Option<&Path>,
+    demos: u64,
+    policy_rollouts: u64,
+) -> Result<ExitCode> {
+    let is_run = Path::new(task).join("run.json").exists();
+    let bc = if is_run {
+        ilg::baseline::bc_run_rollouts(Path::new(task), policy_rollouts)?
+    } else {
+        None
+    };
+    let mut paths: Vec<Vec<[f64; 2]>> = Vec::new();
+    let t = match bc {
+        Some((t, p)) => {
+            paths.extend(p);
+            t
+        }
+        None if is_run => {
+            let r = Run::open(Path::new(task))?;
+            paths.extend(r.policy_rollouts(policy_rollouts));
+            r.task
+        }
+        None => Task::resolve(task)?,
+    };
+    if !matches!(t.env, Some(ilg::env::config::EnvSpec::PointMaze(_))) {
+        anyhow::bail!(
+            "ilg render draws point-maze tasks; \"{}\" is not one (ilg plot and ilg graph draw any run)",
+            t.name
+        );
+    }
+    let mut mt = MazeTask::new(&t).map_err(anyhow::Error::msg)?;
+    if let Some(file) = rollouts {
+        let text = std::fs::read_to_string(file)
+            .with_context(|| format!("cannot read rollouts {}", file.display()))?;
+        let raw: Vec<Vec<Vec<f64>>> = serde_json::from_str(&text).with_context(|| {
+            format!(
+                "{}: expected a list of rollouts, each a list of observations",
+                file.display()
+            )
+        })?;
+        for (k, r) in raw.iter().enumerate() {
+            let mut path = Vec::with_capacity(r.len());
+            for (t, o) in r.iter().enumerate() {
+                anyhow::ensure!(
+                    o.len() >= 2,
+                    "{}: rollout {k}, step {t} has {} components, need (x, y)",
+                    file.display(),
+                    o.len()
+                );
+                path.push([o[0], o[1]]);
+            }
+            paths.push(path);
+        }
+    }
+    let demo = mt.demonstrator();
+    for seed in 0..demos {
+        let d = demo.run(&mut mt.env, seed, mt.horizon);
+        paths.push(d.obs.iter().map(|o| [o[0], o[1]]).collect());
+    }
+    let svg = render_svg(&t, &mt, &paths).map_err(anyhow::Error::msg)?;
+    ilg::run::write_atomic(output, svg.as_bytes())?;
+    println!("wrote {} ({} trajectories)", output.display(), paths.len());
+    Ok(ExitCode::SUCCESS)
+}
+
+pub(crate) fn load_script(path: &Path, task: &Task) -> Result<Script> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read script {}", path.display()))?;
+    Script::parse(path, &text, &task.ilg).map_err(|e| LoadError::Invalid(e).into())
+}

@@ -1,0 +1,6 @@
+//! One module per group of subcommands; each turns parsed arguments into library calls.
+
+pub mod baseline;
+pub mod env;
+pub mod inspect;
+pub mod train;

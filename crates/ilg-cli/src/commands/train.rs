@@ -1,0 +1,306 @@
+//! `ilg train` (one seed, or several as child processes) and `ilg resume`.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+use anyhow::{Context, Result};
+use ilg::learn::bf16::kernel_report;
+use ilg::run::{QUICK_PROFILE, Run, RunInfo};
+use ilg::spec::{LoadError, Task};
+use indicatif::{ProgressBar, ProgressStyle};
+
+use crate::args::{ResumeArgs, TrainArgs};
+use crate::commands::baseline::{baseline_hrm, is_hrm_run};
+
+/// `ilg train`.
+pub fn train(a: TrainArgs) -> Result<ExitCode> {
+    if let Some(seeds) = &a.seeds {
+        let base = a.out.clone().unwrap_or_else(|| {
+            PathBuf::from("runs").join(a.task.trim_end_matches(".toml").replace(['/', '\\'], "_"))
+        });
+        return train_seeds(seeds, a.jobs, &base);
+    }
+    set_threads(a.threads)?;
+    let (path, text) = Task::resolve_text(&a.task)?;
+    let job = TrainJob {
+        seed: a.seed,
+        overrides: a.overrides,
+        profile: profile_sets(&a.profile, QUICK_PROFILE)?,
+        out: a.out,
+        eval_episodes: a.eval_episodes,
+        final_episodes: a.final_episodes,
+        quiet: a.quiet,
+    };
+    train_one(&path, &text, job)
+}
+
+/// `ilg resume`.
+pub fn resume(a: ResumeArgs) -> Result<ExitCode> {
+    set_threads(a.threads)?;
+    if is_hrm_run(&a.run) {
+        return baseline_hrm(&a.run, None, a.final_episodes, a.quiet);
+    }
+    let mut r = Run::open(&a.run)?;
+    if let Some(b) = a.budget_steps {
+        r.extend_budget(b)?;
+        eprintln!("{}: budget now {b} env steps", a.run.display());
+    } else if r.planner.stop.is_some() {
+        eprintln!(
+            "{}: the run had already finished; writing its result again",
+            a.run.display()
+        );
+    }
+    drive(r, a.quiet, a.final_episodes)
+}
+
+/// Runs to the end with a progress display, then prints the summary.
+/// `ilg train --seeds`: one child process per seed (the same command line with --seed N and
+/// --out DIR/seedN), `jobs` at a time; prints each run's summary as it finishes.
+pub(crate) fn train_seeds(seeds: &str, jobs: Option<usize>, base: &Path) -> Result<ExitCode> {
+    let list = parse_seeds(seeds)?;
+    let jobs = jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+    // The child gets this command line minus --seeds/--jobs/--out, plus its own.
+    let mut args: Vec<String> = Vec::new();
+    let mut it = std::env::args().skip(1).peekable();
+    while let Some(a) = it.next() {
+        let takes_value = ["--seeds", "--jobs", "--out"].contains(&a.as_str());
+        if takes_value {
+            it.next();
+        } else if !(a.starts_with("--seeds=")
+            || a.starts_with("--jobs=")
+            || a.starts_with("--out="))
+        {
+            args.push(a);
+        }
+    }
+    let exe = std::env::current_exe().context("finding the ilg executable")?;
+    let mut pending = list.into_iter();
+    let mut running: Vec<(u64, std::process::Child)> = Vec::new();
+    let mut failed = 0;
+    loop {
+        while running.len() < jobs {
+            let Some(seed) = pending.next() else { break };
+            let dir = base.join(format!("seed{seed}"));
+            let child = std::process::Command::new(&exe)
+                .args(&args)
+                .args(["--seed", &seed.to_string(), "--quiet", "--out"])
+                .arg(&dir)
+                .stdout(std::process::Stdio::piped())
+                .spawn()
+                .with_context(|| format!("starting the run of seed {seed}"))?;
+            eprintln!("seed {seed}: started in {}", dir.display());
+            running.push((seed, child));
+        }
+        if running.is_empty() {
+            break;
+        }
+        // Collect whichever run finishes first (a quiet run prints two lines, so its pipe
+        // never fills while it waits here).
+        let done = loop {
+            let mut found = None;
+            for (k, (_, child)) in running.iter_mut().enumerate() {
+                if child.try_wait().context("polling a run")?.is_some() {
+                    found = Some(k);
+                    break;
+                }
+            }
+            match found {
+                Some(k) => break k,
+                None => std::thread::sleep(std::time::Duration::from_millis(200)),
+            }
+        };
+        let (seed, child) = running.remove(done);
+        let out = child
+            .wait_with_output()
+            .with_context(|| format!("waiting for seed {seed}"))?;
+        print!("{}", String::from_utf8_lossy(&out.stdout));
+        if !out.status.success() {
+            eprintln!("seed {seed}: failed ({})", out.status);
+            failed += 1;
+        }
+    }
+    println!(
+        "runs in {}: tabulate them with `ilg table {}/seed*`",
+        base.display(),
+        base.display()
+    );
+    Ok(if failed > 0 {
+        ExitCode::from(2)
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
+/// "0-4" or "0,2,5".
+pub(crate) fn parse_seeds(s: &str) -> Result<Vec<u64>> {
+    let bad = || anyhow::anyhow!("--seeds {s}: expected a range like 0-4 or a list like 0,2,5");
+    if let Some((a, b)) = s.split_once('-') {
+        let (a, b): (u64, u64) = (
+            a.trim().parse().map_err(|_| bad())?,
+            b.trim().parse().map_err(|_| bad())?,
+        );
+        anyhow::ensure!(a <= b, bad());
+        return Ok((a..=b).collect());
+    }
+    s.split(',')
+        .map(|x| x.trim().parse().map_err(|_| bad()))
+        .collect()
+}
+
+/// Sizes the learner's thread pool. Default 1: on this project's 2-vCPU machine two threads
+/// measured slower (114 vs 125 RCE updates/s, docs/learners.md); run a second seed instead.
+/// The overrides of `--profile NAME`, with `quick` meaning `quick`.
+pub(crate) fn profile_sets(
+    name: &str,
+    quick: &'static [&'static str],
+) -> Result<&'static [&'static str]> {
+    match name {
+        "paper" => Ok(&[]),
+        "quick" => Ok(quick),
+        other => anyhow::bail!("unknown --profile {other}: use quick or paper"),
+    }
+}
+
+/// What one `ilg train` run (or `ilg baseline rce` run) was asked.
+pub(crate) struct TrainJob {
+    pub(crate) seed: u64,
+    pub(crate) overrides: Vec<String>,
+    /// The profile's overrides (applied before `overrides`).
+    pub(crate) profile: &'static [&'static str],
+    pub(crate) out: Option<PathBuf>,
+    pub(crate) eval_episodes: usize,
+    pub(crate) final_episodes: usize,
+    pub(crate) quiet: bool,
+}
+
+/// Trains ILG-Learn on the task file `text` (read from `path`) and prints the summary.
+pub(crate) fn train_one(path: &Path, text: &str, job: TrainJob) -> Result<ExitCode> {
+    let TrainJob {
+        seed,
+        overrides,
+        profile,
+        out,
+        eval_episodes,
+        final_episodes,
+        quiet,
+    } = job;
+    let mut t = Task::parse(path, text).map_err(LoadError::Invalid)?;
+    let mut all: Vec<String> = profile.iter().map(|s| s.to_string()).collect();
+    if !quiet {
+        if all.is_empty() {
+            eprintln!("profile paper: the task file's settings as written");
+        } else {
+            eprintln!(
+                "profile quick: {} (over the task file's settings; --profile paper uses them as \
+                 written)",
+                all.join(" ")
+            );
+        }
+    }
+    all.extend(overrides);
+    let overrides = all;
+    for o in &overrides {
+        t.apply_override(o)?;
+    }
+    if !quiet {
+        eprintln!(
+            "learner.precision = {}; {}",
+            t.learner.precision.name(),
+            kernel_report()
+        );
+    }
+    let dir = out.unwrap_or_else(|| {
+        PathBuf::from("runs").join(format!("{}-seed{seed}", t.name.to_lowercase()))
+    });
+    let info = RunInfo {
+        version: env!("CARGO_PKG_VERSION").to_string(),
+        command: std::env::args().collect(),
+        seed,
+        task: t.name.clone(),
+        overrides,
+        eval_episodes,
+        planner: t.planner.clone(),
+        learner: t.learner.clone(),
+        kernels: kernel_report(),
+    };
+    let run = Run::create(t, text, info, &dir)?;
+    drive(run, quiet, final_episodes)
+}
+
+pub(crate) fn set_threads(threads: Option<usize>) -> Result<()> {
+    let n = threads.unwrap_or(1);
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(n.max(1))
+        .build_global()
+        .context("starting the thread pool")
+}
+
+pub(crate) fn drive(mut run: Run, quiet: bool, final_episodes: usize) -> Result<ExitCode> {
+    let cfg = run.task.planner.clone();
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(cfg.interval_length)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{prefix} [{bar:30}] {pos}/{len} edge steps, ETA {eta} | {msg}",
+        )
+        .expect("invariant: valid template")
+        .progress_chars("=> "),
+    );
+    bar.set_prefix(format!("interval {}", run.planner.trace.len() + 1));
+    let b = bar.clone();
+    let (interval_length, budget_steps) = (cfg.interval_length, cfg.budget_steps);
+    let labels: Vec<String> = (0..run.task.ilg.edges.len())
+        .map(|e| run.task.ilg.edge_label(e))
+        .collect();
+    run.on_progress(Box::new(move |edge, left, budget| {
+        b.set_position(interval_length - left);
+        b.set_message(format!(
+            "{} | env steps {}/{budget_steps}",
+            labels[edge],
+            budget.used.total()
+        ));
+    }));
+    let summary = run.run_with(final_episodes, |row| {
+        let line = format!(
+            "interval {:>3}  {}  estimate {}  whole-task success {:.2}  env steps {}  queries {}",
+            row.interval,
+            row.edge,
+            row.estimate.map_or("-".into(), |p| format!("{p:.3}")),
+            row.success_rate,
+            row.env_steps,
+            row.queries
+        );
+        if !quiet {
+            bar.suspend(|| println!("{line}"));
+        }
+        bar.set_prefix(format!("interval {}", row.interval + 1));
+        bar.set_position(0);
+    })?;
+    bar.finish_and_clear();
+    let path = summary
+        .path
+        .as_ref()
+        .map_or("none".to_string(), |p| p.join(" -> "));
+    let success = summary.eval.as_ref().map_or(0.0, |e| e.success_rate);
+    let n = summary.eval.as_ref().map_or(0, |e| e.episodes);
+    println!(
+        "{} seed {}: whole-task success {success:.3} ({n} rollouts); path {path}; {} intervals, {} env steps, {} teacher queries, {:.0} s",
+        summary.task,
+        summary.seed,
+        summary.outcome.intervals,
+        summary.outcome.steps.total(),
+        summary.teacher.queries,
+        summary.wall_s
+    );
+    println!(
+        "run directory: {} (ilg eval {} for 1000 rollouts)",
+        run.dir.display(),
+        run.dir.display()
+    );
+    Ok(ExitCode::SUCCESS)
+}
