@@ -8,6 +8,7 @@ use std::process::ExitCode;
 
 use anyhow::Result;
 use clap::Parser;
+use ilg::run::RunError;
 use ilg::spec::LoadError;
 
 use args::{Cli, Command, EnvCommand};
@@ -20,6 +21,8 @@ fn main() -> ExitCode {
         Err(e) => {
             // A task file's diagnostics already name file, line and field: print them as is.
             if let Some(LoadError::Invalid(errors)) = e.downcast_ref::<LoadError>() {
+                eprintln!("{errors}");
+            } else if let Some(RunError::Spec(errors)) = e.downcast_ref::<RunError>() {
                 eprintln!("{errors}");
             } else {
                 eprintln!("error: {e:#}");

@@ -55,7 +55,7 @@ fn hrm(run: BaselineRun) -> Result<ExitCode> {
 fn rce(run: BaselineRun, examples: usize, profile: &str) -> Result<ExitCode> {
     let (path, text) = Task::resolve_text(&run.task)?;
     let t = Task::parse(&path, &text).map_err(LoadError::Invalid)?;
-    let derived = end_to_end_task(&t, &text, examples).map_err(anyhow::Error::msg)?;
+    let derived = end_to_end_task(&t, &text, examples)?;
     let name = format!("{}-rce{examples}", t.name.to_lowercase());
     if let Some(done) = run.seeds(&name) {
         return done;

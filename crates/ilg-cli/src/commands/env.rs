@@ -16,7 +16,7 @@ const REPLAY_OPEN_LOOP_TOL: f64 = 1e-6;
 const REPLAY_OPEN_LOOP_STEPS: usize = 200;
 
 pub(crate) fn replay(fixture: &Path) -> Result<ExitCode> {
-    let rec = Recording::load(fixture).map_err(anyhow::Error::msg)?;
+    let rec = Recording::load(fixture)?;
     println!(
         "{} ({}), {} episodes",
         fixture.display(),

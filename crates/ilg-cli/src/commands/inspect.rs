@@ -65,8 +65,7 @@ pub fn graph(run: &Path, output: Option<PathBuf>) -> Result<ExitCode> {
         r.info.seed,
         r.planner.trace.len()
     );
-    let svg = ilg::report::plot::graph_svg(&r.task.ilg, &r.planner, &title)
-        .map_err(anyhow::Error::msg)?;
+    let svg = ilg::report::plot::graph_svg(&r.task.ilg, &r.planner, &title)?;
     let out = output.unwrap_or_else(|| run.join("graph.svg"));
     ilg::run::write_atomic(&out, svg.as_bytes())?;
     println!("wrote {}", out.display());
@@ -107,7 +106,7 @@ pub(crate) fn plot(runs: &[PathBuf], output: &Path) -> Result<ExitCode> {
         .collect::<Result<Vec<_>>>()?;
     let (groups, tasks) = ilg::report::plot::group_curves(curves);
     let title = format!("Whole-task success: {}", tasks.join(", "));
-    let svg = ilg::report::plot::curves_svg(&groups, &title).map_err(anyhow::Error::msg)?;
+    let svg = ilg::report::plot::curves_svg(&groups, &title)?;
     ilg::run::write_atomic(output, svg.as_bytes())?;
     println!(
         "wrote {} ({} runs in {} groups)",
@@ -150,7 +149,7 @@ pub(crate) fn render(
             t.name
         );
     }
-    let mut mt = MazeTask::new(&t).map_err(anyhow::Error::msg)?;
+    let mut mt = MazeTask::new(&t)?;
     if let Some(file) = rollouts {
         let text = std::fs::read_to_string(file)
             .with_context(|| format!("cannot read rollouts {}", file.display()))?;
@@ -179,7 +178,7 @@ pub(crate) fn render(
         let d = demo.run(&mut mt.env, seed, mt.horizon);
         paths.push(d.obs.iter().map(|o| [o[0], o[1]]).collect());
     }
-    let svg = render_svg(&t, &mt, &paths).map_err(anyhow::Error::msg)?;
+    let svg = render_svg(&t, &mt, &paths)?;
     ilg::run::write_atomic(output, svg.as_bytes())?;
     println!("wrote {} ({} trajectories)", output.display(), paths.len());
     Ok(ExitCode::SUCCESS)

@@ -15,6 +15,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use std::cell::RefCell;
 
+use super::BaselineError;
 use crate::env::maze::Demo;
 use crate::learn::adam::Adam;
 use crate::learn::bf16::Precision;
@@ -78,7 +79,7 @@ impl BcConfig {
     }
 
     /// Checks the settings, naming the first bad one.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), BaselineError> {
         let positive = [
             ("demos", self.demos),
             ("val_demos", self.val_demos),
@@ -90,16 +91,25 @@ impl BcConfig {
             ("max_steps", self.max_steps),
         ];
         if let Some((name, _)) = positive.iter().find(|(_, v)| *v == 0) {
-            return Err(format!("bc.{name} must be at least 1"));
+            return Err(BaselineError::Setting {
+                section: "bc",
+                key: name,
+                requirement: "at least 1".into(),
+            });
         }
         if !(self.lr.is_finite() && self.lr > 0.0) {
-            return Err(format!("bc.lr must be a positive number, not {}", self.lr));
+            return Err(BaselineError::Setting {
+                section: "bc",
+                key: "lr",
+                requirement: format!("a positive number, not {}", self.lr),
+            });
         }
         if !(self.huber_delta.is_finite() && self.huber_delta > 0.0) {
-            return Err(format!(
-                "bc.huber_delta must be a positive number, not {}",
-                self.huber_delta
-            ));
+            return Err(BaselineError::Setting {
+                section: "bc",
+                key: "huber_delta",
+                requirement: format!("a positive number, not {}", self.huber_delta),
+            });
         }
         Ok(())
     }
@@ -151,7 +161,7 @@ fn demo_seed(seed: u64, k: u64) -> u64 {
 /// `cfg.demos` training and `cfg.val_demos` validation demonstrations of the demonstrator along
 /// the task's route, each of at most the task's whole-task horizon; demonstrations that miss
 /// the final landmark are replaced by further ones (up to 10× the number asked).
-pub fn maze_demos(mt: &MazeTask, cfg: &BcConfig, seed: u64) -> Result<DemoSet, String> {
+pub fn maze_demos(mt: &MazeTask, cfg: &BcConfig, seed: u64) -> Result<DemoSet, BaselineError> {
     let demo = mt.demonstrator();
     let mut env = mt.env.clone();
     let want = cfg.demos + cfg.val_demos;
@@ -159,9 +169,10 @@ pub fn maze_demos(mt: &MazeTask, cfg: &BcConfig, seed: u64) -> Result<DemoSet, S
     let mut got = 0;
     while got < want {
         if k as usize >= 10 * want {
-            return Err(format!(
-                "the demonstrator reached the final landmark in only {got} of {k} attempts"
-            ));
+            return Err(BaselineError::Demonstrations {
+                reached: got,
+                attempts: k,
+            });
         }
         let d = demo.run(&mut env, demo_seed(seed, k), mt.horizon);
         k += 1;
@@ -365,12 +376,12 @@ impl BcLearner {
     }
 
     /// `k` gradient steps; returns their mean minibatch loss (Huber, per action component).
-    pub fn train_steps(&mut self, k: usize) -> Result<f64, String> {
+    pub fn train_steps(&mut self, k: usize) -> Result<f64, BaselineError> {
         let _ftz = FlushDenormals::new();
         let (od, ad, b) = (self.od, self.ad, self.cfg.batch_size);
         let n = self.train_pairs();
         if n == 0 {
-            return Err("no training pairs".into());
+            return Err(BaselineError::NoPairs);
         }
         let mut total = 0.0;
         for _ in 0..k {
@@ -394,10 +405,11 @@ impl BcLearner {
                 Some(&mut self.dy),
             ) * scale as f64;
             if !loss.is_finite() {
-                return Err(format!(
-                    "the BC loss became {loss} at gradient step {}",
-                    self.steps + 1
-                ));
+                return Err(BaselineError::Diverged {
+                    what: "BC",
+                    loss,
+                    step: self.steps as u64 + 1,
+                });
             }
             self.net.backward(
                 &mut self.cache,

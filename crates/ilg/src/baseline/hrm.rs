@@ -500,7 +500,7 @@ impl HrmAgent {
 pub fn maze_reward_machine(
     task: &crate::spec::Task,
     mt: &MazeTask,
-) -> Result<RewardMachine, String> {
+) -> Result<RewardMachine, super::BaselineError> {
     for &(_, v) in task
         .ilg
         .edges
@@ -510,10 +510,10 @@ pub fn maze_reward_machine(
         .iter()
     {
         if mt.disks[v].is_none() {
-            return Err(format!(
-                "vertex \"{}\" has no landmark: HRM needs one per RM state",
-                task.ilg.name(v)
-            ));
+            return Err(super::BaselineError::NoLandmark {
+                vertex: task.ilg.name(v).to_string(),
+                why: "HRM needs one per RM state",
+            });
         }
     }
     Ok(RewardMachine::new(&task.ilg, mt.disks.clone()))

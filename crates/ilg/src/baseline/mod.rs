@@ -32,6 +32,59 @@ use crate::run::{self, EVAL_SEED, LabelledCurve, RunError, RunKind, write_atomic
 use crate::spec::Task;
 use bc::{BcConfig, BcLearner, BcPolicy, maze_demos};
 
+/// Why a baseline cannot start or go on.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BaselineError {
+    /// A setting out of range.
+    #[error("{section}.{key} must be {requirement}")]
+    Setting {
+        /// The settings section (`bc`, `hrm`).
+        section: &'static str,
+        /// The key.
+        key: &'static str,
+        /// What it must be (and what it is).
+        requirement: String,
+    },
+    /// The scripted demonstrator could not make the demonstrations asked for.
+    #[error("the demonstrator reached the final landmark in only {reached} of {attempts} attempts")]
+    Demonstrations {
+        /// Successful demonstrations.
+        reached: usize,
+        /// Attempts.
+        attempts: u64,
+    },
+    /// Nothing to train on.
+    #[error("no training pairs")]
+    NoPairs,
+    /// Training produced a non-finite loss.
+    #[error("the {what} loss became {loss} at gradient step {step}")]
+    Diverged {
+        /// Which loss.
+        what: &'static str,
+        /// Its value.
+        loss: f64,
+        /// The step (1-based).
+        step: u64,
+    },
+    /// A vertex the baseline needs a landmark for has none.
+    #[error("vertex \"{vertex}\" has no landmark: {why}")]
+    NoLandmark {
+        /// The vertex.
+        vertex: String,
+        /// Why the baseline needs it.
+        why: &'static str,
+    },
+    /// RCE end to end cannot be derived from the task file.
+    #[error("RCE end to end: {0}")]
+    EndToEnd(String),
+}
+
+impl From<BaselineError> for RunError {
+    fn from(e: BaselineError) -> Self {
+        RunError::Task(e.to_string())
+    }
+}
+
 /// What `ilg baseline bc` was asked, in run.json.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BcInfo {
@@ -108,12 +161,12 @@ pub fn run_bc(
     final_episodes: usize,
     progress: BcProgress,
 ) -> Result<BcResult, RunError> {
-    info.bc.validate().map_err(RunError::Task)?;
-    let mt = MazeTask::new(task).map_err(RunError::Task)?;
+    info.bc.validate()?;
+    let mt = MazeTask::new(task).map_err(RunError::World)?;
     run::dir::create(dir, RunKind::Bc, task_text, info, &[])?;
 
     let started = Instant::now();
-    let data = maze_demos(&mt, &info.bc, info.seed).map_err(RunError::Task)?;
+    let data = maze_demos(&mt, &info.bc, info.seed)?;
     let failed = data.failed;
     let (od, ad) = (4, 2);
     let mut learner = BcLearner::new(info.bc.clone(), data, od, ad, info.seed);
@@ -137,7 +190,7 @@ pub fn run_bc(
     let (mut best, mut best_step, mut best_val, mut since) = (learner.policy(), 0, f64::MAX, 0);
     while learner.steps() < cfg.max_steps && since < cfg.patience {
         let k = cfg.eval_every.min(cfg.max_steps - learner.steps());
-        let train_loss = learner.train_steps(k).map_err(RunError::Task)?;
+        let train_loss = learner.train_steps(k)?;
         let val_loss = learner.val_loss();
         let improved = val_loss < best_val;
         if improved {
@@ -208,9 +261,8 @@ pub fn bc_run_rollouts(dir: &Path, n: u64) -> Result<Option<(Task, Vec<Trajector
     if RunKind::read(dir)?.0 != RunKind::Bc {
         return Ok(None);
     }
-    let task = Task::parse(&dir.join("task.toml"), &read("task.toml")?)
-        .map_err(|e| RunError::Task(e.to_string()))?;
-    let mt = MazeTask::new(&task).map_err(RunError::Task)?;
+    let task = Task::parse(&dir.join("task.toml"), &read("task.toml")?)?;
+    let mt = MazeTask::new(&task).map_err(RunError::World)?;
     let (p, horizon) = load_bc_policy(&dir.join("policy.safetensors"))?;
     let policy = PathPolicy::default().then(p, horizon);
     let paths = crate::run::eval::rollout_positions(&mut mt.env.clone(), &policy, n, EVAL_SEED);
@@ -288,7 +340,7 @@ pub fn run_hrm(
 ) -> Result<Option<HrmResult>, RunError> {
     let (task, info) = match start {
         Some((task, text, info)) => {
-            MazeTask::new(task).map_err(RunError::Task)?;
+            MazeTask::new(task).map_err(RunError::World)?;
             run::dir::create(dir, RunKind::Hrm, text, info, &[])?;
             (task.clone(), info.clone())
         }
@@ -297,14 +349,13 @@ pub fn run_hrm(
                 |name: &str| std::fs::read_to_string(dir.join(name)).map_err(io(&dir.join(name)));
             let info: HrmInfo = serde_json::from_str(&read("run.json")?)
                 .map_err(|e| RunError::Dir(format!("{}: {e}", dir.join("run.json").display())))?;
-            let task = Task::parse(&dir.join("task.toml"), &read("task.toml")?)
-                .map_err(|e| RunError::Task(e.to_string()))?;
+            let task = Task::parse(&dir.join("task.toml"), &read("task.toml")?)?;
             (task, info)
         }
     };
     let cfg = &info.hrm;
-    let mt = MazeTask::new(&task).map_err(RunError::Task)?;
-    let rm = maze_reward_machine(&task, &mt).map_err(RunError::Task)?;
+    let mt = MazeTask::new(&task).map_err(RunError::World)?;
+    let rm = maze_reward_machine(&task, &mt)?;
     let mut agent = HrmAgent::new(cfg.clone(), rm, 4, 2, info.seed);
     let mut rows: Vec<HrmRow> = Vec::new();
     let mut best = (agent.snapshot(), f64::NEG_INFINITY, 0u64);

@@ -7,6 +7,7 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::collections::VecDeque;
 use std::path::Path;
 
+use super::DrawError;
 use crate::graph::Ilg;
 use crate::planner::{Planner, path_vertices};
 
@@ -31,7 +32,7 @@ fn at(rows: &[CurvePoint], x: f64) -> f64 {
 }
 
 /// Learning curves as SVG text.
-pub fn curves_svg(groups: &[CurveGroup], title: &str) -> Result<String, String> {
+pub fn curves_svg(groups: &[CurveGroup], title: &str) -> Result<String, DrawError> {
     let x_max = groups
         .iter()
         .flat_map(|g| g.runs.iter().flat_map(|r| r.last()))
@@ -40,7 +41,10 @@ pub fn curves_svg(groups: &[CurveGroup], title: &str) -> Result<String, String> 
     let mut out = String::new();
     {
         let root = SVGBackend::with_string(&mut out, (800, 500)).into_drawing_area();
-        let err = |e: DrawingAreaErrorKind<_>| format!("drawing the curves: {e:?}");
+        let err = |e: DrawingAreaErrorKind<_>| DrawError {
+            what: "the curves",
+            reason: format!("{e:?}"),
+        };
         root.fill(&WHITE).map_err(err)?;
         let mut chart = ChartBuilder::on(&root)
             .caption(title, ("sans-serif", 22))
@@ -122,7 +126,7 @@ pub fn curves_svg(groups: &[CurveGroup], title: &str) -> Result<String, String> 
 /// The ILG after a run: vertices with their reach (explored ones filled), every edge with its
 /// intervals and best estimate (learned solid, abandoned dashed grey, untried light), the
 /// chosen path in green.
-pub fn graph_svg(g: &Ilg, planner: &Planner, title: &str) -> Result<String, String> {
+pub fn graph_svg(g: &Ilg, planner: &Planner, title: &str) -> Result<String, DrawError> {
     // Layered layout: depth = BFS distance from the source; unreachable vertices last.
     let mut depth = vec![usize::MAX; g.len()];
     depth[g.source] = 0;
@@ -177,7 +181,10 @@ pub fn graph_svg(g: &Ilg, planner: &Planner, title: &str) -> Result<String, Stri
     let mut out = String::new();
     {
         let root = SVGBackend::with_string(&mut out, (w, h)).into_drawing_area();
-        let err = |e: DrawingAreaErrorKind<_>| format!("drawing the graph: {e:?}");
+        let err = |e: DrawingAreaErrorKind<_>| DrawError {
+            what: "the graph",
+            reason: format!("{e:?}"),
+        };
         root.fill(&WHITE).map_err(err)?;
         let centred = |size| {
             ("sans-serif", size)

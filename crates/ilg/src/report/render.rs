@@ -1,6 +1,7 @@
 //! `ilg render`: the maze as SVG — walls, landmark disks with names, the ILG's edges, the
 //! start, and optionally trajectories drawn over it. The picture a user looks at first.
 
+use super::DrawError;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
@@ -16,7 +17,7 @@ pub fn render_svg(
     task: &Task,
     mt: &MazeTask,
     trajectories: &[Vec<[f64; 2]>],
-) -> Result<String, String> {
+) -> Result<String, DrawError> {
     let map = mt.env.walls().map();
     let s = mt.env.walls().scaling();
     let (w, h) = (map.cols as f64 * CELL_PX, map.rows as f64 * CELL_PX);
@@ -29,7 +30,10 @@ pub fn render_svg(
     let mut out = String::new();
     {
         let root = SVGBackend::with_string(&mut out, (w as u32, h as u32)).into_drawing_area();
-        let err = |e: DrawingAreaErrorKind<_>| format!("drawing the maze: {e:?}");
+        let err = |e: DrawingAreaErrorKind<_>| DrawError {
+            what: "the maze",
+            reason: format!("{e:?}"),
+        };
         root.fill(&WHITE).map_err(err)?;
         let wall = RGBColor(60, 60, 70);
         for i in 0..map.rows {

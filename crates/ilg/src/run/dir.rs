@@ -31,6 +31,12 @@ pub enum RunError {
     /// The task cannot run here.
     #[error("{0}")]
     Task(String),
+    /// The run's task.toml is not a valid task file (the diagnostics name file and line).
+    #[error(transparent)]
+    Spec(#[from] crate::diag::SpecErrors),
+    /// The task's env, landmarks or teacher cannot be built.
+    #[error(transparent)]
+    World(#[from] crate::run::world::TaskError),
 }
 
 pub(crate) fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
@@ -63,14 +69,14 @@ impl RunKind {
     /// The kind of the run whose run.json reads `info_text`: its `kind` tag; run.json files
     /// written before the tag existed are told apart by their settings section (`bc`, `hrm`,
     /// else ILG-Learn's `planner`).
-    pub fn of(info_text: &str) -> Result<RunKind, String> {
+    pub fn of(info_text: &str) -> Result<RunKind, serde_json::Error> {
         #[derive(Deserialize)]
         struct Head {
             kind: Option<RunKind>,
             bc: Option<serde::de::IgnoredAny>,
             hrm: Option<serde::de::IgnoredAny>,
         }
-        let head: Head = serde_json::from_str(info_text).map_err(|e| e.to_string())?;
+        let head: Head = serde_json::from_str(info_text)?;
         Ok(match head {
             Head { kind: Some(k), .. } => k,
             Head { bc: Some(_), .. } => RunKind::Bc,

@@ -1,6 +1,7 @@
 //! A maze task assembled from a task file: the env, the landmark disks, the simulated teacher,
 //! and the demonstrator along the ILG's shortest source→final route.
 
+use super::world::TaskError;
 use crate::env::config::{EnvSpec, MazeSpec};
 use crate::env::maze::{Demonstrator, Disk, PointMaze};
 use crate::graph::VertexId;
@@ -21,29 +22,28 @@ pub struct MazeTask {
 }
 
 /// The `[env.point-maze]` section of `task`, or why there is none.
-fn maze_spec(task: &Task) -> Result<&MazeSpec, String> {
+fn maze_spec(task: &Task) -> Result<&MazeSpec, TaskError> {
     match &task.env {
         Some(EnvSpec::PointMaze(spec)) => Ok(spec),
-        _ => Err(format!(
-            "task \"{}\" is not a point-maze task: training runs point-maze and gymnasium tasks so far (the Stack family needs the robosuite bridge, not built yet)",
-            task.name
-        )),
+        _ => Err(TaskError::NotMaze {
+            task: task.name.clone(),
+        }),
     }
 }
 
 impl MazeTask {
     /// Builds the maze task of `task`, which must use `[env.point-maze]`.
-    pub fn new(task: &Task) -> Result<Self, String> {
+    pub fn new(task: &Task) -> Result<Self, TaskError> {
         let spec = maze_spec(task)?;
         let env = PointMaze::from_spec(spec)?;
         let disks = landmark_disks(&task.ilg, spec)?;
         let route = task
             .ilg
             .shortest_path_to_final()
-            .ok_or("no final is reachable from the source")?;
+            .ok_or(TaskError::NoFinal)?;
         for &v in &route[1..] {
             if disks[v].is_none() {
-                return Err(format!("vertex \"{}\" has no landmark", task.ilg.name(v)));
+                return Err(TaskError::NoLandmark(task.ilg.name(v).to_string()));
             }
         }
         let horizon = (route.len() - 1) * task.planner.episode_length;
@@ -56,9 +56,9 @@ impl MazeTask {
     }
 
     /// The simulated teacher, with illustrations drawn from `seed`.
-    pub fn teacher(&self, task: &Task, seed: u64) -> Result<MazeTeacher, String> {
+    pub fn teacher(&self, task: &Task, seed: u64) -> Result<MazeTeacher, TaskError> {
         let spec = maze_spec(task)?;
-        MazeTeacher::new(&task.ilg, spec, seed)
+        Ok(MazeTeacher::new(&task.ilg, spec, seed)?)
     }
 
     /// The demonstrator along [`MazeTask::route`].

@@ -211,7 +211,7 @@ pub struct Run {
 }
 
 fn world(task: &Task) -> Result<World, RunError> {
-    World::new(task).map_err(RunError::Task)
+    World::new(task).map_err(RunError::World)
 }
 
 impl Run {
@@ -232,7 +232,7 @@ impl Run {
     /// A run at its start: Algorithm 1's initial state, untrained learners.
     fn fresh(task: Task, info: RunInfo, dir: &Path) -> Result<Self, RunError> {
         let world = world(&task)?;
-        let teacher = world.teacher(&task, info.seed).map_err(RunError::Task)?;
+        let teacher = world.teacher(&task, info.seed).map_err(RunError::World)?;
         let learner = RceEdgeLearner::new(info.learner.clone(), info.seed);
         let runner = EnvRunner::new(&task.ilg, world.env.clone(), learner, teacher, info.seed);
         let planner = Planner::new(&task.ilg, &task.planner);
@@ -279,15 +279,14 @@ impl Run {
         let info: RunInfo = serde_json::from_str(&info_text)
             .map_err(|e| RunError::Dir(format!("{}: {e}", dir.join("run.json").display())))?;
         let text = read("task.toml")?;
-        let mut task = Task::parse(&dir.join("task.toml"), &text)
-            .map_err(|e| RunError::Task(e.to_string()))?;
+        let mut task = Task::parse(&dir.join("task.toml"), &text)?;
         task.planner = info.planner.clone();
         task.learner = info.learner.clone();
         let Some(ckpt) = latest_checkpoint(dir)? else {
             return Self::fresh(task, info, dir);
         };
         let world = world(&task)?;
-        let teacher = world.teacher(&task, info.seed).map_err(RunError::Task)?;
+        let teacher = world.teacher(&task, info.seed).map_err(RunError::World)?;
         let state_path = ckpt.join("state.json");
         let state: RunState =
             serde_json::from_str(&std::fs::read_to_string(&state_path).map_err(io(&state_path))?)

@@ -1,8 +1,9 @@
-//! Checks of a task file's `[env.*]` section and of each landmark against it; their messages
-//! become diagnostics with file and line (`diag.rs`).
+//! Checks of a task file's `[env.*]` section and of each landmark against it. They return the
+//! bare message as a `String` on purpose: the caller turns it into a [`crate::diag::Diagnostic`]
+//! that adds the file, line and field (the two `Result<_, String>` left in the library).
 
-use crate::env::config::{EnvSpec, MazeLayout, MazeLocation, MazeSpec};
-use crate::env::maze::MazeMap;
+use crate::env::config::{EnvSpec, MazeLocation, MazeSpec};
+use crate::env::maze::{MapError, MazeMap};
 use crate::graph::Landmark;
 
 /// Checks that `landmark` makes sense in `env`: its kind, and for mazes that it names a room
@@ -11,10 +12,12 @@ pub fn check_landmark(env: &EnvSpec, landmark: &Landmark) -> Result<(), String> 
     match (env, landmark) {
         (EnvSpec::PointMaze(m), Landmark::Room(rc)) => maze_map(m)
             .and_then(|map| map.locate(&MazeLocation::Room(*rc), m.maze_size_scaling))
-            .map(drop),
+            .map(drop)
+            .map_err(|e| e.to_string()),
         (EnvSpec::PointMaze(m), Landmark::Cell(ij)) => maze_map(m)
             .and_then(|map| map.locate(&MazeLocation::Cell(*ij), m.maze_size_scaling))
-            .map(drop),
+            .map(drop)
+            .map_err(|e| e.to_string()),
         (EnvSpec::PointMaze(_), Landmark::Disk { radius, .. }) => {
             if *radius > 0.0 && radius.is_finite() {
                 Ok(())
@@ -53,15 +56,8 @@ pub fn check_landmark(env: &EnvSpec, landmark: &Landmark) -> Result<(), String> 
     }
 }
 
-fn maze_map(m: &MazeSpec) -> Result<MazeMap, String> {
-    if let MazeLayout::Diagonal(0) | MazeLayout::RoomGrid(0) = m.layout {
-        return Err("a generated layout needs at least 1 room per side".into());
-    }
-    let map = MazeMap::from_layout(&m.layout)?;
-    if map.rows == 0 || map.cols == 0 {
-        return Err("the map is empty".into());
-    }
-    Ok(map)
+fn maze_map(m: &MazeSpec) -> Result<MazeMap, MapError> {
+    MazeMap::from_layout(&m.layout)
 }
 
 /// Checks the env settings on their own.
@@ -86,7 +82,8 @@ pub fn check_env(env: &EnvSpec) -> Result<(), String> {
                     m.reset_noise
                 ));
             }
-            maze_map(m)?
+            maze_map(m)
+                .map_err(|e| e.to_string())?
                 .locate(&m.start, m.maze_size_scaling)
                 .map(drop)
                 .map_err(|e| format!("start: {e}"))

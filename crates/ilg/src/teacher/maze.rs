@@ -6,20 +6,46 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::env::config::{MazeLocation, MazeSpec};
-use crate::env::maze::{Disk, MazeMap};
+use crate::env::maze::{Disk, MapError, MazeMap};
 use crate::graph::{Ilg, Landmark, VertexId};
 use crate::teacher::{Rollout, Teacher, TeacherError, Verdict};
 
+/// Why a vertex's landmark has no place in the maze.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LandmarkError {
+    /// The maze itself is not usable.
+    #[error(transparent)]
+    Map(MapError),
+    /// The landmark names a wall or a place outside the maze.
+    #[error("vertex \"{vertex}\": {cause}")]
+    Place {
+        /// The vertex.
+        vertex: String,
+        /// Why.
+        cause: MapError,
+    },
+    /// Not a maze landmark.
+    #[error("vertex \"{vertex}\": {landmark} is not a maze landmark")]
+    NotMaze {
+        /// The vertex.
+        vertex: String,
+        /// The landmark, as written.
+        landmark: String,
+    },
+}
+
 /// The disk of every vertex that has a maze landmark.
-pub fn landmark_disks(ilg: &Ilg, spec: &MazeSpec) -> Result<Vec<Option<Disk>>, String> {
-    let map = MazeMap::from_layout(&spec.layout)?;
+pub fn landmark_disks(ilg: &Ilg, spec: &MazeSpec) -> Result<Vec<Option<Disk>>, LandmarkError> {
+    let map = MazeMap::from_layout(&spec.layout).map_err(LandmarkError::Map)?;
     let s = spec.maze_size_scaling;
     ilg.vertices
         .iter()
         .map(|v| {
             let at = |loc| {
-                map.locate(&loc, s)
-                    .map_err(|e| format!("vertex \"{}\": {e}", v.name))
+                map.locate(&loc, s).map_err(|cause| LandmarkError::Place {
+                    vertex: v.name.clone(),
+                    cause,
+                })
             };
             Ok(match &v.landmark {
                 None => None,
@@ -36,10 +62,10 @@ pub fn landmark_disks(ilg: &Ilg, spec: &MazeSpec) -> Result<Vec<Option<Disk>>, S
                     radius: *radius,
                 }),
                 Some(other) => {
-                    return Err(format!(
-                        "vertex \"{}\": {other:?} is not a maze landmark",
-                        v.name
-                    ));
+                    return Err(LandmarkError::NotMaze {
+                        vertex: v.name.clone(),
+                        landmark: format!("{other:?}"),
+                    });
                 }
             })
         })
@@ -56,7 +82,7 @@ pub struct MazeTeacher {
 
 impl MazeTeacher {
     /// A teacher for `ilg` in the maze `spec`; `seed` fixes the illustrations.
-    pub fn new(ilg: &Ilg, spec: &MazeSpec, seed: u64) -> Result<Self, String> {
+    pub fn new(ilg: &Ilg, spec: &MazeSpec, seed: u64) -> Result<Self, LandmarkError> {
         Ok(MazeTeacher {
             names: ilg.vertices.iter().map(|v| v.name.clone()).collect(),
             disks: landmark_disks(ilg, spec)?,

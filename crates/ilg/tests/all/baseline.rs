@@ -84,7 +84,7 @@ fn bc_settings_are_checked_by_name() {
         .to_string();
     assert!(e.contains("bc.<key>"), "{e}");
     c.apply_override("bc.demos=0").unwrap();
-    assert!(c.validate().unwrap_err().contains("bc.demos"));
+    assert!(c.validate().unwrap_err().to_string().contains("bc.demos"));
 }
 
 #[test]
@@ -114,6 +114,7 @@ fn rce_end_to_end_is_the_one_edge_ilg_source_to_final() {
     assert!(
         end_to_end_task(&task, &text, 0)
             .unwrap_err()
+            .to_string()
             .contains("at least 1")
     );
 }

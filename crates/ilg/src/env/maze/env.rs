@@ -4,6 +4,7 @@
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use super::map::MapError;
 use super::{MazeMap, State, Walls};
 use crate::env::config::MazeSpec;
 use crate::env::{Env, Outcome};
@@ -19,7 +20,7 @@ pub struct PointMaze {
 
 impl PointMaze {
     /// The maze a task's `[env.point-maze]` section describes.
-    pub fn from_spec(spec: &MazeSpec) -> Result<Self, String> {
+    pub fn from_spec(spec: &MazeSpec) -> Result<Self, MapError> {
         let map = MazeMap::from_layout(&spec.layout)?;
         let start = map.locate(&spec.start, spec.maze_size_scaling)?;
         Ok(PointMaze {

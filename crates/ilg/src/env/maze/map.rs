@@ -19,24 +19,90 @@ pub struct MazeMap {
     pub rooms: Option<usize>,
 }
 
+/// Why a maze map or a location in it is not usable.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MapError {
+    /// A generated layout of 0 rooms per side.
+    #[error("a generated layout needs at least 1 room per side")]
+    NoRoom,
+    /// A map without cells.
+    #[error("the map is empty")]
+    Empty,
+    /// A text map's rows differ in length.
+    #[error("map row {row} has {cells} cells, row 0 has {expected}")]
+    RaggedRow {
+        /// The row.
+        row: usize,
+        /// Its cells.
+        cells: usize,
+        /// Row 0's cells.
+        expected: usize,
+    },
+    /// A text map holds something other than walls and free cells.
+    #[error("map row {row} has {ch:?}: use '#' or '.'")]
+    BadCell {
+        /// The row.
+        row: usize,
+        /// The character.
+        ch: char,
+    },
+    /// A room named in a text map.
+    #[error("room {room:?}: a text map has no rooms; use `cell`")]
+    NoRooms {
+        /// The room.
+        room: [usize; 2],
+    },
+    /// A room outside the grid.
+    #[error("room {room:?} is outside the {n}×{n} room grid")]
+    RoomOutside {
+        /// The room.
+        room: [usize; 2],
+        /// Rooms per side.
+        n: usize,
+    },
+    /// A room that the layout walls up.
+    #[error("room {room:?} is not a room of this maze (all wall)")]
+    RoomIsWall {
+        /// The room.
+        room: [usize; 2],
+    },
+    /// A cell outside the map.
+    #[error("cell {cell:?} is outside the {rows}×{cols} map")]
+    CellOutside {
+        /// The cell.
+        cell: [usize; 2],
+        /// Map rows.
+        rows: usize,
+        /// Map columns.
+        cols: usize,
+    },
+    /// A wall cell.
+    #[error("cell {cell:?} is a wall")]
+    CellIsWall {
+        /// The cell.
+        cell: [usize; 2],
+    },
+}
+
 impl MazeMap {
     /// Parses text rows, `#` wall and `.` free (rows must be equally long).
-    pub fn from_text(rows: &[impl AsRef<str>]) -> Result<Self, String> {
+    pub fn from_text(rows: &[impl AsRef<str>]) -> Result<Self, MapError> {
         let cols = rows.first().map_or(0, |r| r.as_ref().chars().count());
         let mut wall = Vec::with_capacity(rows.len() * cols);
         for (i, r) in rows.iter().enumerate() {
             let r = r.as_ref();
             if r.chars().count() != cols {
-                return Err(format!(
-                    "map row {i} has {} cells, row 0 has {cols}",
-                    r.chars().count()
-                ));
+                return Err(MapError::RaggedRow {
+                    row: i,
+                    cells: r.chars().count(),
+                    expected: cols,
+                });
             }
             for c in r.chars() {
                 match c {
                     '#' => wall.push(true),
                     '.' => wall.push(false),
-                    other => return Err(format!("map row {i} has {other:?}: use '#' or '.'")),
+                    other => return Err(MapError::BadCell { row: i, ch: other }),
                 }
             }
         }
@@ -102,12 +168,17 @@ impl MazeMap {
     }
 
     /// The map a task's layout describes.
-    pub fn from_layout(layout: &MazeLayout) -> Result<Self, String> {
-        Ok(match layout {
+    pub fn from_layout(layout: &MazeLayout) -> Result<Self, MapError> {
+        let map = match layout {
+            MazeLayout::Diagonal(0) | MazeLayout::RoomGrid(0) => return Err(MapError::NoRoom),
             MazeLayout::Diagonal(n) => Self::diagonal(*n),
             MazeLayout::RoomGrid(n) => Self::room_grid(*n),
             MazeLayout::Map(rows) => Self::from_text(rows)?,
-        })
+        };
+        if map.rows == 0 || map.cols == 0 {
+            return Err(MapError::Empty);
+        }
+        Ok(map)
     }
 
     /// True if cell (i, j) is a wall; cells outside the map count as walls.
@@ -132,36 +203,33 @@ impl MazeMap {
     }
 
     /// The position (metres) of a location, or an error if it is a wall or not a room.
-    pub fn locate(&self, loc: &MazeLocation, s: f64) -> Result<[f64; 2], String> {
+    pub fn locate(&self, loc: &MazeLocation, s: f64) -> Result<[f64; 2], MapError> {
         let (i, j) = match *loc {
             MazeLocation::Room([r, c]) => match self.rooms {
                 None => {
-                    return Err(format!(
-                        "room [{r}, {c}]: a text map has no rooms; use `cell`"
-                    ));
+                    return Err(MapError::NoRooms { room: [r, c] });
                 }
                 Some(n) if r >= n || c >= n => {
-                    return Err(format!("room [{r}, {c}] is outside the {n}×{n} room grid"));
+                    return Err(MapError::RoomOutside { room: [r, c], n });
                 }
                 Some(_) => {
                     let (i, j) = Self::room_cell(r, c);
                     if self.is_wall(i, j) {
-                        return Err(format!(
-                            "room [{r}, {c}] is not a room of this maze (all wall)"
-                        ));
+                        return Err(MapError::RoomIsWall { room: [r, c] });
                     }
                     (i, j)
                 }
             },
             MazeLocation::Cell([i, j]) => {
                 if i >= self.rows || j >= self.cols {
-                    return Err(format!(
-                        "cell [{i}, {j}] is outside the {}×{} map",
-                        self.rows, self.cols
-                    ));
+                    return Err(MapError::CellOutside {
+                        cell: [i, j],
+                        rows: self.rows,
+                        cols: self.cols,
+                    });
                 }
                 if self.is_wall(i, j) {
-                    return Err(format!("cell [{i}, {j}] is a wall"));
+                    return Err(MapError::CellIsWall { cell: [i, j] });
                 }
                 (i, j)
             }

@@ -11,5 +11,5 @@ pub mod recording;
 pub use demo::{Demo, Demonstrator};
 pub use disk::Disk;
 pub use env::PointMaze;
-pub use map::MazeMap;
+pub use map::{MapError, MazeMap};
 pub use physics::{State, Walls};

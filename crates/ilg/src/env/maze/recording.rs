@@ -49,22 +49,61 @@ pub struct Deviation {
     pub open_loop_steps: usize,
 }
 
+/// Why a recording could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordingError {
+    /// The file could not be read.
+    #[error("cannot read {path}: {cause}")]
+    Io {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The OS error.
+        cause: std::io::Error,
+    },
+    /// Not the recording format.
+    #[error("{path}: not a PointMaze recording: {cause}")]
+    Format {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What the parser said.
+        cause: serde_json::Error,
+    },
+    /// An episode whose arrays disagree in length.
+    #[error("{path}: episode {episode} has {actions} actions, {qpos} qpos, {qvel} qvel")]
+    Lengths {
+        /// The file.
+        path: std::path::PathBuf,
+        /// The episode.
+        episode: usize,
+        /// Its actions.
+        actions: usize,
+        /// Its positions.
+        qpos: usize,
+        /// Its velocities.
+        qvel: usize,
+    },
+}
+
 impl Recording {
     /// Reads a recording.
-    pub fn load(path: &Path) -> Result<Self, String> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| format!("cannot read {}: {e}", path.display()))?;
-        let r: Recording = serde_json::from_str(&text)
-            .map_err(|e| format!("{}: not a PointMaze recording: {e}", path.display()))?;
+    pub fn load(path: &Path) -> Result<Self, RecordingError> {
+        let text = std::fs::read_to_string(path).map_err(|cause| RecordingError::Io {
+            path: path.to_path_buf(),
+            cause,
+        })?;
+        let r: Recording = serde_json::from_str(&text).map_err(|cause| RecordingError::Format {
+            path: path.to_path_buf(),
+            cause,
+        })?;
         for (k, ep) in r.episodes.iter().enumerate() {
             if ep.qpos.len() != ep.actions.len() || ep.qvel.len() != ep.actions.len() {
-                return Err(format!(
-                    "{}: episode {k} has {} actions, {} qpos, {} qvel",
-                    path.display(),
-                    ep.actions.len(),
-                    ep.qpos.len(),
-                    ep.qvel.len()
-                ));
+                return Err(RecordingError::Lengths {
+                    path: path.to_path_buf(),
+                    episode: k,
+                    actions: ep.actions.len(),
+                    qpos: ep.qpos.len(),
+                    qvel: ep.qvel.len(),
+                });
             }
         }
         Ok(r)
