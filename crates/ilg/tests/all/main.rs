@@ -1,5 +1,6 @@
 //! The library's integration tests, compiled into one binary.
 
+mod architecture;
 mod baseline;
 mod env_runner;
 mod gym;
