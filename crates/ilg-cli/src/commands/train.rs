@@ -15,9 +15,12 @@ use crate::commands::baseline::{baseline_hrm, is_hrm_run};
 /// `ilg train`.
 pub fn train(a: TrainArgs) -> Result<ExitCode> {
     if let Some(seeds) = &a.seeds {
-        let base = a.out.clone().unwrap_or_else(|| {
-            PathBuf::from("runs").join(a.task.trim_end_matches(".toml").replace(['/', '\\'], "_"))
-        });
+        // One naming scheme for every default run directory: runs/<task name>[-<method>] with
+        // -seed<N> for one seed and /seed<N> under it for several.
+        let base = match a.out.clone() {
+            Some(out) => out,
+            None => PathBuf::from("runs").join(Task::resolve(&a.task)?.name.to_lowercase()),
+        };
         return train_seeds(seeds, a.jobs, &base);
     }
     set_threads(a.threads)?;
@@ -265,7 +268,7 @@ pub(crate) fn drive(mut run: Run, quiet: bool, final_episodes: usize) -> Result<
             budget.used.total()
         ));
     }));
-    let summary = run.run_with(final_episodes, |row| {
+    let summary = run.run(final_episodes, |row| {
         let line = format!(
             "interval {:>3}  {}  estimate {}  whole-task success {:.2}  env steps {}  queries {}",
             row.interval,

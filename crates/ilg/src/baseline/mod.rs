@@ -21,6 +21,7 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use crate::env::Env;
 use crate::graph::VertexId;
 use crate::learn::checkpoint::{Loaded, TensorFile};
 use crate::learn::mlp::Mlp;
@@ -168,7 +169,7 @@ pub fn run_bc(
     let started = Instant::now();
     let data = maze_demos(&mt, &info.bc, info.seed)?;
     let failed = data.failed;
-    let (od, ad) = (4, 2);
+    let (od, ad) = (Env::obs_dim(&mt.env), Env::act_dim(&mt.env));
     let mut learner = BcLearner::new(info.bc.clone(), data, od, ad, info.seed);
     let evaluate = |p: &BcPolicy, episodes: usize| {
         let policy = PathPolicy::default().then(p.clone(), mt.horizon);

@@ -401,16 +401,9 @@ impl Run {
         Ok(Some(row))
     }
 
-    /// Runs until the planner stops; writes the result and the final policy.
-    pub fn run(&mut self, mut on_interval: impl FnMut(&MetricsRow)) -> Result<RunResult, RunError> {
-        while let Some(row) = self.step()? {
-            on_interval(&row);
-        }
-        self.finish()
-    }
-
-    /// Like [`Run::run`], with a final evaluation of `final_episodes` rollouts.
-    pub fn run_with(
+    /// Runs until the planner stops; writes the result and the final policy, with a final
+    /// evaluation of `final_episodes` rollouts (0: the last per-interval evaluation).
+    pub fn run(
         &mut self,
         final_episodes: usize,
         mut on_interval: impl FnMut(&MetricsRow),
@@ -418,7 +411,7 @@ impl Run {
         while let Some(row) = self.step()? {
             on_interval(&row);
         }
-        self.finish_with(final_episodes)
+        self.finish(final_episodes)
     }
 
     /// The best final's path policy, if a final has been reached.
@@ -450,15 +443,10 @@ impl Run {
 
     /// Writes result.json and policy.safetensors; the result carries an evaluation of
     /// `final_episodes` rollouts (or the last per-interval one if 0).
-    pub fn finish_with(&mut self, final_episodes: usize) -> Result<RunResult, RunError> {
+    pub fn finish(&mut self, final_episodes: usize) -> Result<RunResult, RunError> {
         if final_episodes > 0 {
             self.last_eval = self.evaluate(final_episodes).or(self.last_eval.take());
         }
-        self.finish()
-    }
-
-    /// Writes result.json and policy.safetensors.
-    pub fn finish(&mut self) -> Result<RunResult, RunError> {
         let g = &self.task.ilg;
         let outcome = self.planner.outcome(g);
         let path = outcome.path.as_ref().map(|p| {

@@ -185,12 +185,12 @@ fn ilg_learn_runs_on_a_gymnasium_task_and_resumes_exactly() {
         d
     };
     let (a, b) = (tmp("a"), tmp("b"));
-    let whole = pendulum_run(&a).run(|_| {}).unwrap();
+    let whole = pendulum_run(&a).run(0, |_| {}).unwrap();
     {
         let mut killed = pendulum_run(&b);
         assert!(killed.step().unwrap().is_some());
     }
-    let rest = Run::open(&b).unwrap().run(|_| {}).unwrap();
+    let rest = Run::open(&b).unwrap().run(0, |_| {}).unwrap();
     let rows = |d: &std::path::Path| -> Vec<_> {
         Run::open(d)
             .unwrap()

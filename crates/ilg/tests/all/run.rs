@@ -63,7 +63,7 @@ fn start(dir: &Path) -> Run {
 #[test]
 fn a_run_killed_after_its_first_interval_and_resumed_equals_an_uninterrupted_one() {
     let (a, b) = (tmp("a"), tmp("b"));
-    let whole = start(&a).run(|_| {}).unwrap();
+    let whole = start(&a).run(0, |_| {}).unwrap();
     {
         let mut killed = start(&b);
         assert!(killed.step().unwrap().is_some());
@@ -75,7 +75,7 @@ fn a_run_killed_after_its_first_interval_and_resumed_equals_an_uninterrupted_one
         1,
         "resumed at the checkpoint of interval 1"
     );
-    let rest = resumed.run(|_| {}).unwrap();
+    let rest = resumed.run(0, |_| {}).unwrap();
     let strip = |dir: &Path| -> Vec<_> {
         Run::open(dir)
             .unwrap()
@@ -169,7 +169,7 @@ fn a_tiny_two_room_task_trains_to_90_percent_success_within_its_budget() {
     };
     let d = tmp("two-rooms");
     let mut run = Run::create(task, &text, info, &d).unwrap();
-    let result = run.run(|_| {}).unwrap();
+    let result = run.run(0, |_| {}).unwrap();
     assert!(result.outcome.steps.total() <= budget);
     let eval = run.evaluate(500).expect("a final landmark was reached");
     println!(
