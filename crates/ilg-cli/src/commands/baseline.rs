@@ -8,7 +8,7 @@ use ilg::baseline::bc::BcConfig;
 use ilg::baseline::hrm::HrmConfig;
 use ilg::baseline::rce::{RCE_QUICK_PROFILE, end_to_end_task};
 use ilg::baseline::{BcInfo, HrmInfo, run_bc, run_hrm};
-use ilg::run::RunKind;
+use ilg::run::{RunHeader, RunKind};
 use ilg::spec::{LoadError, Task};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -41,11 +41,7 @@ fn hrm(run: BaselineRun) -> Result<ExitCode> {
     }
     set_threads(run.threads)?;
     let info = HrmInfo {
-        version: env!("CARGO_PKG_VERSION").to_string(),
-        command: std::env::args().collect(),
-        seed: run.seed,
-        task: t.name.clone(),
-        eval_episodes: run.eval_episodes,
+        header: RunHeader::now(run.seed, &t.name, run.eval_episodes),
         hrm: cfg,
     };
     let start = Some((&t, text.as_str(), &info));
@@ -90,11 +86,7 @@ fn bc(run: BaselineRun, demos: usize) -> Result<ExitCode> {
     }
     set_threads(run.threads)?;
     let info = BcInfo {
-        version: env!("CARGO_PKG_VERSION").to_string(),
-        command: std::env::args().collect(),
-        seed: run.seed,
-        task: t.name.clone(),
-        eval_episodes: run.eval_episodes,
+        header: RunHeader::now(run.seed, &t.name, run.eval_episodes),
         bc: cfg,
     };
     baseline_bc(
@@ -182,7 +174,10 @@ pub(crate) fn baseline_bc(
         .expect("invariant: valid template")
         .progress_chars("=> "),
     );
-    bar.set_message(format!("{} demonstrations of {}", info.bc.demos, info.task));
+    bar.set_message(format!(
+        "{} demonstrations of {}",
+        info.bc.demos, info.header.task
+    ));
     let b = bar.clone();
     let mut progress = move |row: &ilg::baseline::BcRow, best: bool| {
         b.set_position(row.step as u64);

@@ -62,7 +62,7 @@ pub fn graph(run: &Path, output: Option<PathBuf>) -> Result<ExitCode> {
     let title = format!(
         "{} seed {}: the ILG after {} intervals",
         r.task.name,
-        r.info.seed,
+        r.info.header.seed,
         r.planner.trace.len()
     );
     let svg = ilg::report::plot::graph_svg(&r.task.ilg, &r.planner, &title)?;

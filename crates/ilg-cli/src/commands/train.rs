@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use ilg::learn::bf16::kernel_report;
-use ilg::run::{QUICK_PROFILE, Run, RunInfo};
+use ilg::run::{QUICK_PROFILE, Run, RunHeader, RunInfo};
 use ilg::spec::{LoadError, Task};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -218,12 +218,8 @@ pub(crate) fn train_one(path: &Path, text: &str, job: TrainJob) -> Result<ExitCo
         PathBuf::from("runs").join(format!("{}-seed{seed}", t.name.to_lowercase()))
     });
     let info = RunInfo {
-        version: env!("CARGO_PKG_VERSION").to_string(),
-        command: std::env::args().collect(),
-        seed,
-        task: t.name.clone(),
+        header: RunHeader::now(seed, &t.name, eval_episodes),
         overrides,
-        eval_episodes,
         planner: t.planner.clone(),
         learner: t.learner.clone(),
         kernels: kernel_report(),

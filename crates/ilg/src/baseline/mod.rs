@@ -29,7 +29,7 @@ use crate::planner::PathPolicy;
 use crate::run::dir::io;
 use crate::run::eval::{EvalResult, Trajectory, evaluate_path};
 use crate::run::maze_task::MazeTask;
-use crate::run::{self, EVAL_SEED, LabelledCurve, RunError, RunKind, write_atomic};
+use crate::run::{self, EVAL_SEED, LabelledCurve, RunError, RunHeader, RunKind, write_atomic};
 use crate::spec::Task;
 use bc::{BcConfig, BcLearner, BcPolicy, maze_demos};
 
@@ -89,16 +89,9 @@ impl From<BaselineError> for RunError {
 /// What `ilg baseline bc` was asked, in run.json.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BcInfo {
-    /// ilg's version.
-    pub version: String,
-    /// The command line.
-    pub command: Vec<String>,
-    /// The seed (demonstrations, weights, minibatches).
-    pub seed: u64,
-    /// The task's name.
-    pub task: String,
-    /// Rollouts of the evaluation at each validation measurement (0: none).
-    pub eval_episodes: usize,
+    /// Version, command line, seed, task, evaluation rollouts.
+    #[serde(flatten)]
+    pub header: RunHeader,
     /// The settings.
     pub bc: BcConfig,
 }
@@ -167,10 +160,10 @@ pub fn run_bc(
     run::dir::create(dir, RunKind::Bc, task_text, info, &[])?;
 
     let started = Instant::now();
-    let data = maze_demos(&mt, &info.bc, info.seed)?;
+    let data = maze_demos(&mt, &info.bc, info.header.seed)?;
     let failed = data.failed;
     let (od, ad) = (Env::obs_dim(&mt.env), Env::act_dim(&mt.env));
-    let mut learner = BcLearner::new(info.bc.clone(), data, od, ad, info.seed);
+    let mut learner = BcLearner::new(info.bc.clone(), data, od, ad, info.header.seed);
     let evaluate = |p: &BcPolicy, episodes: usize| {
         let policy = PathPolicy::default().then(p.clone(), mt.horizon);
         let disks = &mt.disks;
@@ -200,8 +193,8 @@ pub fn run_bc(
         } else {
             since += 1;
         }
-        let success_rate =
-            (info.eval_episodes > 0).then(|| evaluate(&learner.policy(), info.eval_episodes));
+        let success_rate = (info.header.eval_episodes > 0)
+            .then(|| evaluate(&learner.policy(), info.header.eval_episodes));
         let row = BcRow {
             step: learner.steps(),
             train_loss,
@@ -217,7 +210,7 @@ pub fn run_bc(
     save_bc_policy(&dir.join("policy.safetensors"), &best, mt.horizon)?;
     let result = BcResult {
         task: task.name.clone(),
-        seed: info.seed,
+        seed: info.header.seed,
         demos: cfg.demos,
         train_pairs: learner.train_pairs(),
         val_pairs: learner.val_pairs(),
@@ -278,16 +271,9 @@ use hrm::{HrmAgent, HrmConfig, maze_reward_machine};
 /// What `ilg baseline hrm` was asked, in run.json.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct HrmInfo {
-    /// ilg's version.
-    pub version: String,
-    /// The command line.
-    pub command: Vec<String>,
-    /// The seed.
-    pub seed: u64,
-    /// The task's name.
-    pub task: String,
-    /// Rollouts of each evaluation.
-    pub eval_episodes: usize,
+    /// Version, command line, seed, task, evaluation rollouts.
+    #[serde(flatten)]
+    pub header: RunHeader,
     /// The settings.
     pub hrm: HrmConfig,
 }
@@ -357,7 +343,7 @@ pub fn run_hrm(
     let cfg = &info.hrm;
     let mt = MazeTask::new(&task).map_err(RunError::World)?;
     let rm = maze_reward_machine(&task, &mt)?;
-    let mut agent = HrmAgent::new(cfg.clone(), rm, 4, 2, info.seed);
+    let mut agent = HrmAgent::new(cfg.clone(), rm, 4, 2, info.header.seed);
     let mut rows: Vec<HrmRow> = Vec::new();
     let mut best = (agent.snapshot(), f64::NEG_INFINITY, 0u64);
     let mut elapsed_before = 0.0;
@@ -394,7 +380,7 @@ pub fn run_hrm(
                 agent.steps
             )));
         }
-        let success = agent.evaluate(&mt.env, mt.horizon, info.eval_episodes, EVAL_SEED);
+        let success = agent.evaluate(&mt.env, mt.horizon, info.header.eval_episodes, EVAL_SEED);
         if success > best.1 {
             best = (agent.snapshot(), success, agent.steps);
         }
@@ -432,7 +418,7 @@ pub fn run_hrm(
     tf.write(&dir.join("policy.safetensors"))?;
     let result = HrmResult {
         task: task.name.clone(),
-        seed: info.seed,
+        seed: info.header.seed,
         env_steps: agent.steps,
         best_step: best.2,
         success_rate,
@@ -471,11 +457,11 @@ pub fn hrm_curve(dir: &Path) -> Result<LabelledCurve, RunError> {
     }
     let settings =
         crate::spec::overrides::changed_settings("hrm", &HrmConfig::default(), &info.hrm);
-    let label = format!("{} HRM {settings}", info.task)
+    let label = format!("{} HRM {settings}", info.header.task)
         .trim_end()
         .to_string();
     Ok(LabelledCurve {
-        task: info.task,
+        task: info.header.task,
         label,
         curve,
     })

@@ -110,14 +110,20 @@ pub fn summarise(dir: &Path) -> Result<RunSummary, RunError> {
         RunKind::Ilg => {}
     }
     let info: RunInfo = parse(dir, "run.json", &info_text)?;
-    let (task, method) = match parse_end_to_end_name(&info.task) {
+    let (task, method) = match parse_end_to_end_name(&info.header.task) {
         Some((base, examples)) => (
             base.to_string(),
             format!("RCE end to end, {examples} examples"),
         ),
-        None => (info.task.clone(), "ILG-Learn".to_string()),
+        None => (info.header.task.clone(), "ILG-Learn".to_string()),
     };
-    let mut s = RunSummary::new(dir, &task, method, info.overrides.join(" "), info.seed);
+    let mut s = RunSummary::new(
+        dir,
+        &task,
+        method,
+        info.overrides.join(" "),
+        info.header.seed,
+    );
     s.illustrations = distinct_illustrations(dir).ok();
     match read(dir, "result.json") {
         Ok(text) => {
@@ -152,10 +158,10 @@ fn summarise_bc(dir: &Path, info: BcInfo) -> Result<RunSummary, RunError> {
     };
     let mut s = RunSummary::new(
         dir,
-        &info.task,
+        &info.header.task,
         format!("BC (MLP), {} demos", info.bc.demos),
         changed_settings("bc", &defaults, &info.bc),
-        info.seed,
+        info.header.seed,
     );
     s.stop = "unfinished".into();
     if let Ok(text) = read(dir, "result.json") {
@@ -176,10 +182,10 @@ fn summarise_hrm(dir: &Path, info: HrmInfo) -> Result<RunSummary, RunError> {
     let defaults = crate::baseline::hrm::HrmConfig::default();
     let mut s = RunSummary::new(
         dir,
-        &info.task,
+        &info.header.task,
         "HRM".into(),
         changed_settings("hrm", &defaults, &info.hrm),
-        info.seed,
+        info.header.seed,
     );
     match read(dir, "result.json") {
         Ok(text) => {

@@ -95,6 +95,35 @@ impl RunKind {
     }
 }
 
+/// What every run.json holds first, whatever made the run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunHeader {
+    /// ilg's version.
+    pub version: String,
+    /// The command line.
+    pub command: Vec<String>,
+    /// The run's seed.
+    pub seed: u64,
+    /// The task's name.
+    pub task: String,
+    /// Rollouts of each evaluation during training (0: none).
+    pub eval_episodes: usize,
+}
+
+impl RunHeader {
+    /// The header of a run this process starts: its version and command line, with the run's
+    /// seed, task name and evaluation rollouts.
+    pub fn now(seed: u64, task: &str, eval_episodes: usize) -> Self {
+        RunHeader {
+            version: env!("CARGO_PKG_VERSION").to_string(),
+            command: std::env::args().collect(),
+            seed,
+            task: task.to_string(),
+            eval_episodes,
+        }
+    }
+}
+
 /// Refuses a `dir` that exists and holds anything (a run not to be overwritten).
 pub fn ensure_new(dir: &Path) -> Result<(), RunError> {
     if dir.exists() && std::fs::read_dir(dir).map_err(io(dir))?.next().is_some() {

@@ -21,7 +21,7 @@ pub mod maze_task;
 pub mod world;
 
 use dir::io;
-pub use dir::{RunError, RunKind, write_atomic};
+pub use dir::{RunError, RunHeader, RunKind, write_atomic};
 
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -71,18 +71,11 @@ pub const EVAL_SEED: u64 = 1 << 40;
 /// What `ilg train` was asked, recorded in `run.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RunInfo {
-    /// ilg's version.
-    pub version: String,
-    /// The command line.
-    pub command: Vec<String>,
-    /// The run's seed.
-    pub seed: u64,
-    /// The task's name.
-    pub task: String,
+    /// Version, command line, seed, task, rollouts of each evaluation after an interval.
+    #[serde(flatten)]
+    pub header: RunHeader,
     /// `--set` overrides applied to the task file.
     pub overrides: Vec<String>,
-    /// Rollouts of each evaluation after an interval.
-    pub eval_episodes: usize,
     /// The planner's resolved parameters.
     pub planner: PlannerConfig,
     /// The learner's resolved parameters.
@@ -232,9 +225,17 @@ impl Run {
     /// A run at its start: Algorithm 1's initial state, untrained learners.
     fn fresh(task: Task, info: RunInfo, dir: &Path) -> Result<Self, RunError> {
         let world = world(&task)?;
-        let teacher = world.teacher(&task, info.seed).map_err(RunError::World)?;
-        let learner = RceEdgeLearner::new(info.learner.clone(), info.seed);
-        let runner = EnvRunner::new(&task.ilg, world.env.clone(), learner, teacher, info.seed);
+        let teacher = world
+            .teacher(&task, info.header.seed)
+            .map_err(RunError::World)?;
+        let learner = RceEdgeLearner::new(info.learner.clone(), info.header.seed);
+        let runner = EnvRunner::new(
+            &task.ilg,
+            world.env.clone(),
+            learner,
+            teacher,
+            info.header.seed,
+        );
         let planner = Planner::new(&task.ilg, &task.planner);
         Ok(Run {
             task,
@@ -286,7 +287,9 @@ impl Run {
             return Self::fresh(task, info, dir);
         };
         let world = world(&task)?;
-        let teacher = world.teacher(&task, info.seed).map_err(RunError::World)?;
+        let teacher = world
+            .teacher(&task, info.header.seed)
+            .map_err(RunError::World)?;
         let state_path = ckpt.join("state.json");
         let state: RunState =
             serde_json::from_str(&std::fs::read_to_string(&state_path).map_err(io(&state_path))?)
@@ -364,7 +367,7 @@ impl Run {
         let Some(rec) = self.planner.step(g, cfg, &mut self.runner)?.cloned() else {
             return Ok(None);
         };
-        self.last_eval = self.evaluate(self.info.eval_episodes);
+        self.last_eval = self.evaluate(self.info.header.eval_episodes);
         let edge_state = self.runner.learner.edges.get(&rec.edge);
         let metric = |name: &str| {
             edge_state.and_then(|s| s.last.iter().find(|(n, _)| *n == name).map(|(_, v)| *v))
@@ -465,7 +468,7 @@ impl Run {
         }
         let result = RunResult {
             task: self.task.name.clone(),
-            seed: self.info.seed,
+            seed: self.info.header.seed,
             outcome,
             path,
             horizons,

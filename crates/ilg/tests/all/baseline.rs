@@ -29,11 +29,13 @@ fn run(seed: u64, dir: &Path) -> (BcResult, String) {
     let (path, text) = Task::resolve_text("diagonal-maze-3x3").unwrap();
     let task = Task::parse(&path, &text).unwrap();
     let info = BcInfo {
-        version: "test".into(),
-        command: vec![],
-        seed,
-        task: task.name.clone(),
-        eval_episodes: 0,
+        header: ilg::run::RunHeader {
+            version: "test".into(),
+            command: vec![],
+            seed,
+            task: task.name.clone(),
+            eval_episodes: 0,
+        },
         bc: small(),
     };
     let r = run_bc(&task, &text, &info, dir, 200, &mut |_, _| {}).unwrap();
@@ -127,11 +129,13 @@ fn hrm_stopped_and_resumed_equals_an_uninterrupted_run() {
     let text = std::fs::read_to_string(&path).unwrap();
     let task = Task::parse(&path, &text).unwrap();
     let info = HrmInfo {
-        version: "test".into(),
-        command: vec![],
-        seed: 2,
-        task: task.name.clone(),
-        eval_episodes: 5,
+        header: ilg::run::RunHeader {
+            version: "test".into(),
+            command: vec![],
+            seed: 2,
+            task: task.name.clone(),
+            eval_episodes: 5,
+        },
         hrm: HrmConfig {
             hidden: 16,
             meta_hidden: 8,

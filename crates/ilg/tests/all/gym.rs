@@ -160,12 +160,14 @@ fn pendulum_run(dir: &std::path::Path) -> ilg::run::Run {
         task.apply_override(o).unwrap();
     }
     let info = RunInfo {
-        version: "test".into(),
-        command: vec![],
-        seed: 4,
-        task: task.name.clone(),
+        header: ilg::run::RunHeader {
+            version: "test".into(),
+            command: vec![],
+            seed: 4,
+            task: task.name.clone(),
+            eval_episodes: 3,
+        },
         overrides: vec![],
-        eval_episodes: 3,
         planner: task.planner.clone(),
         learner: task.learner.clone(),
         kernels: String::new(),

@@ -47,12 +47,14 @@ fn tmp(name: &str) -> PathBuf {
 fn start(dir: &Path) -> Run {
     let task = Task::parse(Path::new("tiny.toml"), TINY).unwrap();
     let info = RunInfo {
-        version: "test".into(),
-        command: vec!["test".into()],
-        seed: 11,
-        task: task.name.clone(),
+        header: ilg::run::RunHeader {
+            version: "test".into(),
+            command: vec!["test".into()],
+            seed: 11,
+            task: task.name.clone(),
+            eval_episodes: 5,
+        },
         overrides: vec![],
-        eval_episodes: 5,
         planner: task.planner.clone(),
         learner: task.learner.clone(),
         kernels: String::new(),
@@ -132,12 +134,14 @@ fn a_new_run_refuses_a_directory_that_holds_a_run() {
     r.step().unwrap();
     let task = Task::parse(Path::new("tiny.toml"), TINY).unwrap();
     let info = RunInfo {
-        version: "test".into(),
-        command: vec![],
-        seed: 1,
-        task: task.name.clone(),
+        header: ilg::run::RunHeader {
+            version: "test".into(),
+            command: vec![],
+            seed: 1,
+            task: task.name.clone(),
+            eval_episodes: 5,
+        },
         overrides: vec![],
-        eval_episodes: 5,
         planner: task.planner.clone(),
         learner: task.learner.clone(),
         kernels: String::new(),
@@ -157,12 +161,14 @@ fn a_tiny_two_room_task_trains_to_90_percent_success_within_its_budget() {
     let task = Task::parse(Path::new(path), &text).unwrap();
     let budget = task.planner.budget_steps;
     let info = RunInfo {
-        version: "test".into(),
-        command: vec![],
-        seed: 0,
-        task: task.name.clone(),
+        header: ilg::run::RunHeader {
+            version: "test".into(),
+            command: vec![],
+            seed: 0,
+            task: task.name.clone(),
+            eval_episodes: 100,
+        },
         overrides: vec![],
-        eval_episodes: 100,
         planner: task.planner.clone(),
         learner: task.learner.clone(),
         kernels: String::new(),
