@@ -45,6 +45,9 @@ impl Precision {
 pub enum Bf16Path {
     /// AMX tiles (`amx-bf16`), packing with AVX-512-BF16.
     Amx,
+    /// AVX-512-BF16 dot products (`vdpbf16ps`) on the same packed tiles (CPUs without AMX, e.g.
+    /// Zen 4).
+    Avx512Bf16,
     /// Operands rounded to bf16, then the f32 kernels.
     Emulated,
 }
@@ -55,19 +58,24 @@ pub const MIN_MN: usize = 16;
 /// See [`MIN_MN`].
 pub const MIN_K: usize = 32;
 
-/// Detects AMX once per process and asks Linux for permission to use the tile data
-/// (`arch_prctl(ARCH_REQ_XCOMP_PERM, XFEATURE_XTILEDATA)`); without both, bf16 is emulated.
-/// `ILG_NO_AMX=1` forces the emulated path (to compare the two).
+/// The best path this CPU offers, chosen once per process: AMX (CPUID, and Linux granting the
+/// tile data with `arch_prctl(ARCH_REQ_XCOMP_PERM, XFEATURE_XTILEDATA)`), else AVX-512-BF16,
+/// else emulation. `ILG_BF16_PATH=amx|avx512-bf16|emulated` asks for a path (to compare them);
+/// one the CPU lacks falls back down that order.
 pub fn bf16_path() -> Bf16Path {
     static PATH: OnceLock<Bf16Path> = OnceLock::new();
     *PATH.get_or_init(|| {
-        if std::env::var_os("ILG_NO_AMX").is_some_and(|v| v == "1") {
-            return Bf16Path::Emulated;
-        }
+        let asked = std::env::var("ILG_BF16_PATH").unwrap_or_default();
         #[cfg(all(target_arch = "x86_64", target_os = "linux"))]
-        if amx::available() {
-            return Bf16Path::Amx;
+        {
+            if !matches!(asked.as_str(), "avx512-bf16" | "emulated") && amx::available() {
+                return Bf16Path::Amx;
+            }
+            if asked != "emulated" && amx::has_avx512_bf16() {
+                return Bf16Path::Avx512Bf16;
+            }
         }
+        let _ = asked;
         Bf16Path::Emulated
     })
 }
@@ -81,7 +89,10 @@ pub fn kernel_report() -> String {
     };
     let bf16 = match bf16_path() {
         Bf16Path::Amx => "AMX tiles (tdpbf16ps, bf16 in, f32 accumulate)",
-        Bf16Path::Emulated => "emulated (operands rounded to bf16, f32 kernels; no AMX here)",
+        Bf16Path::Avx512Bf16 => "AVX-512-BF16 (vdpbf16ps, bf16 in, f32 accumulate; no AMX here)",
+        Bf16Path::Emulated => {
+            "emulated (operands rounded to bf16, f32 kernels; no AMX or AVX-512-BF16 here)"
+        }
     };
     format!("matrix products: f32 via {f32_path}; bf16 via {bf16}")
 }
@@ -138,10 +149,14 @@ pub(super) fn gemm_bf16(
     f32_gemm: impl FnOnce(MatRef, MatRef, &mut [f32]),
 ) {
     #[cfg(all(target_arch = "x86_64", target_os = "linux"))]
-    if bf16_path() == Bf16Path::Amx {
-        // SAFETY: the AMX path is only chosen after CPUID reported amx-tile, amx-bf16 and
-        // avx512-bf16 and the kernel granted the tile data permission.
-        return unsafe { amx::gemm(m, n, k, a, b, c, accumulate, epi, s) };
+    {
+        let path = bf16_path();
+        if path != Bf16Path::Emulated {
+            // SAFETY: the AMX path is only chosen after CPUID reported amx-tile, amx-bf16 and
+            // avx512-bf16 and the kernel granted the tile data permission; the AVX-512-BF16
+            // path after CPUID reported avx512f, avx512bw and avx512-bf16.
+            return unsafe { amx::gemm(m, n, k, a, b, c, accumulate, epi, s, path) };
+        }
     }
     let _ = (accumulate, epi);
     round_into(&mut s.ra, m, k, a);
@@ -220,6 +235,13 @@ mod amx {
     const ARCH_REQ_XCOMP_PERM: i64 = 0x1023;
     const XFEATURE_XTILEDATA: i64 = 18;
 
+    /// CPUID says avx512f, avx512bw and avx512-bf16 (enough for packing and `vdpbf16ps`).
+    pub(super) fn has_avx512_bf16() -> bool {
+        std::is_x86_feature_detected!("avx512f")
+            && std::is_x86_feature_detected!("avx512bw")
+            && std::is_x86_feature_detected!("avx512bf16")
+    }
+
     /// CPUID says amx-tile, amx-bf16 and avx512-bf16, and Linux grants the tile data.
     pub(super) fn available() -> bool {
         // CPUID leaf 7, subleaf 0: EDX bit 22 amx-bf16, bit 24 amx-tile.
@@ -269,6 +291,7 @@ mod amx {
         accumulate: bool,
         epi: Epilogue,
         s: &mut Bf16Scratch,
+        path: super::Bf16Path,
     ) {
         let kb = k.div_ceil(32);
         let mt = m.div_ceil(32) * 2;
@@ -297,7 +320,13 @@ mod amx {
         let run = |lo: usize, hi: usize, out: &mut [f32]| {
             // SAFETY: the packed panels hold mt × kb and nt × kb whole tiles; `out` holds rows
             // lo·32.. of C.
-            unsafe { blocks(m, n, kb, nb, pa, pb, lo, hi, out, accumulate, epi) }
+            unsafe {
+                if path == super::Bf16Path::Amx {
+                    blocks(m, n, kb, nb, pa, pb, lo, hi, out, accumulate, epi)
+                } else {
+                    blocks_dp(m, n, kb, nb, pa, pb, lo, hi, out, accumulate, epi)
+                }
+            }
         };
         if threads > 1 && mb >= 2 && m * n * k >= 1 << 21 {
             use rayon::prelude::*;
@@ -379,6 +408,69 @@ mod amx {
         }
         if let Some((ps, pi, pj)) = pending {
             finish(&t[ps], pi, pj, out);
+        }
+    }
+
+    /// [`blocks`] with `vdpbf16ps` instead of tiles, for CPUs without AMX: each 16 × 16
+    /// quarter of a 32 × 32 block in 16 zmm accumulators, k summed pair by pair in order.
+    #[target_feature(enable = "avx512f,avx512bw,avx512bf16")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn blocks_dp(
+        m: usize,
+        n: usize,
+        kb: usize,
+        nb: usize,
+        pa: &[u16],
+        pb: &[u16],
+        lo: usize,
+        hi: usize,
+        out: &mut [f32],
+        accumulate: bool,
+        epi: Epilogue,
+    ) {
+        let mut t = [0.0f32; 1024];
+        for bi in lo..hi {
+            for bj in 0..nb {
+                for (ti, tj) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
+                    let a = &pa[(2 * bi + ti) * kb * TILE..(2 * bi + ti + 1) * kb * TILE];
+                    let b = &pb[(2 * bj + tj) * kb * TILE..(2 * bj + tj + 1) * kb * TILE];
+                    let mut acc = [_mm512_setzero_ps(); 16];
+                    debug_assert!(a.len() == kb * TILE && b.len() == kb * TILE);
+                    let (ap, bp) = (a.as_ptr().cast::<i32>(), b.as_ptr());
+                    for q in 0..kb {
+                        for p in 0..16 {
+                            // SAFETY: tile q's pair row p of B is 32 u16 inside `b`; each A pair
+                            // (row r, pair p of tile q) is one aligned-enough i32 inside `a`
+                            // (unaligned reads).
+                            unsafe {
+                                let bv = _mm512_loadu_si512(bp.add(q * TILE + 32 * p).cast());
+                                let bv: __m512bh = std::mem::transmute(bv);
+                                for (r, acc_r) in acc.iter_mut().enumerate() {
+                                    let pair = ap.add((q * TILE + 32 * r) / 2 + p).read_unaligned();
+                                    let av: __m512bh = std::mem::transmute(_mm512_set1_epi32(pair));
+                                    *acc_r = _mm512_dpbf16_ps(*acc_r, av, bv);
+                                }
+                            }
+                        }
+                    }
+                    for (r, acc_r) in acc.iter().enumerate() {
+                        // SAFETY: row 16·ti + r, columns 16·tj.. of the 32 × 32 scratch block.
+                        unsafe {
+                            _mm512_storeu_ps(
+                                t.as_mut_ptr().add(32 * (16 * ti + r) + 16 * tj),
+                                *acc_r,
+                            )
+                        };
+                    }
+                }
+                let (i0, j0) = (bi * 32, bj * 32);
+                if i0 + 32 <= m && j0 + 32 <= n {
+                    // SAFETY: the whole block lies in `out` (and the mask).
+                    unsafe { store_full(&t, i0, j0, n, out, lo * 32, accumulate, epi) };
+                } else {
+                    store_block(&t, i0, j0, m, n, out, lo * 32, accumulate, epi);
+                }
+            }
         }
     }
 
@@ -796,14 +888,18 @@ mod tests {
         (c, s)
     }
 
-    #[test]
-    fn bf16_products_match_rounded_inputs_for_every_layout_and_odd_shapes() {
+    /// A product C = [C +] A·B with an epilogue, by some path.
+    type Product<'a> =
+        &'a mut dyn FnMut(usize, usize, usize, MatRef, MatRef, &mut [f32], bool, Epilogue);
+
+    /// Checks `product` against the f64 sum of the rounded operands on odd shapes and every
+    /// layout, and that it rounded.
+    fn check_against_rounded_inputs(product: Product) {
         let mut seed = 7u32;
         let mut rnd = || {
             seed = seed.wrapping_mul(1664525).wrapping_add(1013904223);
             (seed >> 8) as f32 / (1u32 << 24) as f32 - 0.5
         };
-        let mut ws = Workspace::new(Precision::Bf16);
         let mut rounded_somewhere = false;
         for &(m, n, k) in &[
             (16, 16, 32),
@@ -831,7 +927,7 @@ mod tests {
                 let (want, scale) = naive(m, n, k, am, bm);
                 let mut c = vec![0.25f32; m * n];
                 let epi = Epilogue::BiasRelu(&bias);
-                gemm(m, n, k, am, bm, &mut c, true, epi, &mut ws);
+                product(m, n, k, am, bm, &mut c, true, epi);
                 let bf16 = takes_bf16(m, n, k);
                 for i in 0..m * n {
                     let w = (want[i] + 0.25 + bias[i % n] as f64).max(0.0);
@@ -846,17 +942,7 @@ mod tests {
                     rounded_somewhere |= err > 1e-3;
                 }
                 let mask: Vec<f32> = (0..m * n).map(|i| (i % 3) as f32 - 0.5).collect();
-                gemm(
-                    m,
-                    n,
-                    k,
-                    am,
-                    bm,
-                    &mut c,
-                    false,
-                    Epilogue::MaskBy(&mask),
-                    &mut ws,
-                );
+                product(m, n, k, am, bm, &mut c, false, Epilogue::MaskBy(&mask));
                 for i in 0..m * n {
                     let w = if mask[i] > 0.0 { want[i] } else { 0.0 };
                     if bf16 {
@@ -870,6 +956,35 @@ mod tests {
             }
         }
         assert!(rounded_somewhere, "the bf16 path did not round its inputs");
+    }
+
+    #[test]
+    fn bf16_products_match_rounded_inputs_for_every_layout_and_odd_shapes() {
+        let mut ws = Workspace::new(Precision::Bf16);
+        check_against_rounded_inputs(&mut |m, n, k, a, b, c, acc, epi| {
+            gemm(m, n, k, a, b, c, acc, epi, &mut ws)
+        });
+    }
+
+    /// The AVX-512-BF16 kernel, called directly (this machine's products take AMX).
+    #[cfg(all(target_arch = "x86_64", target_os = "linux"))]
+    #[test]
+    fn the_avx512_bf16_kernel_matches_rounded_inputs_too() {
+        if !super::amx::has_avx512_bf16() {
+            eprintln!("skipped: no AVX-512-BF16 here");
+            return;
+        }
+        let mut s = Bf16Scratch::default();
+        check_against_rounded_inputs(&mut |m, n, k, a, b, c, acc, epi| {
+            if takes_bf16(m, n, k) {
+                // SAFETY: the CPU has avx512f, avx512bw and avx512-bf16 (checked above).
+                unsafe {
+                    super::amx::gemm(m, n, k, a, b, c, acc, epi, &mut s, Bf16Path::Avx512Bf16)
+                }
+            } else {
+                gemm(m, n, k, a, b, c, acc, epi, &mut Workspace::default())
+            }
+        });
     }
 
     #[test]
