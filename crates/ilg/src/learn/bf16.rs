@@ -296,15 +296,11 @@ mod amx {
         let kb = k.div_ceil(32);
         let mt = m.div_ceil(32) * 2;
         let nt = n.div_ceil(32) * 2;
-        grow(&mut s.a, mt * kb * TILE);
+        // B is packed whole (every row block reads all of it); A one row block at a time,
+        // just before its blocks are summed, so the packed pair stays in L1 and no packed copy
+        // of all of A goes through L2.
+        grow(&mut s.a, 2 * kb * TILE);
         grow(&mut s.b, nt * kb * TILE);
-        for ti in 0..mt {
-            for q in 0..kb {
-                let dst = &mut s.a[(ti * kb + q) * TILE..(ti * kb + q + 1) * TILE];
-                // SAFETY: dst is one tile; the loads stay inside A's m × k elements.
-                unsafe { pack_a_tile(m, k, a, ti * 16, q * 32, dst) };
-            }
-        }
         for tj in 0..nt {
             for q in 0..kb {
                 let dst = &mut s.b[(tj * kb + q) * TILE..(tj * kb + q + 1) * TILE];
@@ -312,19 +308,20 @@ mod amx {
                 unsafe { pack_b_tile(k, n, b, tj * 16, q * 32, dst) };
             }
         }
-        let (pa, pb) = (&s.a[..], &s.b[..]);
+        let (abuf, pb) = (&mut s.a[..2 * kb * TILE], &s.b[..]);
         let (mb, nb) = (mt / 2, nt / 2);
         // Blocks of 32 output rows are shared out between threads; each element is summed by
         // one thread in one order whatever the thread count.
         let threads = rayon::current_num_threads();
-        let run = |lo: usize, hi: usize, out: &mut [f32]| {
-            // SAFETY: the packed panels hold mt × kb and nt × kb whole tiles; `out` holds rows
+        let shape = Shape { m, n, k, kb, nb };
+        let run = |lo: usize, hi: usize, out: &mut [f32], abuf: &mut [u16]| {
+            // SAFETY: the packed B holds nt × kb whole tiles, abuf 2 × kb; `out` holds rows
             // lo·32.. of C.
             unsafe {
                 if path == super::Bf16Path::Amx {
-                    blocks(m, n, kb, nb, pa, pb, lo, hi, out, accumulate, epi)
+                    blocks(shape, a, abuf, pb, lo, hi, out, accumulate, epi)
                 } else {
-                    blocks_dp(m, n, kb, nb, pa, pb, lo, hi, out, accumulate, epi)
+                    blocks_dp(shape, a, abuf, pb, lo, hi, out, accumulate, epi)
                 }
             }
         };
@@ -334,9 +331,35 @@ mod amx {
             c[..m * n]
                 .par_chunks_mut(per * 32 * n)
                 .enumerate()
-                .for_each(|(t, out)| run(t * per, (t * per + per).min(mb), out));
+                .for_each(|(t, out)| {
+                    let mut own = vec![0u16; 2 * kb * TILE];
+                    run(t * per, (t * per + per).min(mb), out, &mut own)
+                });
         } else {
-            run(0, mb, &mut c[..m * n]);
+            run(0, mb, &mut c[..m * n], abuf);
+        }
+    }
+
+    /// The sizes a block loop needs: C is m × n, k summed in kb blocks of 32, nb column blocks.
+    #[derive(Clone, Copy)]
+    struct Shape {
+        m: usize,
+        n: usize,
+        k: usize,
+        kb: usize,
+        nb: usize,
+    }
+
+    /// Packs rows 32·bi.. of A (two tile rows, kb tiles each) into `abuf`.
+    #[target_feature(enable = "avx512f,avx512bw,avx512bf16")]
+    #[inline]
+    unsafe fn pack_row_block(sh: Shape, a: MatRef, bi: usize, abuf: &mut [u16]) {
+        for h in 0..2 {
+            for q in 0..sh.kb {
+                let dst = &mut abuf[(h * sh.kb + q) * TILE..(h * sh.kb + q + 1) * TILE];
+                // SAFETY: dst is one tile; the loads stay inside A's m × k elements.
+                unsafe { pack_a_tile(sh.m, sh.k, a, 32 * bi + 16 * h, q * 32, dst) };
+            }
         }
     }
 
@@ -350,11 +373,9 @@ mod amx {
     #[target_feature(enable = "avx512f,avx512bw,avx512bf16")]
     #[allow(clippy::too_many_arguments)]
     unsafe fn blocks(
-        m: usize,
-        n: usize,
-        kb: usize,
-        nb: usize,
-        pa: &[u16],
+        sh: Shape,
+        a: MatRef,
+        abuf: &mut [u16],
         pb: &[u16],
         lo: usize,
         hi: usize,
@@ -362,6 +383,7 @@ mod amx {
         accumulate: bool,
         epi: Epilogue,
     ) {
+        let Shape { m, n, kb, nb, .. } = sh;
         configure();
         // Two scratch blocks: the epilogue of one block runs while the tile unit sums the
         // next (its tiles are stored only after that epilogue), so vector and tile work overlap
@@ -382,8 +404,10 @@ mod amx {
         // Row blocks outermost: one A panel pair (2·kb KB) stays in L1 while B streams from
         // L2, and C (and a mask) is swept row block by row block, in order.
         for bi in lo..hi {
-            let a0 = pa[(2 * bi) * kb * TILE..].as_ptr();
-            let a1 = pa[(2 * bi + 1) * kb * TILE..].as_ptr();
+            // SAFETY: abuf holds 2 × kb tiles.
+            unsafe { pack_row_block(sh, a, bi, abuf) };
+            let a0 = abuf.as_ptr();
+            let a1 = abuf[kb * TILE..].as_ptr();
             for bj in 0..nb {
                 let b0 = pb[(2 * bj) * kb * TILE..].as_ptr();
                 let b1 = pb[(2 * bj + 1) * kb * TILE..].as_ptr();
@@ -416,11 +440,9 @@ mod amx {
     #[target_feature(enable = "avx512f,avx512bw,avx512bf16")]
     #[allow(clippy::too_many_arguments)]
     unsafe fn blocks_dp(
-        m: usize,
-        n: usize,
-        kb: usize,
-        nb: usize,
-        pa: &[u16],
+        sh: Shape,
+        a: MatRef,
+        abuf: &mut [u16],
         pb: &[u16],
         lo: usize,
         hi: usize,
@@ -428,11 +450,14 @@ mod amx {
         accumulate: bool,
         epi: Epilogue,
     ) {
+        let Shape { m, n, kb, nb, .. } = sh;
         let mut t = [0.0f32; 1024];
         for bi in lo..hi {
+            // SAFETY: abuf holds 2 × kb tiles.
+            unsafe { pack_row_block(sh, a, bi, abuf) };
             for bj in 0..nb {
                 for (ti, tj) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
-                    let a = &pa[(2 * bi + ti) * kb * TILE..(2 * bi + ti + 1) * kb * TILE];
+                    let a = &abuf[ti * kb * TILE..(ti + 1) * kb * TILE];
                     let b = &pb[(2 * bj + tj) * kb * TILE..(2 * bj + tj + 1) * kb * TILE];
                     let mut acc = [_mm512_setzero_ps(); 16];
                     debug_assert!(a.len() == kb * TILE && b.len() == kb * TILE);
