@@ -16,7 +16,7 @@ use std::sync::OnceLock;
 
 use serde::{Deserialize, Serialize};
 
-use super::gemm::{Epilogue, MatRef};
+use super::gemm::{Epilogue, MatRef, store_tile};
 
 /// Which arithmetic the networks' matrix products use.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -174,7 +174,7 @@ fn round_into(dst: &mut Vec<f32>, rows: usize, cols: usize, src: MatRef) {
 }
 
 /// Applies `accumulate` and the epilogue to a 32×32 block `t` of sums (row stride 32) whose
-/// top-left element is (i0, j0) of the m×n output `c`.
+/// top-left element is (i0, j0) of the m×n output `c` (which holds rows row0..).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn store_block(
@@ -188,37 +188,8 @@ fn store_block(
     accumulate: bool,
     epi: Epilogue,
 ) {
-    let rows = 32.min(m - i0);
-    let cols = 32.min(n - j0);
-    for r in 0..rows {
-        let i = i0 + r;
-        let dst = &mut c[(i - row0) * n + j0..(i - row0) * n + j0 + cols];
-        let src = &t[r * 32..r * 32 + cols];
-        match epi {
-            Epilogue::None => {
-                if accumulate {
-                    dst.iter_mut().zip(src).for_each(|(d, s)| *d += s);
-                } else {
-                    dst.copy_from_slice(src);
-                }
-            }
-            Epilogue::Bias(bias) | Epilogue::BiasRelu(bias) => {
-                let relu = matches!(epi, Epilogue::BiasRelu(_));
-                let bias = &bias[j0..j0 + cols];
-                for ((d, s), bb) in dst.iter_mut().zip(src).zip(bias) {
-                    let v = if accumulate { *d + s + bb } else { s + bb };
-                    *d = if relu { v.max(0.0) } else { v };
-                }
-            }
-            Epilogue::MaskBy(mask) => {
-                let mask = &mask[i * n + j0..i * n + j0 + cols];
-                for ((d, s), mm) in dst.iter_mut().zip(src).zip(mask) {
-                    let v = if accumulate { *d + s } else { *s };
-                    *d = if *mm > 0.0 { v } else { 0.0 };
-                }
-            }
-        }
-    }
+    let (rows, cols) = (32.min(m - i0), 32.min(n - j0));
+    store_tile(t, 32, i0, j0, rows, cols, n, row0, c, accumulate, epi);
 }
 
 #[cfg(all(target_arch = "x86_64", target_os = "linux"))]

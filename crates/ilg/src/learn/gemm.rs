@@ -452,12 +452,32 @@ fn store(
     epi: Epilogue,
 ) {
     let (i0, j0) = (p * MR, q * NR);
-    let rows = MR.min(m - i0);
-    let cols = NR.min(n - j0);
+    let (rows, cols) = (MR.min(m - i0), NR.min(n - j0));
+    store_tile(tile, NR, i0, j0, rows, cols, n, r0, c, accumulate, epi);
+}
+
+/// Writes the `rows` × `cols` sums in `tile` (row stride `ld`), whose top-left element is
+/// (i0, j0) of the output, into `c` (rows r0.. of the output, n columns): adds C if
+/// `accumulate`, then the epilogue. Shared by the f32 and bf16 kernels' edge blocks.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(super) fn store_tile(
+    tile: &[f32],
+    ld: usize,
+    i0: usize,
+    j0: usize,
+    rows: usize,
+    cols: usize,
+    n: usize,
+    r0: usize,
+    c: &mut [f32],
+    accumulate: bool,
+    epi: Epilogue,
+) {
     for r in 0..rows {
         let li = i0 - r0 + r;
         let dst = &mut c[li * n + j0..li * n + j0 + cols];
-        let src = &tile[r * NR..r * NR + cols];
+        let src = &tile[r * ld..r * ld + cols];
         match epi {
             Epilogue::None => {
                 if accumulate {
