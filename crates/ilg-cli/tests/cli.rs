@@ -428,6 +428,18 @@ fn train_seeds_runs_one_child_per_seed() {
     assert!(s3.join("eval.json").exists() || text(&o.stdout).contains("no final landmark"));
     let o = ilg(&["train", "examples/two-rooms.toml", "--seeds", "4-2"]);
     assert_eq!(o.status.code(), Some(2));
+    let o = ilg(&[
+        "train",
+        "examples/two-rooms.toml",
+        "--seeds",
+        "0-18446744073709551615",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o.stderr).contains("at most 10000 seeds"),
+        "{}",
+        text(&o.stderr)
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -72,6 +72,7 @@ pub fn graph(run: &Path, output: Option<PathBuf>) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// `ilg eval`: the final path policy's whole-task success and per-landmark reach rates.
 pub(crate) fn eval(dir: &Path, episodes: usize) -> Result<ExitCode> {
     let run = Run::open(dir)?;
     let Some(result) = run.evaluate(episodes) else {
@@ -97,6 +98,7 @@ pub(crate) fn eval(dir: &Path, episodes: usize) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// `ilg plot`: learning curves of runs of any kind, grouped by configuration.
 pub(crate) fn plot(runs: &[PathBuf], output: &Path) -> Result<ExitCode> {
     let curves = runs
         .iter()
@@ -117,6 +119,7 @@ pub(crate) fn plot(runs: &[PathBuf], output: &Path) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// `ilg render`: a maze task (or a run's) with trajectories, as SVG.
 pub(crate) fn render(
     task: &str,
     output: &Path,
@@ -184,6 +187,7 @@ pub(crate) fn render(
     Ok(ExitCode::SUCCESS)
 }
 
+/// Reads a dry-run script for `task`.
 pub(crate) fn load_script(path: &Path, task: &Task) -> Result<Script> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("cannot read script {}", path.display()))?;

@@ -56,7 +56,6 @@ pub fn resume(a: ResumeArgs) -> Result<ExitCode> {
     drive(r, a.quiet, a.final_episodes)
 }
 
-/// Runs to the end with a progress display, then prints the summary.
 /// `ilg train --seeds`: one child process per seed (the same command line with --seed N and
 /// --out DIR/seedN), `jobs` at a time; prints each run's summary as it finishes.
 pub(crate) fn train_seeds(seeds: &str, jobs: Option<usize>, base: &Path) -> Result<ExitCode> {
@@ -136,6 +135,9 @@ pub(crate) fn train_seeds(seeds: &str, jobs: Option<usize>, base: &Path) -> Resu
     })
 }
 
+/// Seeds one `--seeds` may name (each is a child process and a run directory).
+const MAX_SEEDS: u64 = 10_000;
+
 /// "0-4" or "0,2,5".
 pub(crate) fn parse_seeds(s: &str) -> Result<Vec<u64>> {
     let bad = || anyhow::anyhow!("--seeds {s}: expected a range like 0-4 or a list like 0,2,5");
@@ -145,15 +147,23 @@ pub(crate) fn parse_seeds(s: &str) -> Result<Vec<u64>> {
             b.trim().parse().map_err(|_| bad())?,
         );
         anyhow::ensure!(a <= b, bad());
+        anyhow::ensure!(
+            b - a < MAX_SEEDS,
+            "--seeds {s}: at most {MAX_SEEDS} seeds in one command"
+        );
         return Ok((a..=b).collect());
     }
-    s.split(',')
+    let list: Vec<u64> = s
+        .split(',')
         .map(|x| x.trim().parse().map_err(|_| bad()))
-        .collect()
+        .collect::<Result<_>>()?;
+    anyhow::ensure!(
+        list.len() as u64 <= MAX_SEEDS,
+        "--seeds {s}: at most {MAX_SEEDS} seeds in one command"
+    );
+    Ok(list)
 }
 
-/// Sizes the learner's thread pool. Default 1: on this project's 2-vCPU machine two threads
-/// measured slower (114 vs 125 RCE updates/s, docs/learners.md); run a second seed instead.
 /// The overrides of `--profile NAME`, with `quick` meaning `quick`.
 pub(crate) fn profile_sets(
     name: &str,
@@ -228,6 +238,8 @@ pub(crate) fn train_one(path: &Path, text: &str, job: TrainJob) -> Result<ExitCo
     drive(run, quiet, final_episodes)
 }
 
+/// Sizes the learner's thread pool. Default 1: on this project's 2-vCPU machine two threads
+/// measured slower (114 vs 125 RCE updates/s, docs/learners.md); run a second seed instead.
 pub(crate) fn set_threads(threads: Option<usize>) -> Result<()> {
     let n = threads.unwrap_or(1);
     rayon::ThreadPoolBuilder::new()
@@ -236,6 +248,7 @@ pub(crate) fn set_threads(threads: Option<usize>) -> Result<()> {
         .context("starting the thread pool")
 }
 
+/// Runs to the end with a progress display, then prints the summary.
 pub(crate) fn drive(mut run: Run, quiet: bool, final_episodes: usize) -> Result<ExitCode> {
     let cfg = run.task.planner.clone();
     let bar = if quiet {

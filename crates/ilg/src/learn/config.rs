@@ -82,6 +82,19 @@ impl RceConfig {
                 bad.push((name, format!("`{name}` must be at least 1, got 0")));
             }
         }
+        // Sizes that allocate: a 4096-unit net is already ~17M weights per critic; 10M replay
+        // transitions of a 55-D observation are ~10 GB.
+        for (name, v, max) in [
+            ("hidden", self.hidden as u64, 4096),
+            ("n_step", self.n_step as u64, 10_000),
+            ("batch_size", self.batch_size as u64, 65_536),
+            ("replay_capacity", self.replay_capacity as u64, 10_000_000),
+            ("random_steps", self.random_steps, i64::MAX as u64),
+        ] {
+            if v > max {
+                bad.push((name, format!("`{name}` must be at most {max}, got {v}")));
+            }
+        }
         for (name, v) in [
             ("actor_lr", self.actor_lr),
             ("critic_lr", self.critic_lr),

@@ -66,6 +66,28 @@ impl PlannerConfig {
         positive("intervals_limit", self.intervals_limit as u64);
         positive("estimation_queries", self.estimation_queries as u64);
         positive("budget_steps", self.budget_steps);
+        // Sizes that allocate (illustrations, rollouts, queries) have limits, and step counts
+        // stay within TOML's integers so that a run's settings can be written back.
+        for (name, v, max) in [
+            (
+                "illustration_count",
+                self.illustration_count as u64,
+                100_000,
+            ),
+            ("episode_length", self.episode_length as u64, 1_000_000),
+            (
+                "estimation_queries",
+                self.estimation_queries as u64,
+                100_000,
+            ),
+            ("intervals_limit", self.intervals_limit as u64, 1_000_000),
+            ("interval_length", self.interval_length, i64::MAX as u64),
+            ("budget_steps", self.budget_steps, i64::MAX as u64),
+        ] {
+            if v > max {
+                bad.push((name, format!("`{name}` must be at most {max}, got {v}")));
+            }
+        }
         let t = self.success_threshold;
         if !(t > 0.0 && t <= 1.0) {
             bad.push((

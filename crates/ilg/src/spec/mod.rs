@@ -289,10 +289,18 @@ impl Task {
                 .collect(),
         };
 
-        // Landmarks must belong to the task's environment.
+        // The env section on its own, then (if it is usable) every landmark against it: a bad
+        // map is reported once, not once per landmark.
+        let mut env_ok = true;
+        if let Some(env) = &raw.env
+            && let Err(msg) = check::check_env(env.get_ref())
+        {
+            errors.push(at(Some(env.span()), format!("[env]: {msg}")));
+            env_ok = false;
+        }
         let env = raw.env.as_ref().map(|e| e.get_ref().clone());
         for v in &raw.ilg.vertices {
-            if let (Some(lm), Some(env)) = (&v.landmark, &env)
+            if let (Some(lm), Some(env), true) = (&v.landmark, &env, env_ok)
                 && let Err(msg) = check::check_landmark(env, lm.get_ref())
             {
                 errors.push(at(
@@ -300,11 +308,6 @@ impl Task {
                     format!("landmark of vertex \"{}\": {msg}", v.name.get_ref()),
                 ));
             }
-        }
-        if let Some(env) = &raw.env
-            && let Err(msg) = check::check_env(env.get_ref())
-        {
-            errors.push(at(Some(env.span()), format!("[env]: {msg}")));
         }
 
         // Parameters in range, each error at the offending key.

@@ -302,3 +302,47 @@ fn every_builtin_task_is_valid() {
     assert_eq!((fine.ilg.len(), fine.ilg.edges.len()), (16, 48));
     assert_eq!(fine.ilg.source_final_paths(1000).0.len(), 184);
 }
+
+/// Sizes that allocate have limits; each is refused once, naming the limit, before anything is
+/// built (these used to panic or try to allocate hundreds of GB).
+#[test]
+fn sizes_that_allocate_have_limits() {
+    let maze = |layout: &str| {
+        format!(
+            "name = \"t\"\n\n[env.point-maze]\nlayout = {layout}\nstart = {{ cell = [1, 1] }}\n\n\
+             [ilg]\nsource = \"S\"\n\n[[ilg.vertex]]\nname = \"S\"\nlandmark = {{ cell = [1, 1] }}\n\n\
+             [[ilg.vertex]]\nname = \"G\"\nlandmark = {{ cell = [1, 2] }}\n\n[[ilg.edge]]\nfrom = \"S\"\nto = \"G\"\n"
+        )
+    };
+    let e = errors(&maze("{ room-grid = 1000000000 }")).to_string();
+    assert!(
+        e.contains("more than the 256") && e.matches("error:").count() == 1,
+        "{e}"
+    );
+    let e = errors(&maze("{ diagonal = 100000 }")).to_string();
+    assert!(e.contains("more than the 256"), "{e}");
+    let row = format!("\"{}\"", ".".repeat(5000));
+    let e = errors(&maze(&format!("{{ map = [{row}] }}"))).to_string();
+    assert!(e.contains("at most 4096 rows and 4096 columns"), "{e}");
+    for (section, key, value, limit) in [
+        ("learner", "hidden", "9223372036854775807", "4096"),
+        ("learner", "batch_size", "1000000", "65536"),
+        ("learner", "replay_capacity", "1000000000", "10000000"),
+        (
+            "planner",
+            "illustration_count",
+            "9223372036854775807",
+            "100000",
+        ),
+        ("planner", "episode_length", "100000000", "1000000"),
+    ] {
+        let src = format!("{GOOD}\n[{section}]\n{key} = {value}\n");
+        assert_one(&src, GOOD.lines().count() + 3, &[key, limit]);
+        let mut t = Task::parse(Path::new("good.toml"), GOOD).unwrap();
+        let e = t
+            .apply_override(&format!("{section}.{key}={value}"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(&format!("at most {limit}")), "{e}");
+    }
+}

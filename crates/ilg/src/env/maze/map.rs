@@ -19,6 +19,12 @@ pub struct MazeMap {
     pub rooms: Option<usize>,
 }
 
+/// Rooms per side a generated layout may have at most (its map is 6·n + 1 cells square;
+/// the paper's largest is 7).
+pub const MAX_ROOMS: usize = 256;
+/// Rows or columns a text map may have at most.
+pub const MAX_CELLS: usize = 4096;
+
 /// Why a maze map or a location in it is not usable.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum MapError {
@@ -28,6 +34,18 @@ pub enum MapError {
     /// A map without cells.
     #[error("the map is empty")]
     Empty,
+    /// A generated layout too large to build.
+    #[error(
+        "{n} rooms per side is more than the {MAX_ROOMS} a generated layout may have (its map would hold {} cells)",
+        (ROOM_PITCH as u128 * *n as u128 + 1).pow(2)
+    )]
+    TooManyRooms {
+        /// Rooms per side.
+        n: usize,
+    },
+    /// A text map too large to build.
+    #[error("a text map may have at most {MAX_CELLS} rows and {MAX_CELLS} columns")]
+    TooLarge,
     /// A text map's rows differ in length.
     #[error("map row {row} has {cells} cells, row 0 has {expected}")]
     RaggedRow {
@@ -171,6 +189,14 @@ impl MazeMap {
     pub fn from_layout(layout: &MazeLayout) -> Result<Self, MapError> {
         let map = match layout {
             MazeLayout::Diagonal(0) | MazeLayout::RoomGrid(0) => return Err(MapError::NoRoom),
+            MazeLayout::Diagonal(n) | MazeLayout::RoomGrid(n) if *n > MAX_ROOMS => {
+                return Err(MapError::TooManyRooms { n: *n });
+            }
+            MazeLayout::Map(rows)
+                if rows.len() > MAX_CELLS || rows.iter().any(|r| r.chars().count() > MAX_CELLS) =>
+            {
+                return Err(MapError::TooLarge);
+            }
             MazeLayout::Diagonal(n) => Self::diagonal(*n),
             MazeLayout::RoomGrid(n) => Self::room_grid(*n),
             MazeLayout::Map(rows) => Self::from_text(rows)?,
