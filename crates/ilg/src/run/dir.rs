@@ -39,6 +39,7 @@ pub enum RunError {
     World(#[from] crate::run::world::TaskError),
 }
 
+/// Wraps an I/O error with the file it concerns.
 pub(crate) fn io(path: &Path) -> impl FnOnce(std::io::Error) -> RunError + '_ {
     move |cause| RunError::Io {
         path: path.to_path_buf(),
