@@ -496,6 +496,29 @@ fn resume_can_raise_a_spent_budget() {
         info.contains("planner.budget_steps=20000 (resume)"),
         "{info}"
     );
+    // A picture never overwrites the run's own record; zero evaluation rollouts are refused.
+    let metrics = dir.join("metrics.csv");
+    let kept = std::fs::read(&metrics).unwrap();
+    let o = ilg(&[
+        "plot",
+        dir.to_str().unwrap(),
+        "-o",
+        metrics.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o.stderr).contains("is a file of the run directory"),
+        "{}",
+        text(&o.stderr)
+    );
+    assert_eq!(std::fs::read(&metrics).unwrap(), kept);
+    let o = ilg(&["eval", dir.to_str().unwrap(), "--episodes", "0"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o.stderr).contains("at least 1"),
+        "{}",
+        text(&o.stderr)
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
 

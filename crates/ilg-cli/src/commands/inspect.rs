@@ -67,6 +67,7 @@ pub fn graph(run: &Path, output: Option<PathBuf>) -> Result<ExitCode> {
     );
     let svg = ilg::report::plot::graph_svg(&r.task.ilg, &r.planner, &title)?;
     let out = output.unwrap_or_else(|| run.join("graph.svg"));
+    refuse_run_file(&out)?;
     ilg::run::write_atomic(&out, svg.as_bytes())?;
     println!("wrote {}", out.display());
     Ok(ExitCode::SUCCESS)
@@ -74,6 +75,7 @@ pub fn graph(run: &Path, output: Option<PathBuf>) -> Result<ExitCode> {
 
 /// `ilg eval`: the final path policy's whole-task success and per-landmark reach rates.
 pub(crate) fn eval(dir: &Path, episodes: usize) -> Result<ExitCode> {
+    anyhow::ensure!(episodes >= 1, "--episodes must be at least 1, got 0");
     let run = Run::open(dir)?;
     let Some(result) = run.evaluate(episodes) else {
         println!(
@@ -109,6 +111,7 @@ pub(crate) fn plot(runs: &[PathBuf], output: &Path) -> Result<ExitCode> {
     let (groups, tasks) = ilg::report::plot::group_curves(curves);
     let title = format!("Whole-task success: {}", tasks.join(", "));
     let svg = ilg::report::plot::curves_svg(&groups, &title)?;
+    refuse_run_file(output)?;
     ilg::run::write_atomic(output, svg.as_bytes())?;
     println!(
         "wrote {} ({} runs in {} groups)",
@@ -182,6 +185,7 @@ pub(crate) fn render(
         paths.push(d.obs.iter().map(|o| [o[0], o[1]]).collect());
     }
     let svg = render_svg(&t, &mt, &paths)?;
+    refuse_run_file(output)?;
     ilg::run::write_atomic(output, svg.as_bytes())?;
     println!("wrote {} ({} trajectories)", output.display(), paths.len());
     Ok(ExitCode::SUCCESS)
@@ -192,4 +196,34 @@ pub(crate) fn load_script(path: &Path, task: &Task) -> Result<Script> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("cannot read script {}", path.display()))?;
     Script::parse(path, &text, &task.ilg).map_err(|e| LoadError::Invalid(e).into())
+}
+
+/// The files a run directory keeps its record in: a picture must not overwrite them.
+const RUN_FILES: &[&str] = &[
+    "run.json",
+    "task.toml",
+    "metrics.csv",
+    "metrics.jsonl",
+    "trace.jsonl",
+    "teacher.jsonl",
+    "result.json",
+    "eval.json",
+    "policy.safetensors",
+];
+
+/// Refuses an output path that is one of a run directory's own files.
+fn refuse_run_file(out: &Path) -> Result<()> {
+    let name = out.file_name().and_then(|n| n.to_str()).unwrap_or("");
+    let dir = out
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    anyhow::ensure!(
+        !(RUN_FILES.contains(&name) && dir.join("run.json").is_file()),
+        "{} is a file of the run directory {}: write the picture elsewhere (e.g. -o {}/curves.svg)",
+        out.display(),
+        dir.display(),
+        dir.display()
+    );
+    Ok(())
 }
