@@ -194,7 +194,8 @@ fn store_block(
 
 #[cfg(all(target_arch = "x86_64", target_os = "linux"))]
 mod amx {
-    //! The AMX path: detection, packing, the 2×2-tile kernel.
+    //! The hardware paths: detection, packing (shared), the AMX 2×2-tile kernel and the
+    //! AVX-512-BF16 (`vdpbf16ps`) kernel.
     use std::arch::asm;
     use std::arch::x86_64::*;
 
@@ -219,10 +220,7 @@ mod amx {
         let leaf7 = __cpuid_count(7, 0);
         let amx_bf16 = leaf7.edx >> 22 & 1 == 1;
         let amx_tile = leaf7.edx >> 24 & 1 == 1;
-        let avx512 = std::is_x86_feature_detected!("avx512f")
-            && std::is_x86_feature_detected!("avx512bw")
-            && std::is_x86_feature_detected!("avx512bf16");
-        if !(amx_bf16 && amx_tile && avx512) {
+        if !(amx_bf16 && amx_tile && has_avx512_bf16()) {
             return false;
         }
         let ret: i64;
