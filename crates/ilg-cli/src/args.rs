@@ -265,10 +265,13 @@ pub enum BaselineCommand {
 
 #[derive(Subcommand)]
 pub enum EnvCommand {
-    /// Replay a trajectory file recorded from MuJoCo's PointMaze and report the deviations:
-    /// exit 0 within 1e-12 per step (re-synced) and 1e-6 open loop over the first 200 steps.
+    /// Replay a trajectory file recorded from MuJoCo's PointMaze or from robosuite's Stack and
+    /// report the deviations. PointMaze: exit 0 within 1e-12 per step (re-synced) and 1e-6
+    /// open loop over the first 200 steps. Stack (needs a build with Stack support): exit 0
+    /// within 1e-8 per step (qpos, qvel, obs55), 1e-6 open loop over the first 50 steps and no
+    /// landmark disagreement.
     Replay {
-        /// The recording (JSON; schema in crates/ilg/tests/data/pointmaze/README.md).
+        /// The recording (JSON, gzipped or not; schemas in crates/ilg/tests/data/*/README.md).
         fixture: PathBuf,
     },
 }

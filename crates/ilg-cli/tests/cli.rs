@@ -324,14 +324,16 @@ fn a_killed_train_process_resumes_to_the_same_result() {
 fn training_a_task_that_cannot_run_here_fails_cleanly() {
     let dir = std::env::temp_dir().join(format!("ilg-cli-stack-{}", std::process::id()));
     std::fs::remove_dir_all(&dir).ok();
-    let o = ilg(&["train", "stack-ab", "--out", dir.to_str().unwrap()]);
-    assert_eq!(o.status.code(), Some(2));
-    let err = text(&o.stderr);
-    assert!(
-        err.contains("StackAB") && err.contains("point-maze"),
-        "{err}"
-    );
-    assert!(!dir.exists(), "no run directory is left behind");
+    if cfg!(not(feature = "stack")) {
+        let o = ilg(&["train", "stack-ab", "--out", dir.to_str().unwrap()]);
+        assert_eq!(o.status.code(), Some(2));
+        let err = text(&o.stderr);
+        assert!(
+            err.contains("StackAB") && err.contains("scripts/setup-stack"),
+            "{err}"
+        );
+        assert!(!dir.exists(), "no run directory is left behind");
+    }
     let o = ilg(&[
         "train",
         "diagonal-maze-3x3",

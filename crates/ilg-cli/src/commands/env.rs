@@ -1,9 +1,10 @@
-//! `ilg env replay`: a recorded MuJoCo PointMaze trajectory file against this simulator.
+//! `ilg env replay`: a recorded MuJoCo PointMaze or robosuite Stack trajectory file against
+//! this simulator.
 
 use std::path::Path;
 use std::process::ExitCode;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use ilg::env::maze::recording::Recording;
 
 /// Per-step (re-synced) tolerance of `ilg env replay`.
@@ -15,7 +16,19 @@ const REPLAY_OPEN_LOOP_TOL: f64 = 1e-6;
 /// Open-loop steps compared by `ilg env replay`.
 const REPLAY_OPEN_LOOP_STEPS: usize = 200;
 
+/// Is `fixture` a Stack recording (it names its physics substeps)?
+fn is_stack(fixture: &Path) -> Result<bool> {
+    let bytes = ilg::env::read_maybe_gzip(fixture)
+        .with_context(|| format!("cannot read {}", fixture.display()))?;
+    let v: serde_json::Value = serde_json::from_slice(&bytes)
+        .with_context(|| format!("{} is not JSON", fixture.display()))?;
+    Ok(v.get("substeps").is_some())
+}
+
 pub(crate) fn replay(fixture: &Path) -> Result<ExitCode> {
+    if is_stack(fixture)? {
+        return stack_replay(fixture);
+    }
     let rec = Recording::load(fixture)?;
     println!(
         "{} ({}), {} episodes",
@@ -38,6 +51,68 @@ pub(crate) fn replay(fixture: &Path) -> Result<ExitCode> {
     }
     println!(
         "{}: tolerances {REPLAY_PER_STEP_TOL:e} per step, {REPLAY_OPEN_LOOP_TOL:e} open loop",
+        if ok { "ok" } else { "FAIL" }
+    );
+    Ok(if ok {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
+}
+
+#[cfg(not(feature = "stack"))]
+fn stack_replay(fixture: &Path) -> Result<ExitCode> {
+    anyhow::bail!(
+        "{} is a Stack recording, and this ilg was built without Stack support: run scripts/setup-stack and use target/release/ilg",
+        fixture.display()
+    )
+}
+
+/// Stack tolerances: per step (re-synced qpos, qvel, obs55), open loop over the first
+/// [`STACK_OPEN_LOOP_STEPS`] steps.
+#[cfg(feature = "stack")]
+const STACK_PER_STEP_TOL: f64 = 1e-8;
+#[cfg(feature = "stack")]
+const STACK_OPEN_LOOP_TOL: f64 = 1e-6;
+#[cfg(feature = "stack")]
+const STACK_OPEN_LOOP_STEPS: usize = 50;
+
+#[cfg(feature = "stack")]
+fn stack_replay(fixture: &Path) -> Result<ExitCode> {
+    use ilg::env::config::StackSpec;
+    use ilg::env::stack::replay::{Fixture, replay};
+    use ilg::env::stack::{Scene, StackEnv};
+    let fx = Fixture::load(fixture)?;
+    let scene = Scene::load_default()?;
+    let mut env = StackEnv::new(scene, StackSpec::default());
+    println!(
+        "{} ({}), {} episodes; MuJoCo {}",
+        fixture.display(),
+        fx.source,
+        fx.episodes.len(),
+        ilg::env::stack::mj::version()
+    );
+    let mut ok = true;
+    for (k, e) in fx.episodes.iter().enumerate() {
+        let d = replay(&mut env, &fx, e, STACK_OPEN_LOOP_STEPS);
+        let pass = d.per_step <= STACK_PER_STEP_TOL
+            && d.obs <= STACK_PER_STEP_TOL
+            && d.open_loop <= STACK_OPEN_LOOP_TOL
+            && d.disagreements == 0;
+        ok &= pass;
+        println!(
+            "episode {k}: {} steps  per-step (re-synced) qpos/qvel {:.3e} obs55 {:.3e}  open-loop over {} steps {:.3e}  landmark disagreements {}  {}",
+            d.steps,
+            d.per_step,
+            d.obs,
+            d.open_loop_steps,
+            d.open_loop,
+            d.disagreements,
+            if pass { "ok" } else { "FAIL" }
+        );
+    }
+    println!(
+        "{}: tolerances {STACK_PER_STEP_TOL:e} per step, {STACK_OPEN_LOOP_TOL:e} open loop, 0 landmark disagreements",
         if ok { "ok" } else { "FAIL" }
     );
     Ok(if ok {

@@ -167,7 +167,8 @@ pub fn run_bc(
     let evaluate = |p: &BcPolicy, episodes: usize| {
         let policy = PathPolicy::default().then(p.clone(), mt.horizon);
         let disks = &mt.disks;
-        let inside = |v: VertexId, obs: &[f64]| disks[v].is_some_and(|d| d.contains(obs));
+        let inside =
+            |v: VertexId, obs: &[f64], _: &[f64]| disks[v].is_some_and(|d| d.contains(obs));
         let mut env = mt.env.clone();
         evaluate_path(
             &mut env,

@@ -1,5 +1,5 @@
 //! The env of a run, whichever env the task file names: a point maze in Rust or a Gymnasium env
-//! through the Python bridge.
+//! through the Python bridge, or (built with the `stack` feature) the Stack family on MuJoCo.
 
 use super::gym::GymEnv;
 use super::maze::PointMaze;
@@ -12,31 +12,40 @@ pub enum AnyEnv {
     Maze(PointMaze),
     /// A Gymnasium env through the Python bridge.
     Gym(GymEnv),
+    /// The Stack family on MuJoCo.
+    #[cfg(feature = "stack")]
+    Stack(Box<super::stack::StackEnv>),
+}
+
+/// Calls `$f` on whichever env `$self` holds.
+macro_rules! each {
+    ($self:expr, $e:ident => $f:expr) => {
+        match $self {
+            AnyEnv::Maze($e) => $f,
+            AnyEnv::Gym($e) => $f,
+            #[cfg(feature = "stack")]
+            AnyEnv::Stack($e) => $f,
+        }
+    };
 }
 
 impl Env for AnyEnv {
     fn obs_dim(&self) -> usize {
-        match self {
-            AnyEnv::Maze(e) => e.obs_dim(),
-            AnyEnv::Gym(e) => e.obs_dim(),
-        }
+        each!(self, e => e.obs_dim())
     }
     fn act_dim(&self) -> usize {
-        match self {
-            AnyEnv::Maze(e) => e.act_dim(),
-            AnyEnv::Gym(e) => e.act_dim(),
-        }
+        each!(self, e => e.act_dim())
     }
     fn reset(&mut self, seed: u64, obs: &mut [f64]) {
-        match self {
-            AnyEnv::Maze(e) => e.reset(seed, obs),
-            AnyEnv::Gym(e) => e.reset(seed, obs),
-        }
+        each!(self, e => e.reset(seed, obs))
     }
     fn step(&mut self, action: &[f64], obs: &mut [f64]) -> Outcome {
-        match self {
-            AnyEnv::Maze(e) => e.step(action, obs),
-            AnyEnv::Gym(e) => e.step(action, obs),
-        }
+        each!(self, e => e.step(action, obs))
+    }
+    fn truth_dim(&self) -> usize {
+        each!(self, e => e.truth_dim())
+    }
+    fn truth(&self, out: &mut [f64]) {
+        each!(self, e => e.truth(out))
     }
 }

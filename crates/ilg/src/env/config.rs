@@ -90,6 +90,19 @@ pub enum MazeLocation {
     Cell([usize; 2]),
 }
 
+/// Which reading of App. E.1's "at least 0.021 m above the surface of the table" a grasp
+/// landmark uses (`stack.md` §5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum GraspRule {
+    /// The cube's bottom face is ≥ 0.021 m above the table: lifted ~2 cm, as the grasp
+    /// illustrations are; a cube tipped onto an edge does not count.
+    #[default]
+    Bottom,
+    /// The cube's centre is ≥ 0.021 m above the table (robosuite's lift test).
+    Centre,
+}
+
 /// Settings of the Stack family (`stack.md`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -107,6 +120,22 @@ pub struct StackSpec {
     /// Half-width of the x range the cubes are drawn from, metres (App. E.1: 0.2).
     #[serde(default = "StackSpec::default_range")]
     pub x_range: f64,
+    /// How the simulated teacher reads a grasp landmark (default: bottom face).
+    #[serde(default)]
+    pub grasp_rule: GraspRule,
+}
+
+impl Default for StackSpec {
+    /// StackAB's settings: no Outwardview, App. E.1's cubes and placement.
+    fn default() -> Self {
+        StackSpec {
+            outward_view: false,
+            cube_size: Self::default_cube(),
+            min_separation: Self::default_sep(),
+            x_range: Self::default_range(),
+            grasp_rule: GraspRule::default(),
+        }
+    }
 }
 
 impl StackSpec {

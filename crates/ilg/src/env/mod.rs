@@ -5,9 +5,24 @@
 
 pub mod any;
 pub mod config;
+pub mod cubes;
 pub mod gym;
 pub mod maze;
 pub mod pendulum;
+#[cfg(feature = "stack")]
+pub mod stack;
+
+/// A file's bytes, gunzipped if it starts with gzip's magic bytes (recordings may be either).
+pub fn read_maybe_gzip(path: &std::path::Path) -> std::io::Result<Vec<u8>> {
+    use std::io::Read;
+    let bytes = std::fs::read(path)?;
+    if !bytes.starts_with(&[0x1f, 0x8b]) {
+        return Ok(bytes);
+    }
+    let mut out = Vec::new();
+    flate2::read::GzDecoder::new(&bytes[..]).read_to_end(&mut out)?;
+    Ok(out)
+}
 
 /// What a step reports besides the observation (Gymnasium's reward, `terminated`,
 /// `truncated`). ILG tasks have no reward (0); it serves the SAC validation envs.
@@ -32,6 +47,13 @@ pub trait Env {
     fn reset(&mut self, seed: u64, obs: &mut [f64]);
     /// Applies `action` (clipped by the env to its bounds); writes the next observation.
     fn step(&mut self, action: &[f64], obs: &mut [f64]) -> Outcome;
+    /// Length of the true state a simulated teacher judges landmarks on, beyond the
+    /// observation (0: it judges observations). The learner never sees it.
+    fn truth_dim(&self) -> usize {
+        0
+    }
+    /// Writes that true state (`truth_dim` values) as of the last observation.
+    fn truth(&self, _out: &mut [f64]) {}
 }
 
 /// N copies of an env stepped together, observations and actions laid out row after row, so a
@@ -74,6 +96,16 @@ impl<E: Env> VecEnv<E> {
             .zip(obs.chunks_exact_mut(od))
         {
             e.reset(s, o);
+        }
+    }
+    /// The true states of all envs, row after row (len × truth_dim).
+    pub fn truth(&self, out: &mut [f64]) {
+        let td = self.envs[0].truth_dim();
+        if td == 0 {
+            return;
+        }
+        for (e, o) in self.envs.iter().zip(out.chunks_exact_mut(td)) {
+            e.truth(o);
         }
     }
     /// Steps env k with action row k; observations into `obs`, outcomes into `out`.

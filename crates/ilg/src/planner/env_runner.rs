@@ -229,16 +229,21 @@ impl<E: Env + Clone, L: EdgeLearner<E>, T: Teacher> EnvRunner<E, L, T> {
             prefix.act_batch(t, &obs, n, &mut act);
             envs.step(&act, &mut obs, &mut out);
         }
-        let mut rollouts: Vec<Rollout> = (0..n).map(|_| Rollout::new(od)).collect();
-        for (r, o) in rollouts.iter_mut().zip(obs.chunks_exact(od)) {
-            r.push(o);
-        }
+        let td = self.env.truth_dim();
+        let mut truth = vec![0.0; n * td];
+        let mut rollouts: Vec<Rollout> = (0..n).map(|_| Rollout::with_truth(od, td)).collect();
+        let record = |rollouts: &mut [Rollout], obs: &[f64], truth: &[f64]| {
+            for (k, (r, o)) in rollouts.iter_mut().zip(obs.chunks_exact(od)).enumerate() {
+                r.push_with(o, &truth[k * td..(k + 1) * td]);
+            }
+        };
+        envs.truth(&mut truth);
+        record(&mut rollouts, &obs, &truth);
         for _ in 0..cfg.episode_length {
             edge_policy.act_batch(&obs, n, &mut act);
             envs.step(&act, &mut obs, &mut out);
-            for (r, o) in rollouts.iter_mut().zip(obs.chunks_exact(od)) {
-                r.push(o);
-            }
+            envs.truth(&mut truth);
+            record(&mut rollouts, &obs, &truth);
         }
         let mut successes = 0;
         let mut latest: Option<usize> = None;

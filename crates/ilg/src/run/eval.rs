@@ -21,22 +21,25 @@ pub struct EvalResult {
     pub reach: Vec<(VertexId, f64)>,
 }
 
+/// Judges landmarks: `inside(v, obs, truth)`.
+pub type Judge<'a> = dyn Fn(VertexId, &[f64], &[f64]) -> bool + 'a;
+
 /// Rollouts evaluated together in lockstep (one batched policy call per step).
 const EVAL_BATCH: usize = 256;
 
 /// Runs `episodes` rollouts of `policy` from `env.reset(seed0 + k)` for the policy's horizon,
-/// in lockstep batches. `inside(v, obs)` judges landmarks (the simulated teacher's definition,
+/// in lockstep batches. `inside(v, obs, truth)` judges landmarks (the simulated teacher's definition,
 /// not counted as queries).
 pub fn evaluate_path<E: Env + Clone, P: Policy>(
     env: &mut E,
     policy: &PathPolicy<P>,
     path: &[VertexId],
     finals: &[VertexId],
-    inside: &dyn Fn(VertexId, &[f64]) -> bool,
+    inside: &Judge<'_>,
     episodes: usize,
     seed0: u64,
 ) -> EvalResult {
-    let (od, ad) = (env.obs_dim(), env.act_dim());
+    let (od, ad, td) = (env.obs_dim(), env.act_dim(), env.truth_dim());
     let horizon = policy.horizon();
     let mut success = 0usize;
     let mut reached = vec![0usize; path.len()];
@@ -48,30 +51,35 @@ pub fn evaluate_path<E: Env + Clone, P: Policy>(
             .map(|k| seed0.wrapping_add(k as u64))
             .collect();
         let (mut obs, mut act) = (vec![0.0; n * od], vec![0.0; n * ad]);
+        let mut truth = vec![0.0; n * td];
         let mut out = vec![Outcome::default(); n];
         envs.reset(&seeds, &mut obs);
         let mut hit = vec![false; n * path.len()];
         let mut done = vec![false; n];
         let mut stopped = vec![false; n];
-        let look = |obs: &[f64], stopped: &[bool], hit: &mut [bool], done: &mut [bool]| {
-            for (k, o) in obs.chunks_exact(od).enumerate() {
-                if stopped[k] {
-                    continue;
+        let look =
+            |obs: &[f64], truth: &[f64], stopped: &[bool], hit: &mut [bool], done: &mut [bool]| {
+                for (k, o) in obs.chunks_exact(od).enumerate() {
+                    if stopped[k] {
+                        continue;
+                    }
+                    let s = &truth[k * td..(k + 1) * td];
+                    for (h, &v) in hit[k * path.len()..(k + 1) * path.len()]
+                        .iter_mut()
+                        .zip(path)
+                    {
+                        *h |= inside(v, o, s);
+                    }
+                    done[k] |= finals.iter().any(|&f| inside(f, o, s));
                 }
-                for (h, &v) in hit[k * path.len()..(k + 1) * path.len()]
-                    .iter_mut()
-                    .zip(path)
-                {
-                    *h |= inside(v, o);
-                }
-                done[k] |= finals.iter().any(|&f| inside(f, o));
-            }
-        };
-        look(&obs, &stopped, &mut hit, &mut done);
+            };
+        envs.truth(&mut truth);
+        look(&obs, &truth, &stopped, &mut hit, &mut done);
         for t in 0..horizon {
             policy.act_batch(t, &obs, n, &mut act);
             envs.step(&act, &mut obs, &mut out);
-            look(&obs, &stopped, &mut hit, &mut done);
+            envs.truth(&mut truth);
+            look(&obs, &truth, &stopped, &mut hit, &mut done);
             for (s, o) in stopped.iter_mut().zip(&out) {
                 *s |= o.terminated;
             }

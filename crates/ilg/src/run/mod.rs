@@ -429,7 +429,7 @@ impl Run {
         let g = &self.task.ilg;
         let path = path_vertices(g, self.planner.state.path[f].as_deref()?);
         let world = &self.world;
-        let inside = |v: VertexId, obs: &[f64]| world.inside(v, obs);
+        let inside = |v: VertexId, obs: &[f64], truth: &[f64]| world.inside(v, obs, truth);
         let mut env = self.world.env.clone();
         Some(evaluate_path(
             &mut env, policy, &path, &g.finals, &inside, episodes, EVAL_SEED,

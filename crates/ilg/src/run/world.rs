@@ -8,9 +8,11 @@ use serde_json::Value;
 use super::maze_task::MazeTask;
 use crate::env::Env;
 use crate::env::any::AnyEnv;
-use crate::env::config::EnvSpec;
+use crate::env::config::{EnvSpec, StackSpec};
 use crate::env::gym::{GymEnv, GymError, GymSpec};
 use crate::env::maze::MapError;
+#[cfg(feature = "stack")]
+use crate::graph::{Cube, StackOrder};
 use crate::graph::{Ilg, Landmark, VertexId};
 use crate::spec::Task;
 use crate::teacher::maze::LandmarkError;
@@ -20,13 +22,26 @@ use crate::teacher::region::{AnyTeacher, BoxTeacher, Region};
 #[derive(Debug, thiserror::Error)]
 pub enum TaskError {
     /// The task's env is not one this needs (a point maze).
-    #[error(
-        "task \"{task}\" is not a point-maze task: training runs point-maze and gymnasium tasks so far (the Stack family needs the robosuite bridge, not built yet)"
-    )]
+    #[error("task \"{task}\" is not a point-maze task")]
     NotMaze {
         /// The task.
         task: String,
     },
+    /// A Stack task in a build without MuJoCo.
+    #[error(
+        "task \"{task}\" is a Stack task, and this ilg was built without Stack support: run scripts/setup-stack, then use target/release/ilg"
+    )]
+    NoStack {
+        /// The task.
+        task: String,
+    },
+    /// The Stack model.
+    #[cfg(feature = "stack")]
+    #[error(transparent)]
+    Mujoco(#[from] crate::env::stack::mj::MjError),
+    /// A Stack setting the exported model cannot honour.
+    #[error("[env.robosuite-stack] {0}")]
+    StackSetting(String),
     /// No final vertex can be reached.
     #[error("no final is reachable from the source")]
     NoFinal,
@@ -74,6 +89,36 @@ pub struct World {
     pub horizon: usize,
     /// The maze, for a point-maze task (pictures, demonstrations).
     pub maze: Option<MazeTask>,
+}
+
+/// Each vertex's grasp or stack landmark as a region of the Stack env's true state.
+#[cfg(feature = "stack")]
+fn stack_regions(ilg: &Ilg, spec: &StackSpec) -> Vec<Option<Region>> {
+    ilg.vertices
+        .iter()
+        .map(|v| match &v.landmark {
+            Some(Landmark::Grasp(c)) => Some(Region::Grasp {
+                cube: cube_index(*c),
+                rule: spec.grasp_rule,
+            }),
+            Some(Landmark::Stack(order)) => Some(Region::Stacked {
+                top: match order {
+                    StackOrder::AOnB => Some(0),
+                    StackOrder::BOnA => Some(1),
+                    StackOrder::Either => None,
+                },
+            }),
+            _ => None,
+        })
+        .collect()
+}
+
+#[cfg(feature = "stack")]
+fn cube_index(c: Cube) -> usize {
+    match c {
+        Cube::A => 0,
+        Cube::B => 1,
+    }
 }
 
 fn gym_regions(ilg: &Ilg) -> Vec<Option<Region>> {
@@ -134,6 +179,7 @@ impl World {
                     maze: None,
                 })
             }
+            Some(EnvSpec::RobosuiteStack(spec)) => Self::stack(task, spec),
             _ => {
                 let mt = MazeTask::new(task)?;
                 Ok(World {
@@ -147,8 +193,57 @@ impl World {
         }
     }
 
+    #[cfg(not(feature = "stack"))]
+    fn stack(task: &Task, _spec: &StackSpec) -> Result<Self, TaskError> {
+        Err(TaskError::NoStack {
+            task: task.name.clone(),
+        })
+    }
+
+    /// A Stack task: the env on the exported model, grasp and stack regions on its true state.
+    #[cfg(feature = "stack")]
+    fn stack(task: &Task, spec: &StackSpec) -> Result<Self, TaskError> {
+        use crate::env::stack::{HALF, Scene, StackEnv};
+        if (spec.cube_size - 2.0 * HALF).abs() > 1e-12 {
+            return Err(TaskError::StackSetting(format!(
+                "cube_size = {}: the exported robosuite model has {} m cubes",
+                spec.cube_size,
+                2.0 * HALF
+            )));
+        }
+        let route = task
+            .ilg
+            .shortest_path_to_final()
+            .ok_or(TaskError::NoFinal)?;
+        let regions = stack_regions(&task.ilg, spec);
+        for &v in &route[1..] {
+            if regions[v].is_none() {
+                return Err(TaskError::NoLandmark(task.ilg.name(v).to_string()));
+            }
+        }
+        let env = StackEnv::new(Scene::load_default()?, spec.clone());
+        Ok(World {
+            env: AnyEnv::Stack(Box::new(env)),
+            regions,
+            horizon: (route.len() - 1) * task.planner.episode_length,
+            route,
+            maze: None,
+        })
+    }
+
     /// The simulated teacher, with illustrations drawn from `seed`.
     pub fn teacher(&self, task: &Task, seed: u64) -> Result<AnyTeacher, TaskError> {
+        #[cfg(feature = "stack")]
+        if let AnyEnv::Stack(env) = &self.env {
+            return Ok(AnyTeacher::Stack(Box::new(
+                crate::teacher::stack::StackTeacher::new(
+                    task.ilg.vertices.iter().map(|v| v.name.clone()).collect(),
+                    self.regions.clone(),
+                    (**env).clone(),
+                    seed,
+                ),
+            )));
+        }
         match &self.maze {
             Some(mt) => mt.teacher(task, seed).map(AnyTeacher::Maze),
             None => Ok(AnyTeacher::Box(BoxTeacher::new(
@@ -159,8 +254,11 @@ impl World {
         }
     }
 
-    /// Is `obs` in vertex `v`'s landmark (the simulated teacher's definition)?
-    pub fn inside(&self, v: VertexId, obs: &[f64]) -> bool {
-        self.regions[v].as_ref().is_some_and(|r| r.contains(obs))
+    /// Is the step with observation `obs` and true state `truth` in vertex `v`'s landmark
+    /// (the simulated teacher's definition)?
+    pub fn inside(&self, v: VertexId, obs: &[f64], truth: &[f64]) -> bool {
+        self.regions[v]
+            .as_ref()
+            .is_some_and(|r| r.contains(obs, truth))
     }
 }

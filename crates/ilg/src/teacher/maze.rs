@@ -134,7 +134,7 @@ impl Teacher for MazeTeacher {
 
     fn query_success(&mut self, v: VertexId, rollout: &Rollout) -> Result<Verdict, TeacherError> {
         let d = self.disk(v)?;
-        Ok(judge(rollout, |o| d.contains(o)))
+        Ok(judge(rollout, |o, _| d.contains(o)))
     }
 }
 
@@ -147,15 +147,16 @@ pub(crate) fn request_seed(seed: u64, v: VertexId, path: &[VertexId]) -> u64 {
         })
 }
 
-/// A simulated teacher's verdict on `rollout` for a landmark given by `inside`: success if
-/// the last observation is inside; the entry step is the first observation inside.
-pub(crate) fn judge(rollout: &Rollout, inside: impl Fn(&[f64]) -> bool) -> Verdict {
+/// A simulated teacher's verdict on `rollout` for a landmark given by `inside(obs, truth)`:
+/// success if the last step is inside; the entry step is the first step inside.
+pub(crate) fn judge(rollout: &Rollout, inside: impl Fn(&[f64], &[f64]) -> bool) -> Verdict {
     let n = rollout.len();
-    let success = n > 0 && inside(rollout.at(n - 1));
+    let at = |t: usize| inside(rollout.at(t), rollout.truth_at(t));
+    let success = n > 0 && at(n - 1);
     Verdict {
         success,
         entry_step: if success {
-            (0..n).find(|&t| inside(rollout.at(t)))
+            (0..n).find(|&t| at(t))
         } else {
             None
         },

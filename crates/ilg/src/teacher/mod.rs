@@ -7,24 +7,47 @@ use crate::graph::VertexId;
 
 pub mod maze;
 pub mod region;
+#[cfg(feature = "stack")]
+pub mod stack;
 
 /// The observations of one rollout segment, flat: step t is `obs[t*dim..(t+1)*dim]`, t = 0 the
-/// state before the segment's first action.
+/// state before the segment's first action; beside them, for envs that have one, the true state
+/// a simulated teacher judges ([`crate::env::Env::truth`]), `truth_dim` values per step.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Rollout {
     /// Length of one observation.
     pub dim: usize,
     /// All observations, one after another.
     pub obs: Vec<f64>,
+    /// Length of one true state (0: none).
+    pub truth_dim: usize,
+    /// All true states, one after another.
+    pub truth: Vec<f64>,
 }
 
 impl Rollout {
     /// An empty rollout of observations of length `dim`.
     pub fn new(dim: usize) -> Self {
+        Rollout::with_truth(dim, 0)
+    }
+    /// An empty rollout of observations of length `dim` and true states of `truth_dim`.
+    pub fn with_truth(dim: usize, truth_dim: usize) -> Self {
         Rollout {
             dim,
             obs: Vec::new(),
+            truth_dim,
+            truth: Vec::new(),
         }
+    }
+    /// True state t (empty if the rollout has none).
+    pub fn truth_at(&self, t: usize) -> &[f64] {
+        &self.truth[t * self.truth_dim..(t + 1) * self.truth_dim]
+    }
+    /// Appends one observation and its true state (`truth_dim` values).
+    pub fn push_with(&mut self, obs: &[f64], truth: &[f64]) {
+        debug_assert_eq!(truth.len(), self.truth_dim);
+        self.push(obs);
+        self.truth.extend_from_slice(truth);
     }
     /// Number of observations.
     pub fn len(&self) -> usize {

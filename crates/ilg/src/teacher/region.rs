@@ -6,6 +6,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::maze::{MazeTeacher, judge, request_seed};
 use super::{Rollout, Teacher, TeacherError, Verdict};
+use crate::env::cubes::{GraspRule, Truth};
 use crate::env::maze::Disk;
 use crate::graph::{Landmark, VertexId};
 
@@ -21,14 +22,40 @@ pub enum Region {
         /// Upper bounds.
         high: Vec<f64>,
     },
+    /// Cube `cube` (0 = A, 1 = B) lifted, read by the rule (Stack, on the true state).
+    Grasp {
+        /// The cube.
+        cube: usize,
+        /// How "lifted" is read.
+        rule: GraspRule,
+    },
+    /// One cube stacked on the other: `top` Some(c) for cube c on top, None for either
+    /// (Stack, on the true state).
+    Stacked {
+        /// The cube on top, or None for either.
+        top: Option<usize>,
+    },
 }
 
 impl Region {
-    /// Is `obs` in the region?
-    pub fn contains(&self, obs: &[f64]) -> bool {
+    /// Is the step with observation `obs` and true state `truth` in the region? (Stack
+    /// regions read the true state, the others the observation.)
+    pub fn contains(&self, obs: &[f64], truth: &[f64]) -> bool {
         match self {
             Region::Disk(d) => d.contains(obs),
             Region::Box { low, high } => Landmark::box_contains(low, high, obs),
+            Region::Grasp { cube, rule } => {
+                truth.len() == Truth::DIM && Truth::read(truth).lifted(*cube, *rule)
+            }
+            Region::Stacked { top } => {
+                truth.len() == Truth::DIM && {
+                    let t = Truth::read(truth);
+                    match top {
+                        Some(c) => t.stacked(*c),
+                        None => t.stacked(0) || t.stacked(1),
+                    }
+                }
+            }
         }
     }
 }
@@ -71,7 +98,10 @@ impl Teacher for BoxTeacher {
         count: usize,
     ) -> Result<Vec<Vec<f64>>, TeacherError> {
         let Region::Box { low, high } = self.region(v)? else {
-            unreachable!("invariant: a box teacher holds boxes")
+            return Err(TeacherError::Unknown {
+                vertex: self.names[v].clone(),
+                reason: "a box teacher illustrates only box landmarks".into(),
+            });
         };
         let mut rng = ChaCha8Rng::seed_from_u64(request_seed(self.seed, v, path));
         Ok((0..count)
@@ -86,7 +116,7 @@ impl Teacher for BoxTeacher {
 
     fn query_success(&mut self, v: VertexId, rollout: &Rollout) -> Result<Verdict, TeacherError> {
         let r = self.region(v)?;
-        Ok(judge(rollout, |o| r.contains(o)))
+        Ok(judge(rollout, |o, t| r.contains(o, t)))
     }
 }
 
@@ -96,6 +126,9 @@ pub enum AnyTeacher {
     Maze(MazeTeacher),
     /// Observation boxes.
     Box(BoxTeacher),
+    /// The Stack family's demonstrator and true state.
+    #[cfg(feature = "stack")]
+    Stack(Box<super::stack::StackTeacher>),
 }
 
 impl Teacher for AnyTeacher {
@@ -108,12 +141,16 @@ impl Teacher for AnyTeacher {
         match self {
             AnyTeacher::Maze(t) => t.request_illustration(v, path, count),
             AnyTeacher::Box(t) => t.request_illustration(v, path, count),
+            #[cfg(feature = "stack")]
+            AnyTeacher::Stack(t) => t.request_illustration(v, path, count),
         }
     }
     fn query_success(&mut self, v: VertexId, rollout: &Rollout) -> Result<Verdict, TeacherError> {
         match self {
             AnyTeacher::Maze(t) => t.query_success(v, rollout),
             AnyTeacher::Box(t) => t.query_success(v, rollout),
+            #[cfg(feature = "stack")]
+            AnyTeacher::Stack(t) => t.query_success(v, rollout),
         }
     }
 }
