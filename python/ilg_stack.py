@@ -15,12 +15,17 @@ robosuite itself for `bench/stack`.
                                           does not depend on where the venv lives
   python ilg_stack.py render MODEL.mjb STATES.json OUT_DIR [--width W --height H --camera C]
                                           one PNG per recorded qpos (MUJOCO_GL=egl or osmesa)
-  python ilg_stack.py segment MODEL.mjb STATES.json OUT.json
-                                          per state: does the outward camera's segmentation
-                                          render show a pixel of cube A / cube B
-  python ilg_stack.py bench ACTIONS.f64 STEPS [--outward]
-                                          robosuite's own Stack stepping the given actions,
-                                          soft reset every 80 steps; prints JSON
+  python ilg_stack.py strip MODEL.mjb STATES.json OUT.png
+                                          a strip of frames: STATES holds "qpos" (all steps),
+                                          "frames" (which steps) and "labels" (one per frame)
+  python ilg_stack.py segment STATES.json OUT.json
+                                          per recorded qpos: does robosuite's segmentation
+                                          render of the outward camera show cube A / cube B
+  python ilg_stack.py resets N OUT.json   N soft resets of robosuite's env: cube x and yaw, arm
+                                          joints (for the reset-distribution test)
+  python ilg_stack.py bench STEPS [--outward]
+                                          robosuite's own Stack under the scripted
+                                          demonstrator, soft reset every 80 steps; JSON
 """
 
 import json
@@ -88,11 +93,11 @@ def stack_class():
     return PaperStack
 
 
-def make_env(seed=None, horizon=80):
+def make_env(seed=None, horizon=80, offscreen=False):
     from robosuite.controllers import load_composite_controller_config
     controller = load_composite_controller_config(controller="BASIC", robot="Panda")
     return stack_class()(robots="Panda", controller_configs=controller, use_camera_obs=False,
-                         has_renderer=False, has_offscreen_renderer=False, reward_shaping=True,
+                         has_renderer=False, has_offscreen_renderer=offscreen, reward_shaping=True,
                          control_freq=20, horizon=horizon, ignore_done=True, hard_reset=False,
                          seed=seed)
 
@@ -136,6 +141,14 @@ def export(out):
     os.replace(tmp, out)
 
 
+def visual_only():
+    """robosuite's offscreen rendering options: collision geoms (group 0) hidden."""
+    import mujoco
+    option = mujoco.MjvOption()
+    option.geomgroup[0] = 0
+    return option
+
+
 def load_states(path):
     with open(path) as f:
         return json.load(f)
@@ -153,54 +166,117 @@ def render(model_path, states_path, out_dir, width=320, height=240, camera="fron
         for k, qpos in enumerate(states["qpos"]):
             data.qpos[:] = qpos
             mujoco.mj_forward(model, data)
-            renderer.update_scene(data, camera=camera)
+            renderer.update_scene(data, camera=camera, scene_option=visual_only())
             Image.fromarray(renderer.render()).save(os.path.join(out_dir, f"frame{k:04}.png"))
 
 
-def segment(model_path, states_path, out_path, size=84):
-    """Per recorded qpos: which cubes have a pixel in the outward camera's segmentation."""
+def strip(model_path, states_path, out_path, width=240, height=200):
+    """The chosen steps side by side, each from the front camera and from the outward camera
+    below it, labelled with the step and the landmarks that hold there."""
     import mujoco
+    from PIL import Image, ImageDraw
     model = mujoco.MjModel.from_binary_path(model_path)
     data = mujoco.MjData(model)
     states = load_states(states_path)
-    geoms = {c: {g for g in range(model.ngeom)
-                 if model.geom_bodyid[g] == mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"cube{c}_main")}
-             for c in "AB"}
-    seen = []
-    with mujoco.Renderer(model, height=size, width=size) as renderer:
-        renderer.enable_segmentation_rendering()
-        for qpos in states["qpos"]:
-            data.qpos[:] = qpos
+    frames, labels = states["frames"], states["labels"]
+    sheet = Image.new("RGB", (width * len(frames), 2 * height + 34), "white")
+    draw = ImageDraw.Draw(sheet)
+    option = visual_only()
+    with mujoco.Renderer(model, height=height, width=width) as renderer:
+        for k, step in enumerate(frames):
+            data.qpos[:] = states["qpos"][step]
             mujoco.mj_forward(model, data)
-            renderer.update_scene(data, camera=CAMERA)
-            seg = renderer.render()
-            ids = set(np.unique(seg[..., 0][seg[..., 1] == int(mujoco.mjtObj.mjOBJ_GEOM)]).tolist())
-            seen.append([bool(ids & geoms["A"]), bool(ids & geoms["B"])])
+            for row, camera in enumerate(("frontview", CAMERA)):
+                renderer.update_scene(data, camera=camera, scene_option=option)
+                sheet.paste(Image.fromarray(renderer.render()), (k * width, 34 + row * height))
+            draw.text((k * width + 4, 2), f"step {step}", fill="black")
+            draw.text((k * width + 4, 17), labels[k], fill="black")
+    draw.text((4, 34 + height + 2), "outward camera", fill="white")
+    tmp = out_path + ".tmp.png"
+    sheet.save(tmp)
+    os.replace(tmp, out_path)
+
+
+def segment(states_path, out_path, size=84):
+    """Per recorded qpos: which cubes have a pixel in robosuite's own segmentation render of the
+    outward camera (its offscreen renderer: visual geoms, collision meshes hidden)."""
+    import mujoco
+    env = make_env(seed=0, offscreen=True)
+    sim = env.sim
+    cube_geoms = {c: {g for g in range(sim.model.ngeom)
+                      if sim.model.geom_bodyid[g] == sim.model.body_name2id(f"cube{c}_main")}
+                  for c in "AB"}
+    seen = []
+    for qpos in load_states(states_path)["qpos"]:
+        sim.data.qpos[:] = qpos
+        sim.forward()
+        seg = sim.render(width=size, height=size, camera_name=CAMERA, segmentation=True)
+        geoms = set(seg[..., 1][seg[..., 0] == int(mujoco.mjtObj.mjOBJ_GEOM)].tolist())
+        seen.append([bool(geoms & cube_geoms["A"]), bool(geoms & cube_geoms["B"])])
     with open(out_path, "w") as f:
         json.dump({"size": size, "visible": seen}, f)
 
 
-def bench(actions_path, steps, outward):
-    """robosuite stepping `steps` of the given actions (7 per step), soft reset every 80 steps,
-    and, with `outward`, the occlusion check the paper's Outwardview needs, as robosuite would
-    do it (a segmentation render of the outward camera each step)."""
+def resets(n, out_path):
+    """The reset distribution robosuite draws: per reset the cubes' x, their yaw, and the arm's
+    joints (init_qpos + noise)."""
+    env = make_env(seed=12345)
+    rows = []
+    for _ in range(n):
+        env.reset()
+        q = np.array(env.sim.data.qpos)
+        yaw = [float(2 * np.arctan2(q[i + 6], q[i + 3]) % (2 * np.pi)) for i in (9, 16)]
+        rows.append({"x": [float(q[9]), float(q[16])], "yaw": yaw, "arm": q[:7].tolist()})
+    with open(out_path, "w") as f:
+        json.dump(rows, f)
+
+
+class Script:
+    """The scripted pick-and-place of ilg's demonstrator (crates/ilg/src/env/stack/demo.rs):
+    above the top cube, down, close, lift, over the other cube, down, release."""
+
+    def __init__(self, top):
+        self.top, self.phase, self.t = top, 0, 0
+
+    def act(self, env):
+        d = env.sim.data
+        eef = np.array(d.site_xpos[env.robots[0].eef_site_id["right"]])
+        ids = (env.cubeA_body_id, env.cubeB_body_id)
+        top, bottom = np.array(d.body_xpos[ids[self.top]]), np.array(d.body_xpos[ids[1 - self.top]])
+        targets = [(top + [0, 0, 0.08], -1.0), (top, -1.0), (top, 1.0),
+                   (np.r_[top[:2], TABLE_TOP + 0.15], 1.0), (bottom + [0, 0, 0.09], 1.0),
+                   (bottom + [0, 0, 0.045], 1.0), (eef + [0, 0, 0.02], -1.0)]
+        target, grip = targets[self.phase]
+        delta = target - eef
+        act = np.zeros(7)
+        act[:3] = np.clip(delta / 0.05 * 1.5, -1, 1)
+        act[6] = grip
+        self.t += 1
+        dist = np.linalg.norm(delta)
+        nxt = {0: dist < 0.01, 4: dist < 0.01, 1: dist < 0.008, 5: dist < 0.008,
+               2: self.t > 8, 3: delta[2] < 0.01}.get(self.phase, False)
+        if nxt or self.t > 60:
+            self.phase, self.t = min(self.phase + 1, 6), 0
+        return act
+
+
+def bench(steps, outward):
+    """robosuite stepping its Stack under the scripted demonstrator (uniform ±0.1 action noise),
+    soft reset every 80 steps; with `outward`, the occlusion check the paper's Outwardview needs
+    done as robosuite would: a segmentation render of the outward camera (84 x 84) each step."""
     import time
-    actions = np.fromfile(actions_path, dtype="<f8").reshape(-1, 7)
-    env = make_env(seed=0)
-    renderer = None
-    if outward:
-        import mujoco
-        renderer = mujoco.Renderer(env.sim.model._model, height=84, width=84)
-        renderer.enable_segmentation_rendering()
-    env.reset()
+    rng = np.random.default_rng(7)
+    env = make_env(seed=0, offscreen=outward)
     start = time.perf_counter()
     for t in range(steps):
-        if t and t % 80 == 0:
+        if t % 80 == 0:
             env.reset()
-        env.step(actions[t % len(actions)])
-        if renderer is not None:
-            renderer.update_scene(env.sim.data._data, camera=CAMERA)
-            renderer.render()
+            script = Script(0)
+        a = script.act(env)
+        a[:6] = np.clip(a[:6] + rng.uniform(-0.1, 0.1, 6), -1, 1)
+        env.step(a)
+        if outward:
+            env.sim.render(width=84, height=84, camera_name=CAMERA, segmentation=True)
     seconds = time.perf_counter() - start
     print(json.dumps({"steps": steps, "seconds": seconds}))
 
@@ -212,10 +288,14 @@ def main(argv):
         opts = dict(zip(argv[4::2], argv[5::2]))
         render(argv[1], argv[2], argv[3], int(opts.get("--width", 320)), int(opts.get("--height", 240)),
                opts.get("--camera", "frontview"))
-    elif len(argv) >= 4 and argv[0] == "segment":
-        segment(argv[1], argv[2], argv[3])
-    elif len(argv) >= 3 and argv[0] == "bench":
-        bench(argv[1], int(argv[2]), "--outward" in argv[3:])
+    elif len(argv) >= 4 and argv[0] == "strip":
+        strip(argv[1], argv[2], argv[3])
+    elif len(argv) >= 3 and argv[0] == "segment":
+        segment(argv[1], argv[2])
+    elif len(argv) >= 3 and argv[0] == "resets":
+        resets(int(argv[1]), argv[2])
+    elif len(argv) >= 2 and argv[0] == "bench":
+        bench(int(argv[1]), "--outward" in argv[2:])
     else:
         sys.exit(__doc__)
 

@@ -815,3 +815,62 @@ fn the_example_task_files_check() {
         text(&o.stdout)
     );
 }
+
+/// The Stack smoke test CI runs after `scripts/setup-stack`: one short interval of StackAB's
+/// first edge learns its classifier (the illustrations of `grasp A` told apart from the states
+/// the learner visits), is estimated with 30 queries, and the run resumes, evaluates, plots,
+/// draws its graph and renders a strip of frames.
+#[cfg(feature = "stack")]
+#[test]
+fn stack_ab_trains_a_first_interval() {
+    let dir = std::env::temp_dir().join(format!("ilg-cli-stack-ab-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    let d = dir.to_str().unwrap();
+    let o = ilg(&[
+        "train",
+        "stack-ab",
+        "--out",
+        d,
+        "--quiet",
+        "--set",
+        "planner.interval_length=15000",
+        "--set",
+        "planner.budget_steps=20000",
+        "--set",
+        "learner.random_steps=2000",
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let csv = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    let mut lines = csv.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let row: Vec<&str> = lines.next().expect("one interval").split(',').collect();
+    let col = |name: &str| -> f64 {
+        row[head.iter().position(|h| *h == name).unwrap()]
+            .parse()
+            .unwrap()
+    };
+    assert_eq!(col("teacher/queries"), 30.0);
+    assert_eq!(col("teacher/illustrations"), 10.0);
+    let (examples, replay) = (col("train/c_examples"), col("train/c_replay"));
+    assert!(
+        examples > 0.9 && replay < examples - 0.3,
+        "the classifier tells the illustrations (C {examples:.3}) from visited states (C {replay:.3})"
+    );
+    let e = col("planner/estimate");
+    assert!((0.0..=1.0).contains(&e));
+    let o = ilg(&["resume", d, "--budget-steps", "20000"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    for args in [
+        vec!["plot", d, "-o", &format!("{d}/curves.svg")],
+        vec!["graph", d, "-o", &format!("{d}/graph.svg")],
+        vec!["table", d],
+    ] {
+        let o = ilg(&args);
+        assert!(o.status.success(), "{args:?}: {}", text(&o.stderr));
+    }
+    let strip = dir.join("strip.png");
+    let o = ilg(&["render", "stack-ab", "-o", strip.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(std::fs::metadata(&strip).unwrap().len() > 10_000);
+    std::fs::remove_dir_all(&dir).ok();
+}

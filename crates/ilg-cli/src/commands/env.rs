@@ -101,10 +101,12 @@ fn stack_replay(fixture: &Path) -> Result<ExitCode> {
             && d.disagreements == 0;
         ok &= pass;
         println!(
-            "episode {k}: {} steps  per-step (re-synced) qpos/qvel {:.3e} obs55 {:.3e}  open-loop over {} steps {:.3e}  landmark disagreements {}  {}",
+            "episode {k}: {} steps  per-step (re-synced) qpos/qvel {:.3e} obs55 {:.3e} (steps beyond {STACK_PER_STEP_TOL:e}: {})  first-substep ctrl {:.1e}  open-loop over {} steps {:.3e}  landmark disagreements {}  {}",
             d.steps,
             d.per_step,
             d.obs,
+            d.steps_beyond(STACK_PER_STEP_TOL),
+            d.first_ctrl,
             d.open_loop_steps,
             d.open_loop,
             d.disagreements,

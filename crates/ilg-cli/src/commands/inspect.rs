@@ -131,6 +131,21 @@ pub(crate) fn render(
     policy_rollouts: u64,
 ) -> Result<ExitCode> {
     let is_run = Path::new(task).join("run.json").exists();
+    let stack_task = if is_run {
+        None
+    } else {
+        Task::resolve(task).ok()
+    };
+    let is_stack = |t: &Task| matches!(t.env, Some(ilg::env::config::EnvSpec::RobosuiteStack(_)));
+    if let Some(t) = stack_task.filter(is_stack) {
+        return stack_render(&t, None, output);
+    }
+    if is_run
+        && let Ok(r) = Run::open(Path::new(task))
+        && is_stack(&r.task)
+    {
+        return stack_render(&r.task.clone(), Some(&r), output);
+    }
     let bc = if is_run {
         ilg::baseline::bc_run_rollouts(Path::new(task), policy_rollouts)?
     } else {
@@ -189,6 +204,117 @@ pub(crate) fn render(
     ilg::run::write_atomic(output, svg.as_bytes())?;
     println!("wrote {} ({} trajectories)", output.display(), paths.len());
     Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(not(feature = "stack"))]
+fn stack_render(t: &Task, _run: Option<&Run>, _output: &Path) -> Result<ExitCode> {
+    anyhow::bail!(
+        "\"{}\" is a Stack task, and this ilg was built without Stack support: run scripts/setup-stack, then use target/release/ilg",
+        t.name
+    )
+}
+
+/// A Stack rollout as a strip of frames (front camera above, outward camera below), each
+/// labelled with its step and the landmarks that hold there: a run's final policy, or for a
+/// task the scripted demonstrator.
+#[cfg(feature = "stack")]
+fn stack_render(t: &Task, run: Option<&Run>, output: &Path) -> Result<ExitCode> {
+    use ilg::run::world::World;
+    let world = World::new(t)?;
+    let ilg::env::any::AnyEnv::Stack(env) = &world.env else {
+        unreachable!("invariant: a Stack task's world holds the Stack env")
+    };
+    let mut env = (**env).clone();
+    let (rollout, what) = match run.and_then(Run::stack_rollout) {
+        Some(r) => (r, "the final path policy"),
+        None => {
+            anyhow::ensure!(
+                run.is_none(),
+                "the run has no final path policy yet: nothing to draw"
+            );
+            let top = world.route[1..]
+                .iter()
+                .find_map(|&v| match world.regions[v] {
+                    Some(ilg::teacher::region::Region::Grasp { cube, .. }) => Some(cube),
+                    _ => None,
+                })
+                .unwrap_or(0);
+            let steps = world.horizon.max(ilg::teacher::stack::DEMO_STEPS);
+            (env.record_demo(0, top, steps), "the scripted demonstrator")
+        }
+    };
+    let names: Vec<&str> = t.ilg.vertices.iter().map(|v| v.name.as_str()).collect();
+    let labels_at = |k: usize| {
+        let mut v = [0.0; ilg::env::cubes::Truth::DIM];
+        rollout.truth[k].write(&mut v);
+        let held: Vec<&str> = world
+            .regions
+            .iter()
+            .enumerate()
+            .filter(|(_, r)| r.as_ref().is_some_and(|r| r.contains(&[], &v)))
+            .map(|(i, _)| names[i])
+            .collect();
+        held.join(", ")
+    };
+    let n = rollout.qpos.len();
+    let mut frames: Vec<usize> = (0..8).map(|k| k * (n - 1) / 7).collect();
+    // The first step each landmark holds, so the picture shows it.
+    let mut prev = String::new();
+    for k in 0..n {
+        let l = labels_at(k);
+        if l != prev && !l.is_empty() {
+            frames.push(k);
+        }
+        prev = l;
+    }
+    frames.sort_unstable();
+    frames.dedup();
+    let labels: Vec<String> = frames.iter().map(|&k| labels_at(k)).collect();
+    let (py, vars) = ilg::env::stack::python().context(
+        "no robosuite Python for pictures: run scripts/setup-stack or set ILG_STACK_PYTHON",
+    )?;
+    let states = std::env::temp_dir().join(format!("ilg-strip-{}.json", std::process::id()));
+    std::fs::write(
+        &states,
+        serde_json::json!({"qpos": rollout.qpos, "frames": frames, "labels": labels}).to_string(),
+    )?;
+    refuse_run_file(output)?;
+    let script = ilg_stack_script()?;
+    let model = ilg::env::stack::default_model_path().context("no Stack model")?;
+    let out = std::process::Command::new(&py)
+        .arg(&script)
+        .arg("strip")
+        .arg(&model)
+        .arg(&states)
+        .arg(output)
+        .envs(vars)
+        .output()
+        .with_context(|| format!("cannot run {}", py.display()))?;
+    std::fs::remove_file(&states).ok();
+    anyhow::ensure!(
+        out.status.success(),
+        "rendering failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+            .lines()
+            .last()
+            .unwrap_or("")
+    );
+    println!(
+        "wrote {} ({} frames of {} over {} steps)",
+        output.display(),
+        frames.len(),
+        what,
+        n - 1
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The renderer script, python/ilg_stack.py, from the source tree this ilg was built in.
+#[cfg(feature = "stack")]
+fn ilg_stack_script() -> Result<PathBuf> {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../python/ilg_stack.py");
+    anyhow::ensure!(p.is_file(), "{} is missing", p.display());
+    Ok(p)
 }
 
 /// Reads a dry-run script for `task`.

@@ -436,6 +436,20 @@ impl Run {
         ))
     }
 
+    /// A Stack task's rollout of the final path policy for pictures: per step the qpos and
+    /// the true state; None for other envs or before a final is reached.
+    #[cfg(feature = "stack")]
+    pub fn stack_rollout(&self) -> Option<crate::env::stack::StackRollout> {
+        let (_, policy) = self.final_policy()?;
+        let crate::env::any::AnyEnv::Stack(env) = &self.world.env else {
+            return None;
+        };
+        let mut env = (**env).clone();
+        Some(env.record(EVAL_SEED, policy.horizon(), |t, _, obs, act| {
+            policy.act(t, obs, act)
+        }))
+    }
+
     /// Positions (x, y) of `n` rollouts of the final path policy, for pictures.
     pub fn policy_rollouts(&self, n: u64) -> Vec<Vec<[f64; 2]>> {
         let Some((_, policy)) = self.final_policy() else {

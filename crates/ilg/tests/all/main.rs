@@ -9,3 +9,5 @@ mod maze;
 mod planner;
 mod run;
 mod spec_errors;
+#[cfg(feature = "stack")]
+mod stack;

@@ -90,6 +90,27 @@ pub fn default_model_path() -> Option<PathBuf> {
     option_env!("ILG_STACK_LIB_DIR").map(|lib| Path::new(lib).join("..").join("stack_paper.mjb"))
 }
 
+/// robosuite's Python (`ILG_STACK_PYTHON`, else the venv `scripts/setup-stack` made), for
+/// pictures: MuJoCo's offscreen renderer through `MUJOCO_GL` (egl or osmesa, whichever the
+/// set-up found working, unless the environment says).
+pub fn python() -> Option<(PathBuf, Vec<(String, String)>)> {
+    let lib = option_env!("ILG_STACK_LIB_DIR").map(PathBuf::from);
+    let py = std::env::var_os("ILG_STACK_PYTHON")
+        .map(PathBuf::from)
+        .or_else(|| lib.as_ref().map(|l| l.join("../../stack-venv/bin/python")))?;
+    let mut env = Vec::new();
+    if let Some(l) = &lib {
+        env.push(("LD_LIBRARY_PATH".to_string(), l.display().to_string()));
+    }
+    if std::env::var_os("MUJOCO_GL").is_none() {
+        let gl = lib
+            .and_then(|l| std::fs::read_to_string(l.join("../gl")).ok())
+            .map_or("egl".to_string(), |s| s.trim().to_string());
+        env.push(("MUJOCO_GL".to_string(), gl));
+    }
+    Some((py, env))
+}
+
 /// The model and the ids the env reads, shared by all copies.
 pub struct Scene {
     /// The compiled model.
@@ -152,6 +173,17 @@ impl Scene {
         })?;
         Scene::load(&path)
     }
+}
+
+/// A recorded Stack episode, for pictures: the qpos and the true state at every step
+/// (step 0 the reset).
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct StackRollout {
+    /// qpos per step.
+    pub qpos: Vec<Vec<f64>>,
+    /// The true state per step.
+    #[serde(skip)]
+    pub truth: Vec<Truth>,
 }
 
 /// One Stack env.
@@ -296,6 +328,39 @@ impl StackEnv {
                 dirs,
                 hits,
             )
+        })
+    }
+
+    /// Runs `steps` steps from `reset(seed)` with actions from `act(t, obs, action)` and
+    /// records qpos and the true state at each.
+    pub fn record(
+        &mut self,
+        seed: u64,
+        steps: usize,
+        mut act: impl FnMut(usize, &StackEnv, &[f64], &mut [f64]),
+    ) -> StackRollout {
+        let mut obs = vec![0.0; OBS_DIM];
+        let mut a = vec![0.0; ACT_DIM];
+        self.reset(seed, &mut obs);
+        let mut r = StackRollout::default();
+        for t in 0..=steps {
+            r.qpos.push(self.data.qpos().to_vec());
+            r.truth.push(self.true_state());
+            if t < steps {
+                act(t, self, &obs, &mut a);
+                self.step(&a, &mut obs);
+            }
+        }
+        r
+    }
+
+    /// [`StackEnv::record`] of the scripted demonstrator putting cube `top` on the other, with
+    /// its ±0.1 action noise drawn from `seed`.
+    pub fn record_demo(&mut self, seed: u64, top: usize, steps: usize) -> StackRollout {
+        let mut script = demo::Script::new(top);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_de30);
+        self.record(seed, steps, |_, env, _, a| {
+            a.copy_from_slice(&demo::noisy(&script.act(env), 0.1, &mut rng));
         })
     }
 

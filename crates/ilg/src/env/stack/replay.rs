@@ -158,6 +158,18 @@ pub struct Deviation {
     pub open_loop: f64,
     /// Steps where a landmark flag computed here differs from the recorded one (re-synced).
     pub disagreements: usize,
+    /// Largest |Δ| of the controls at each step's first substep, from the recorded state,
+    /// against robosuite's (NaN if the fixture has no controls).
+    pub first_ctrl: f64,
+    /// Each re-synced step's largest |Δ| of qpos and qvel.
+    pub step_devs: Vec<f64>,
+}
+
+impl Deviation {
+    /// Re-synced steps whose deviation exceeds `tol`.
+    pub fn steps_beyond(&self, tol: f64) -> usize {
+        self.step_devs.iter().filter(|&&d| d > tol).count()
+    }
 }
 
 fn max_dev(a: &[f64], b: &[f64]) -> f64 {
@@ -198,6 +210,12 @@ pub fn replay(
         .collect();
     let steps = episode.actions.len();
     let (mut per_step, mut obs_dev, mut disagreements) = (0.0f64, 0.0f64, 0);
+    let mut first_ctrl = if episode.ctrl.len() == steps {
+        0.0f64
+    } else {
+        f64::NAN
+    };
+    let mut step_devs = Vec::with_capacity(steps);
     env.reset_to(&episode.init_state, initial, &mut obs);
     let mut grip = [0.0; 2];
     for t in 0..steps {
@@ -209,13 +227,19 @@ pub fn replay(
                 grip,
             );
         }
-        env.advance(&episode.actions[t]);
+        env.advance_with(&episode.actions[t], |k, c| {
+            if k == 0
+                && let Some(rec) = episode.ctrl.get(t).and_then(|r| r.first())
+            {
+                first_ctrl = first_ctrl.max(max_dev(c, rec));
+            }
+        });
         grip = env.osc().grip();
         env.observe_raw(&mut obs);
         let d = env.data();
-        per_step = per_step
-            .max(max_dev(d.qpos(), &episode.qpos[t]))
-            .max(max_dev(d.qvel(), &episode.qvel[t]));
+        let dev = max_dev(d.qpos(), &episode.qpos[t]).max(max_dev(d.qvel(), &episode.qvel[t]));
+        step_devs.push(dev);
+        per_step = per_step.max(dev);
         obs_dev = obs_dev.max(max_dev(&obs, &episode.obs55[t]));
         if let Some(rec) = episode.landmarks.get(t) {
             let mine = flags(env);
@@ -241,5 +265,7 @@ pub fn replay(
         open_loop_steps: n,
         open_loop,
         disagreements,
+        first_ctrl,
+        step_devs,
     }
 }

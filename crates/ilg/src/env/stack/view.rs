@@ -1,14 +1,16 @@
 //! Outwardview's occlusion test: is any pixel of a cube in the outward camera's image? Rays
 //! are cast from the camera through the centre of every pixel of the cube's projected box, as
 //! a segmentation render samples them; the cube is visible if some ray's first hit is one of
-//! its geoms. The geoms tested are those a default render draws (groups 0–2), static ones
-//! included.
+//! its geoms. The geoms tested are those robosuite's offscreen renderer draws (groups 1 and
+//! 2: collision meshes hidden), static ones included.
 
 use super::mj::Data;
 
 /// Image size the test samples (the paper's 84 × 84 camera observations).
 pub const SIZE: usize = 84;
-const GROUPS: [u8; 6] = [1, 1, 1, 0, 0, 0];
+/// The geom groups robosuite's offscreen renderer draws: visual (1) and 2; collision
+/// meshes (group 0) hidden.
+const GROUPS: [u8; 6] = [0, 1, 1, 0, 0, 0];
 
 /// The camera and image the test uses.
 #[derive(Debug, Clone)]

@@ -1,0 +1,254 @@
+//! The Stack env against robosuite (built with `--features stack` after `scripts/setup-stack`):
+//! replay of the recorded fixture, the demonstrator, the reset distribution and the occlusion
+//! test against robosuite's own segmentation render (these two run robosuite's Python, found
+//! at `ILG_STACK_PYTHON` or `target/stack-venv/bin/python`).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use ilg::env::Env;
+use ilg::env::config::StackSpec;
+use ilg::env::stack::replay::{Fixture, replay};
+use ilg::env::stack::{Scene, StackEnv};
+use ilg::teacher::stack::{DEMO_STEPS, Goal, demonstrate};
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn env(outward: bool) -> StackEnv {
+    let scene = Scene::load_default().expect("the Stack model (run scripts/setup-stack)");
+    StackEnv::new(
+        scene,
+        StackSpec {
+            outward_view: outward,
+            ..StackSpec::default()
+        },
+    )
+}
+
+fn python() -> PathBuf {
+    std::env::var_os("ILG_STACK_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| repo().join("target/stack-venv/bin/python"))
+}
+
+/// Runs python/ilg_stack.py with `args` in robosuite's venv (MuJoCo's library on the path,
+/// headless EGL rendering unless MUJOCO_GL says otherwise).
+fn robosuite(args: &[&str]) {
+    let py = python();
+    let lib = Command::new(&py)
+        .args([
+            "-c",
+            "import mujoco, os; print(os.path.dirname(mujoco.__file__))",
+        ])
+        .output()
+        .expect("robosuite's Python (scripts/setup-stack)");
+    let lib = String::from_utf8(lib.stdout).unwrap().trim().to_string();
+    let out = Command::new(&py)
+        .arg(repo().join("python/ilg_stack.py"))
+        .args(args)
+        .env("LD_LIBRARY_PATH", lib)
+        .env(
+            "MUJOCO_GL",
+            std::env::var("MUJOCO_GL").unwrap_or_else(|_| "egl".into()),
+        )
+        .output()
+        .expect("run python/ilg_stack.py");
+    assert!(
+        out.status.success(),
+        "python/ilg_stack.py {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+#[test]
+fn the_controller_and_observation_replay_robosuites_episodes() {
+    let path = repo().join("crates/ilg/tests/data/stack/stack_fixture_dev.json.gz");
+    let fx = Fixture::load(&path).unwrap();
+    let mut e = env(false);
+    let (mut steps, mut off) = (0, 0);
+    for (k, ep) in fx.episodes.iter().enumerate() {
+        let d = replay(&mut e, &fx, ep, 50);
+        assert!(d.open_loop <= 1e-6, "episode {k}: open loop {d:?}");
+        assert_eq!(d.disagreements, 0, "episode {k}: landmark flags {d:?}");
+        // Per step: the controller's first-substep controls, from the recorded state, equal
+        // robosuite's; the state after the step too, except where MuJoCo's Newton solver
+        // sits on a branch point that any last-bit difference in the torques decides
+        // (docs/stack.md): at most one step in 500.
+        assert!(
+            d.first_ctrl <= 1e-8,
+            "episode {k}: first-substep controls differ by {:e}",
+            d.first_ctrl
+        );
+        assert!(
+            d.obs <= 1e-8 || d.steps_beyond(1e-8) > 0,
+            "episode {k}: obs55 {d:?}"
+        );
+        steps += d.steps;
+        off += d.steps_beyond(1e-8);
+    }
+    assert!(off * 500 <= steps, "{off} of {steps} steps beyond 1e-8");
+}
+
+#[test]
+fn the_demonstrator_stacks_both_ways() {
+    let mut e = env(false);
+    for goal in [Goal::Stack(0), Goal::Stack(1)] {
+        let n = 10;
+        let ok = (0..n)
+            .filter(|&k| {
+                let mut any = false;
+                demonstrate(&mut e, goal, 40 + k, DEMO_STEPS, |_, t, _| {
+                    any |= goal.reached(t)
+                });
+                any
+            })
+            .count();
+        assert!(ok >= 9, "{goal:?}: {ok} of {n}");
+    }
+}
+
+#[test]
+fn same_seed_same_episode() {
+    let (mut a, mut b) = (env(true), env(true));
+    let (mut oa, mut ob) = (vec![0.0; 55], vec![0.0; 55]);
+    a.reset(9, &mut oa);
+    b.reset(9, &mut ob);
+    assert_eq!(oa, ob);
+    let mut script = ilg::env::stack::demo::Script::new(0);
+    for _ in 0..40 {
+        let act = script.act(&a);
+        a.step(&act, &mut oa);
+        b.step(&act, &mut ob);
+        assert_eq!(oa, ob);
+    }
+    b.reset(10, &mut ob);
+    a.reset(9, &mut oa);
+    assert_ne!(oa, ob);
+}
+
+#[test]
+fn outwardview_masks_what_the_camera_cannot_see() {
+    let mut e = env(true);
+    let mut obs = vec![0.0; 55];
+    let mut hidden_b = 0;
+    for seed in 0..20 {
+        e.reset(seed, &mut obs);
+        let [a, b] = e.visible();
+        assert!(
+            a,
+            "seed {seed}: cube A, nearer the camera, is seen at reset"
+        );
+        if !b {
+            hidden_b += 1;
+            assert!(obs[39..46].iter().chain(&obs[49..55]).all(|&x| x == -2.0));
+        }
+        assert!(obs[32..39].iter().all(|&x| x != -2.0));
+    }
+    assert!(
+        hidden_b >= 15,
+        "A hides B at most resets ({hidden_b} of 20)"
+    );
+}
+
+/// Kolmogorov–Smirnov distance between two samples.
+fn ks(mut a: Vec<f64>, mut b: Vec<f64>) -> f64 {
+    a.sort_by(f64::total_cmp);
+    b.sort_by(f64::total_cmp);
+    let (mut i, mut j, mut d) = (0, 0, 0.0f64);
+    while i < a.len() && j < b.len() {
+        if a[i] <= b[j] {
+            i += 1;
+        } else {
+            j += 1;
+        }
+        d = d.max((i as f64 / a.len() as f64 - j as f64 / b.len() as f64).abs());
+    }
+    d
+}
+
+#[test]
+fn resets_follow_robosuites_distribution() {
+    let n = 400;
+    let out = std::env::temp_dir().join(format!("ilg-resets-{}.json", std::process::id()));
+    robosuite(&["resets", &n.to_string(), out.to_str().unwrap()]);
+    let theirs: Vec<serde_json::Value> =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    std::fs::remove_file(&out).ok();
+    let mut e = env(false);
+    let mut obs = vec![0.0; 55];
+    let mut ours = Vec::new();
+    for seed in 0..n as u64 {
+        e.reset(seed, &mut obs);
+        let q = e.data().qpos().to_vec();
+        let yaw = |i: usize| (2.0 * q[i + 6].atan2(q[i + 3])).rem_euclid(std::f64::consts::TAU);
+        ours.push((q[9], q[16], yaw(9), yaw(16), q[..7].to_vec()));
+    }
+    let col = |f: &dyn Fn(&serde_json::Value) -> f64| theirs.iter().map(f).collect::<Vec<_>>();
+    let x = |v: &serde_json::Value, i: usize| v["x"][i].as_f64().unwrap();
+    // KS critical distance at α = 0.001 for two samples of 400: 1.95·√(2/400) ≈ 0.138.
+    let crit = 1.95 * (2.0 / n as f64).sqrt();
+    let checks: Vec<(&str, Vec<f64>, Vec<f64>)> = vec![
+        ("x_A", col(&|v| x(v, 0)), ours.iter().map(|o| o.0).collect()),
+        ("x_B", col(&|v| x(v, 1)), ours.iter().map(|o| o.1).collect()),
+        (
+            "x_B - x_A",
+            col(&|v| x(v, 1) - x(v, 0)),
+            ours.iter().map(|o| o.1 - o.0).collect(),
+        ),
+        (
+            "yaw A",
+            col(&|v| v["yaw"][0].as_f64().unwrap()),
+            ours.iter().map(|o| o.2).collect(),
+        ),
+        (
+            "joint 4",
+            col(&|v| v["arm"][3].as_f64().unwrap()),
+            ours.iter().map(|o| o.4[3]).collect(),
+        ),
+    ];
+    for (name, a, b) in checks {
+        let d = ks(a, b);
+        assert!(d < crit, "{name}: KS distance {d:.3} ≥ {crit:.3}");
+    }
+    assert!(
+        ours.iter()
+            .all(|o| o.1 - o.0 >= 0.05 && o.0.abs() < 0.2 && o.1.abs() < 0.2)
+    );
+}
+
+#[test]
+fn occlusion_agrees_with_robosuites_segmentation_render() {
+    let mut e = env(true);
+    let mut qpos: Vec<Vec<f64>> = Vec::new();
+    let mut ours = Vec::new();
+    let mut obs = vec![0.0; 55];
+    for k in 0..10u64 {
+        e.reset(700 + k, &mut obs);
+        let mut script = ilg::env::stack::demo::Script::new((k % 2) as usize);
+        for t in 0..80 {
+            if t % 5 == 0 {
+                let q = e.data().qpos().to_vec();
+                ours.push(e.sees_at(&q));
+                qpos.push(q);
+            }
+            let a = script.act(&e);
+            e.step(&a, &mut obs);
+        }
+    }
+    let dir = std::env::temp_dir();
+    let states = dir.join(format!("ilg-seg-in-{}.json", std::process::id()));
+    let seg = dir.join(format!("ilg-seg-out-{}.json", std::process::id()));
+    std::fs::write(&states, serde_json::json!({ "qpos": qpos }).to_string()).unwrap();
+    robosuite(&["segment", states.to_str().unwrap(), seg.to_str().unwrap()]);
+    let theirs: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&seg).unwrap()).unwrap();
+    std::fs::remove_file(&states).ok();
+    std::fs::remove_file(&seg).ok();
+    let theirs: Vec<[bool; 2]> = serde_json::from_value(theirs["visible"].clone()).unwrap();
+    assert_eq!(theirs.len(), ours.len());
+    let agree = ours.iter().zip(&theirs).filter(|(a, b)| a == b).count();
+    assert_eq!(agree, ours.len(), "{agree} of {} states agree", ours.len());
+    assert!(theirs.iter().any(|v| !v[1]) && theirs.iter().any(|v| v[1]));
+}
