@@ -874,3 +874,42 @@ fn stack_ab_trains_a_first_interval() {
     assert!(std::fs::metadata(&strip).unwrap().len() > 10_000);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// A second process on a run directory that one is training: a clear error naming the first;
+/// once that one is killed, the directory is free again (the OS drops the lock).
+#[test]
+fn a_second_process_on_a_training_run_is_refused() {
+    let dir = std::env::temp_dir().join(format!("ilg-cli-lock-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    let d = dir.to_str().unwrap();
+    let mut first = Command::new(env!("CARGO_BIN_EXE_ilg"))
+        .args(["train", "examples/two-rooms.toml", "--quiet", "--out", d])
+        .args(["--set", "planner.budget_steps=100000000"])
+        .current_dir(root())
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    while !dir.join("run.json").exists() && t0.elapsed().as_secs() < 60 {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    for args in [
+        vec!["resume", d],
+        vec!["train", "examples/two-rooms.toml", "--out", d],
+    ] {
+        let o = ilg(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        let err = text(&o.stderr);
+        assert!(
+            err.contains(&format!("pid {}", first.id())) || err.contains("not empty"),
+            "{args:?}: {err}"
+        );
+    }
+    first.kill().unwrap();
+    first.wait().unwrap();
+    let o = ilg(&["resume", d, "--budget-steps", "1"]);
+    let err = text(&o.stderr);
+    assert!(!err.contains("is writing the run directory"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}

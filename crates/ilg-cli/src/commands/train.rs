@@ -44,6 +44,7 @@ pub fn resume(a: ResumeArgs) -> Result<ExitCode> {
         return baseline_hrm(&a.run, None, a.final_episodes, a.quiet);
     }
     let mut r = Run::open(&a.run)?;
+    r.lock()?;
     if let Some(b) = a.budget_steps {
         r.extend_budget(b)?;
         eprintln!("{}: budget now {b} env steps", a.run.display());

@@ -157,7 +157,7 @@ pub fn run_bc(
 ) -> Result<BcResult, RunError> {
     info.bc.validate()?;
     let mt = MazeTask::new(task).map_err(RunError::World)?;
-    run::dir::create(dir, RunKind::Bc, task_text, info, &[])?;
+    let _lock = run::dir::create(dir, RunKind::Bc, task_text, info, &[])?;
 
     let started = Instant::now();
     let data = maze_demos(&mt, &info.bc, info.header.seed)?;
@@ -326,11 +326,11 @@ pub fn run_hrm(
     final_episodes: usize,
     progress: HrmProgress,
 ) -> Result<Option<HrmResult>, RunError> {
-    let (task, info) = match start {
+    let (task, info, _lock) = match start {
         Some((task, text, info)) => {
             MazeTask::new(task).map_err(RunError::World)?;
-            run::dir::create(dir, RunKind::Hrm, text, info, &[])?;
-            (task.clone(), info.clone())
+            let lock = run::dir::create(dir, RunKind::Hrm, text, info, &[])?;
+            (task.clone(), info.clone(), lock)
         }
         None => {
             let read =
@@ -338,7 +338,7 @@ pub fn run_hrm(
             let info: HrmInfo = serde_json::from_str(&read("run.json")?)
                 .map_err(|e| RunError::Dir(format!("{}: {e}", dir.join("run.json").display())))?;
             let task = Task::parse(&dir.join("task.toml"), &read("task.toml")?)?;
-            (task, info)
+            (task, info, run::dir::lock(dir)?)
         }
     };
     let cfg = &info.hrm;

@@ -125,9 +125,57 @@ impl RunHeader {
     }
 }
 
+/// The name of a run directory's lock file.
+pub const LOCK_FILE: &str = ".lock";
+
+/// Exclusive use of a run directory by this process, held while it lives (an OS file lock on
+/// `DIR/.lock`, released by the OS if the process dies, so a killed run never stays locked).
+#[derive(Debug)]
+pub struct RunLock {
+    _file: std::fs::File,
+}
+
+/// Takes the run directory `dir` for writing, or says which process has it.
+pub fn lock(dir: &Path) -> Result<RunLock, RunError> {
+    use std::io::{Read, Seek, Write};
+    let path = dir.join(LOCK_FILE);
+    let mut file = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(&path)
+        .map_err(io(&path))?;
+    match file.try_lock() {
+        Ok(()) => {}
+        Err(std::fs::TryLockError::WouldBlock) => {
+            let mut pid = String::new();
+            file.read_to_string(&mut pid).ok();
+            let who = match pid.trim() {
+                "" => "another ilg process".to_string(),
+                p => format!("another ilg process (pid {p})"),
+            };
+            return Err(RunError::Dir(format!(
+                "{who} is writing the run directory {}: wait for it to finish, or stop it and then `ilg resume {}`",
+                dir.display(),
+                dir.display()
+            )));
+        }
+        Err(std::fs::TryLockError::Error(e)) => return Err(io(&path)(e)),
+    }
+    file.set_len(0).map_err(io(&path))?;
+    file.rewind().map_err(io(&path))?;
+    write!(file, "{}", std::process::id()).map_err(io(&path))?;
+    Ok(RunLock { _file: file })
+}
+
 /// Refuses a `dir` that exists and holds anything (a run not to be overwritten).
 pub fn ensure_new(dir: &Path) -> Result<(), RunError> {
-    if dir.exists() && std::fs::read_dir(dir).map_err(io(dir))?.next().is_some() {
+    let used = dir.exists()
+        && std::fs::read_dir(dir)
+            .map_err(io(dir))?
+            .any(|e| e.map_or(true, |e| e.file_name() != LOCK_FILE));
+    if used {
         return Err(RunError::Dir(format!(
             "run directory {} already exists and is not empty: continue it with `ilg resume {}` \
              or choose another --out",
@@ -138,17 +186,20 @@ pub fn ensure_new(dir: &Path) -> Result<(), RunError> {
     Ok(())
 }
 
-/// Makes the run directory `dir` (and its `subdirs`): task.toml holds `task_text`, run.json
-/// the kind tag followed by `info`.
+/// Makes the run directory `dir` (and its `subdirs`), locked for this process: task.toml holds
+/// `task_text`, run.json the kind tag followed by `info`. Two processes creating the same
+/// directory at once: one gets it, the other a clear error.
 pub fn create(
     dir: &Path,
     kind: RunKind,
     task_text: &str,
     info: &impl Serialize,
     subdirs: &[&str],
-) -> Result<(), RunError> {
+) -> Result<RunLock, RunError> {
     ensure_new(dir)?;
     std::fs::create_dir_all(dir).map_err(io(dir))?;
+    let lock = lock(dir)?;
+    ensure_new(dir)?;
     for s in subdirs {
         std::fs::create_dir_all(dir.join(s)).map_err(io(dir))?;
     }
@@ -161,7 +212,8 @@ pub fn create(
     }
     let json = serde_json::to_vec_pretty(&Tagged { kind, info })
         .expect("invariant: plain data serialises");
-    write_atomic(&dir.join("run.json"), &json)
+    write_atomic(&dir.join("run.json"), &json)?;
+    Ok(lock)
 }
 
 #[cfg(test)]
@@ -210,6 +262,24 @@ mod tests {
             e.to_string().contains("already exists and is not empty"),
             "{e}"
         );
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn a_locked_run_directory_refuses_a_second_writer_and_frees_on_drop() {
+        let dir = std::env::temp_dir().join(format!("ilg-lock-{}", std::process::id()));
+        std::fs::remove_dir_all(&dir).ok();
+        std::fs::create_dir_all(&dir).unwrap();
+        let held = lock(&dir).unwrap();
+        let e = lock(&dir).unwrap_err().to_string();
+        assert!(
+            e.contains(&format!("pid {}", std::process::id())) && e.contains("ilg resume"),
+            "{e}"
+        );
+        drop(held);
+        lock(&dir).unwrap();
+        // The lock file alone does not make a directory used.
+        ensure_new(&dir).unwrap();
         std::fs::remove_dir_all(&dir).ok();
     }
 }

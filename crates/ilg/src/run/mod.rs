@@ -201,6 +201,7 @@ pub struct Run {
     last_eval: Option<EvalResult>,
     elapsed_before: f64,
     started: Instant,
+    lock: Option<dir::RunLock>,
 }
 
 fn world(task: &Task) -> Result<World, RunError> {
@@ -217,8 +218,14 @@ impl Run {
     ) -> Result<Self, RunError> {
         dir::ensure_new(dir)?;
         // Build everything first, so a task that cannot run leaves no directory behind.
-        let run = Self::fresh(task, info, dir)?;
-        dir::create(dir, RunKind::Ilg, task_text, &run.info, &["checkpoints"])?;
+        let mut run = Self::fresh(task, info, dir)?;
+        run.lock = Some(dir::create(
+            dir,
+            RunKind::Ilg,
+            task_text,
+            &run.info,
+            &["checkpoints"],
+        )?);
         Ok(run)
     }
 
@@ -248,7 +255,17 @@ impl Run {
             last_eval: None,
             elapsed_before: 0.0,
             started: Instant::now(),
+            lock: None,
         })
+    }
+
+    /// Takes the run directory for writing (training on): fails, naming the other process,
+    /// if one already writes it. [`Run::create`] holds the lock already.
+    pub fn lock(&mut self) -> Result<(), RunError> {
+        if self.lock.is_none() {
+            self.lock = Some(dir::lock(&self.dir)?);
+        }
+        Ok(())
     }
 
     /// The run's learning curve, labelled by task and overrides (`ilg plot`'s legend).
@@ -325,6 +342,7 @@ impl Run {
             last_eval: state.last_eval,
             elapsed_before: state.elapsed_s,
             started: Instant::now(),
+            lock: None,
         })
     }
 
