@@ -613,10 +613,19 @@ fn baseline_bc_trains_and_rejects_bad_input() {
         "{}",
         text(&o.stderr)
     );
-    let o = ilg(&["baseline", "bc", "stack-ab"]);
+    if cfg!(not(feature = "stack")) {
+        let o = ilg(&["baseline", "bc", "stack-ab"]);
+        assert_eq!(o.status.code(), Some(2));
+        assert!(
+            text(&o.stderr).contains("without Stack support"),
+            "{}",
+            text(&o.stderr)
+        );
+    }
+    let o = ilg(&["baseline", "bc", "examples/pendulum-upright.toml"]);
     assert_eq!(o.status.code(), Some(2));
     assert!(
-        text(&o.stderr).contains("not a point-maze task"),
+        text(&o.stderr).contains("scripted demonstrator"),
         "{}",
         text(&o.stderr)
     );
@@ -911,5 +920,40 @@ fn a_second_process_on_a_training_run_is_refused() {
     let o = ilg(&["resume", d, "--budget-steps", "1"]);
     let err = text(&o.stderr);
     assert!(!err.contains("is writing the run directory"), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// BC on StackAB: demonstrations of the pick-and-place, a few gradient steps, evaluation on
+/// the true state; the run directory holds the result.
+#[cfg(feature = "stack")]
+#[test]
+fn stack_ab_bc_trains_and_evaluates() {
+    let dir = std::env::temp_dir().join(format!("ilg-cli-stack-bc-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    let d = dir.to_str().unwrap();
+    let o = ilg(&[
+        "baseline",
+        "bc",
+        "stack-ab",
+        "--demos",
+        "3",
+        "--out",
+        d,
+        "--eval-episodes",
+        "0",
+        "--final-episodes",
+        "5",
+        "--set",
+        "bc.max_steps=1000",
+        "--set",
+        "bc.val_demos=1",
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("result.json")).unwrap()).unwrap();
+    assert_eq!(r["demos"], 3);
+    assert_eq!(r["eval"]["episodes"], 5);
+    assert_eq!(r["eval"]["horizon"], 160);
+    assert!(r["train_pairs"].as_u64().unwrap() >= 3 * 200);
     std::fs::remove_dir_all(&dir).ok();
 }

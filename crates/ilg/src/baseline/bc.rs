@@ -190,6 +190,67 @@ pub fn maze_demos(mt: &MazeTask, cfg: &BcConfig, seed: u64) -> Result<DemoSet, B
     Ok(DemoSet { train, val, failed })
 }
 
+/// Stack demonstrations (`--features stack`): `cfg.demos` training and `cfg.val_demos`
+/// validation demonstrations of the scripted pick-and-place toward the task's final landmark
+/// (the cube the route grasps on top; A if none), each the paper's 200 steps long (done by
+/// ~150), pairs of the observation and the clean action (the executed one carries the ±0.1
+/// noise); demonstrations that never stack are replaced (up to 10× the number asked).
+#[cfg(feature = "stack")]
+pub fn stack_demos(
+    world: &crate::run::world::World,
+    cfg: &BcConfig,
+    seed: u64,
+) -> Result<DemoSet, BaselineError> {
+    use crate::teacher::region::Region;
+    use crate::teacher::stack::{DEMO_STEPS, Goal, demonstrate};
+    let crate::env::any::AnyEnv::Stack(env) = &world.env else {
+        unreachable!("invariant: called for Stack worlds")
+    };
+    let mut env = (**env).clone();
+    let last = *world.route.last().expect("invariant: a route has a final");
+    let grasped = world.route.iter().find_map(|&v| match world.regions[v] {
+        Some(Region::Grasp { cube, .. }) => Some(cube),
+        _ => None,
+    });
+    let top = match world.regions[last] {
+        Some(Region::Stacked { top: Some(c) }) => c,
+        _ => grasped.unwrap_or(0),
+    };
+    let goal = Goal::Stack(top);
+    let want = cfg.demos + cfg.val_demos;
+    let (mut train, mut val, mut failed, mut k) = (Pairs::default(), Pairs::default(), 0, 0u64);
+    let mut got = 0;
+    while got < want {
+        if k as usize >= 10 * want {
+            return Err(BaselineError::Demonstrations {
+                reached: got,
+                attempts: k,
+            });
+        }
+        let mut pairs = Pairs::default();
+        let reached = demonstrate(&mut env, goal, demo_seed(seed, k), DEMO_STEPS, |o, _, a| {
+            if let Some(a) = a {
+                pairs.obs.extend(o.iter().map(|&x| x as f32));
+                pairs.act.extend(a.iter().map(|&x| x as f32));
+            }
+        });
+        k += 1;
+        if reached.is_none() {
+            failed += 1;
+            continue;
+        }
+        let into = if got < cfg.demos {
+            &mut train
+        } else {
+            &mut val
+        };
+        into.obs.extend(pairs.obs);
+        into.act.extend(pairs.act);
+        got += 1;
+    }
+    Ok(DemoSet { train, val, failed })
+}
+
 /// A cloned policy: the network's output on the standardised observation, clipped to [−1, 1].
 #[derive(Debug)]
 pub struct BcPolicy {

@@ -29,6 +29,7 @@ use crate::planner::PathPolicy;
 use crate::run::dir::io;
 use crate::run::eval::{EvalResult, Trajectory, evaluate_path};
 use crate::run::maze_task::MazeTask;
+use crate::run::world::World;
 use crate::run::{self, EVAL_SEED, LabelledCurve, RunError, RunHeader, RunKind, write_atomic};
 use crate::spec::Task;
 use bc::{BcConfig, BcLearner, BcPolicy, maze_demos};
@@ -156,24 +157,25 @@ pub fn run_bc(
     progress: BcProgress,
 ) -> Result<BcResult, RunError> {
     info.bc.validate()?;
-    let mt = MazeTask::new(task).map_err(RunError::World)?;
+    if let Some(crate::env::config::EnvSpec::Gymnasium(_)) = task.env {
+        return Err(RunError::Dir(NO_DEMONSTRATOR.into()));
+    }
+    let world = World::new(task).map_err(RunError::World)?;
     let _lock = run::dir::create(dir, RunKind::Bc, task_text, info, &[])?;
 
     let started = Instant::now();
-    let data = maze_demos(&mt, &info.bc, info.header.seed)?;
+    let data = demos(&world, &info.bc, info.header.seed)?;
     let failed = data.failed;
-    let (od, ad) = (Env::obs_dim(&mt.env), Env::act_dim(&mt.env));
+    let (od, ad) = (world.env.obs_dim(), world.env.act_dim());
     let mut learner = BcLearner::new(info.bc.clone(), data, od, ad, info.header.seed);
     let evaluate = |p: &BcPolicy, episodes: usize| {
-        let policy = PathPolicy::default().then(p.clone(), mt.horizon);
-        let disks = &mt.disks;
-        let inside =
-            |v: VertexId, obs: &[f64], _: &[f64]| disks[v].is_some_and(|d| d.contains(obs));
-        let mut env = mt.env.clone();
+        let policy = PathPolicy::default().then(p.clone(), world.horizon);
+        let inside = |v: VertexId, obs: &[f64], truth: &[f64]| world.inside(v, obs, truth);
+        let mut env = world.env.clone();
         evaluate_path(
             &mut env,
             &policy,
-            &mt.route,
+            &world.route,
             &task.ilg.finals,
             &inside,
             episodes,
@@ -208,7 +210,7 @@ pub fn run_bc(
         write_rows(dir, &rows)?;
     }
     let eval = evaluate(&best, final_episodes.max(1));
-    save_bc_policy(&dir.join("policy.safetensors"), &best, mt.horizon)?;
+    save_bc_policy(&dir.join("policy.safetensors"), &best, world.horizon)?;
     let result = BcResult {
         task: task.name.clone(),
         seed: info.header.seed,
@@ -226,6 +228,22 @@ pub fn run_bc(
     write_atomic(&dir.join("result.json"), &json)?;
     Ok(result)
 }
+
+/// The demonstrations of a BC run on `world`: the maze demonstrator along the route, or the
+/// Stack pick-and-place.
+fn demos(world: &World, cfg: &BcConfig, seed: u64) -> Result<bc::DemoSet, RunError> {
+    if let Some(mt) = &world.maze {
+        return Ok(maze_demos(mt, cfg, seed)?);
+    }
+    #[cfg(feature = "stack")]
+    if let crate::env::any::AnyEnv::Stack(_) = world.env {
+        return Ok(bc::stack_demos(world, cfg, seed)?);
+    }
+    Err(RunError::Dir(NO_DEMONSTRATOR.into()))
+}
+
+const NO_DEMONSTRATOR: &str =
+    "BC needs a scripted demonstrator: point-maze and Stack tasks have one";
 
 /// Saves a BC policy (network, standardisation, whole-task horizon) under `bc`.
 pub fn save_bc_policy(path: &Path, p: &BcPolicy, horizon: usize) -> Result<(), RunError> {
