@@ -957,3 +957,89 @@ fn stack_ab_bc_trains_and_evaluates() {
     assert!(r["train_pairs"].as_u64().unwrap() >= 3 * 200);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Every file of a run directory damaged in turn (cut in half, or garbage): resume and eval
+/// fail with exit 2 and a message naming the file, never a panic; the other files are left
+/// as they were.
+#[test]
+fn damaged_run_files_give_clear_errors() {
+    let dir = std::env::temp_dir().join(format!("ilg-cli-damage-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    let run = dir.join("run");
+    let o = ilg(&[
+        "train",
+        "examples/two-rooms.toml",
+        "--set",
+        "planner.interval_length=1500",
+        "--set",
+        "planner.budget_steps=3200",
+        "--set",
+        "learner.hidden=16",
+        "--set",
+        "learner.random_steps=500",
+        "--final-episodes",
+        "10",
+        "--quiet",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let ckpt = std::fs::read_dir(run.join("checkpoints"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .max()
+        .unwrap();
+    let files = [
+        "run.json".to_string(),
+        "task.toml".to_string(),
+        format!("checkpoints/{ckpt}/state.json"),
+        format!("checkpoints/{ckpt}/learner.safetensors"),
+        format!("checkpoints/{ckpt}/policies.safetensors"),
+    ];
+    for (k, f) in files.iter().enumerate() {
+        for garbage in [false, true] {
+            let copy = dir.join(format!("copy{k}{garbage}"));
+            copy_dir(&run, &copy);
+            let path = copy.join(f);
+            let bytes = std::fs::read(&path).unwrap();
+            let damaged = if garbage {
+                b"\x00\xffnot what was written".to_vec()
+            } else {
+                bytes[..bytes.len() / 2].to_vec()
+            };
+            std::fs::write(&path, &damaged).unwrap();
+            for args in [
+                vec!["resume", copy.to_str().unwrap(), "--quiet"],
+                vec!["eval", copy.to_str().unwrap(), "--episodes", "5"],
+            ] {
+                let o = ilg(&args);
+                let err = text(&o.stderr);
+                assert_eq!(o.status.code(), Some(2), "{f} ({garbage}) {args:?}: {err}");
+                let name = std::path::Path::new(f)
+                    .file_name()
+                    .unwrap()
+                    .to_str()
+                    .unwrap();
+                assert!(
+                    err.contains(name),
+                    "{f} {args:?}: the error names it: {err}"
+                );
+                assert_eq!(std::fs::read(&path).unwrap(), damaged, "{f} left as it was");
+            }
+        }
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+fn copy_dir(from: &std::path::Path, to: &std::path::Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        let target = to.join(e.file_name());
+        if e.file_type().unwrap().is_dir() {
+            copy_dir(&e.path(), &target);
+        } else {
+            std::fs::copy(e.path(), target).unwrap();
+        }
+    }
+}

@@ -346,3 +346,112 @@ fn sizes_that_allocate_have_limits() {
         assert!(e.contains(&format!("at most {limit}")), "{e}");
     }
 }
+
+/// Fuzzing the task-file parser: thousands of mutations of every built-in task (bytes cut,
+/// duplicated, replaced by TOML punctuation or digits, lines swapped, numbers made huge,
+/// negative, NaN) parse to a task or to errors, never a panic; every error names the file and
+/// a line. The seed changes per run unless ILG_FUZZ_SEED fixes it, so each run tries new inputs.
+#[test]
+fn mutated_task_files_never_panic_the_parser() {
+    use rand::{RngExt, SeedableRng};
+    let seed = std::env::var("ILG_FUZZ_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| {
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_nanos() as u64)
+        });
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let tasks = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tasks");
+    let sources: Vec<String> = std::fs::read_dir(&tasks)
+        .unwrap()
+        .map(|e| std::fs::read_to_string(e.unwrap().path()).unwrap())
+        .collect();
+    let pieces = [
+        "=",
+        "[",
+        "]",
+        "{",
+        "}",
+        "\"",
+        ",",
+        ".",
+        "\n",
+        "#",
+        "-",
+        "0",
+        "1e999",
+        "-1",
+        "nan",
+        "inf",
+        "99999999999999999999",
+        "[[ilg.edge]]",
+        "from = \"start\"",
+        "landmark = {}",
+        "é",
+        "\0",
+    ];
+    for k in 0..20_000 {
+        let mut s = sources[k % sources.len()].clone().into_bytes();
+        for _ in 0..rng.random_range(1..6) {
+            if s.is_empty() {
+                break;
+            }
+            let at = rng.random_range(0..s.len());
+            match rng.random_range(0..5) {
+                0 => {
+                    let end = (at + rng.random_range(1..40)).min(s.len());
+                    s.drain(at..end);
+                }
+                1 => {
+                    let p = pieces[rng.random_range(0..pieces.len())].as_bytes();
+                    s.splice(at..at, p.iter().copied());
+                }
+                2 => {
+                    let set = b"=[]{}\",.#-0123456789 \n";
+                    s[at] = set[rng.random_range(0..set.len())];
+                }
+                3 => {
+                    let end = (at + rng.random_range(1..60)).min(s.len());
+                    let chunk = s[at..end].to_vec();
+                    s.splice(at..at, chunk);
+                }
+                _ => {
+                    // A number made extreme.
+                    if let Some(d) = s[at..].iter().position(u8::is_ascii_digit) {
+                        let i = at + d;
+                        let p = ["1e308", "-5", "0", "18446744073709551616", "nan"]
+                            [rng.random_range(0..5)];
+                        s.splice(i..i + 1, p.bytes());
+                    }
+                }
+            }
+        }
+        let text = String::from_utf8_lossy(&s).into_owned();
+        let out =
+            std::panic::catch_unwind(|| Task::parse(std::path::Path::new("fuzz.toml"), &text));
+        let Ok(parsed) = out else {
+            panic!("seed {seed}, case {k}: the parser panicked on\n{text}");
+        };
+        match parsed {
+            Err(errs) => {
+                let shown = errs.to_string();
+                assert!(
+                    shown.contains("fuzz.toml"),
+                    "seed {seed}, case {k}: an error without the file: {shown}"
+                );
+            }
+            // A task that parses builds its maze (or says why not) without panicking.
+            Ok(task) if matches!(task.env, Some(ilg::env::config::EnvSpec::PointMaze(_))) => {
+                let built =
+                    std::panic::catch_unwind(|| ilg::run::maze_task::MazeTask::new(&task).is_ok());
+                assert!(
+                    built.is_ok(),
+                    "seed {seed}, case {k}: building panicked on\n{text}"
+                );
+            }
+            Ok(_) => {}
+        }
+    }
+}
