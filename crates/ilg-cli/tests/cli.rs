@@ -427,7 +427,22 @@ fn train_seeds_runs_one_child_per_seed() {
     );
     let o = ilg(&["eval", s3.to_str().unwrap(), "--episodes", "20"]);
     assert!(o.status.success(), "{}", text(&o.stderr));
-    assert!(s3.join("eval.json").exists() || text(&o.stdout).contains("no final landmark"));
+    // eval.json exactly when the run has a path to a final landmark (result.json says).
+    let result: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(s3.join("result.json")).unwrap()).unwrap();
+    let reached = result["path"].as_array().is_some_and(|p| !p.is_empty());
+    assert_eq!(
+        s3.join("eval.json").exists(),
+        reached,
+        "{}",
+        text(&o.stdout)
+    );
+    assert_eq!(
+        text(&o.stdout).contains("no final landmark"),
+        !reached,
+        "{}",
+        text(&o.stdout)
+    );
     let o = ilg(&["train", "examples/two-rooms.toml", "--seeds", "4-2"]);
     assert_eq!(o.status.code(), Some(2));
     let o = ilg(&[
@@ -780,7 +795,7 @@ fn baseline_hrm_trains_resumes_and_tabulates() {
     ]);
     assert!(o.status.success(), "{}", text(&o.stderr));
     assert!(
-        text(&o.stdout).contains("in 1000 env steps"),
+        text(&o.stdout).contains("final hierarchy after 1000 env steps"),
         "{}",
         text(&o.stdout)
     );

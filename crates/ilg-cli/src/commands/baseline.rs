@@ -138,15 +138,17 @@ pub(crate) fn baseline_hrm(
         .expect("invariant: the progress callback never stops the run");
     bar.finish_and_clear();
     println!(
-        "{} HRM seed {}: whole-task success {:.3} over {} rollouts (horizon {}) of the hierarchy \
-         evaluated best (at {} env steps) in {} env steps; {:.0} s; run directory {}",
+        "{} HRM seed {}: whole-task success {:.3} over {} rollouts (horizon {}) of the final \
+         hierarchy after {} env steps (best evaluation during training {:.2} at {} steps, not \
+         reported); {:.0} s; run directory {}",
         r.task,
         r.seed,
         r.success_rate,
         r.episodes,
         r.horizon,
-        r.best_step,
         r.env_steps,
+        r.best_success,
+        r.best_step,
         r.wall_s,
         dir.display()
     );

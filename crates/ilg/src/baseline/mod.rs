@@ -319,9 +319,12 @@ pub struct HrmResult {
     pub seed: u64,
     /// Env steps trained.
     pub env_steps: u64,
-    /// Env steps of the kept (best-evaluated) hierarchy.
+    /// Env steps at the best evaluation during training (a diagnostic, not what is reported).
     pub best_step: u64,
-    /// Any-time whole-task success of the kept hierarchy over `episodes` rollouts.
+    /// That best evaluation's success (over `eval_episodes` rollouts; a diagnostic).
+    #[serde(default)]
+    pub best_success: f64,
+    /// Any-time whole-task success of the final hierarchy over `episodes` rollouts.
     pub success_rate: f64,
     /// Rollouts of that evaluation.
     pub episodes: usize,
@@ -337,7 +340,8 @@ pub type HrmProgress<'a> = &'a mut dyn FnMut(&HrmRow) -> bool;
 
 /// Starts (`resume` false: `dir` new or empty) or continues (from `dir`'s checkpoint) an HRM
 /// run; trains to the budget, evaluating and checkpointing every `eval_every` env steps, then
-/// evaluates the best-evaluated hierarchy over `final_episodes` rollouts.
+/// evaluates the final hierarchy over `final_episodes` rollouts (the paper's protocol; the
+/// best evaluation during training is recorded, not reported).
 pub fn run_hrm(
     dir: &Path,
     start: Option<(&Task, &str, &HrmInfo)>,
@@ -424,22 +428,26 @@ pub fn run_hrm(
             return Ok(None);
         }
     }
-    agent.set_acting(&best.0.0, &best.0.1);
+    // The paper reports HRM's final hierarchy (Table 4: "final success rates"); the best
+    // evaluation during training is kept only as a diagnostic (best_step, best_success), since
+    // choosing by evaluations would leak the selection into the number.
     let episodes = final_episodes.max(1);
     let success_rate = agent.evaluate(&mt.env, mt.horizon, episodes, EVAL_SEED);
+    let (actors, meta) = agent.snapshot();
     let mut tf = TensorFile::default();
-    for (e, a) in best.0.0.iter().enumerate() {
+    for (e, a) in actors.iter().enumerate() {
         tf.f32(format!("hrm.option{e}"), &a.params);
         tf.meta(format!("hrm.option{e}.sizes"), &a.sizes);
     }
-    tf.f32("hrm.meta".into(), &best.0.1.params);
-    tf.meta("hrm.meta.sizes".into(), &best.0.1.sizes);
+    tf.f32("hrm.meta".into(), &meta.params);
+    tf.meta("hrm.meta.sizes".into(), &meta.sizes);
     tf.write(&dir.join("policy.safetensors"))?;
     let result = HrmResult {
         task: task.name.clone(),
         seed: info.header.seed,
         env_steps: agent.steps,
         best_step: best.2,
+        best_success: best.1,
         success_rate,
         episodes,
         horizon: mt.horizon,

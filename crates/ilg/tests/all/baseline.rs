@@ -204,8 +204,8 @@ fn hrm_stopped_and_resumed_equals_an_uninterrupted_run() {
     let (la, lb) = (last(&a), last(&b));
     assert!(la == lb, "the agents differ after the resume");
     assert!(
-        la.0 != weights(&a).0,
-        "the actor trained after its first evaluation"
+        la.0 == weights(&a).0,
+        "the policy kept is the final hierarchy (the paper's protocol), not a selected one"
     );
     for d in [a, b] {
         std::fs::remove_dir_all(d).ok();

@@ -104,7 +104,10 @@ fn a_run_killed_after_its_first_interval_and_resumed_equals_an_uninterrupted_one
         std::fs::read(a.join("teacher.jsonl")).unwrap(),
         std::fs::read(b.join("teacher.jsonl")).unwrap()
     );
-    if a.join("policy.safetensors").exists() {
+    // The final path policy is written exactly when a final was reached, the same in both.
+    assert_eq!(a.join("policy.safetensors").exists(), whole.eval.is_some());
+    assert_eq!(b.join("policy.safetensors").exists(), whole.eval.is_some());
+    if whole.eval.is_some() {
         assert_eq!(
             std::fs::read(a.join("policy.safetensors")).unwrap(),
             std::fs::read(b.join("policy.safetensors")).unwrap()
