@@ -892,10 +892,14 @@ fn stack_ab_trains_a_first_interval() {
         let o = ilg(&args);
         assert!(o.status.success(), "{args:?}: {}", text(&o.stderr));
     }
-    let strip = dir.join("strip.png");
-    let o = ilg(&["render", "stack-ab", "-o", strip.to_str().unwrap()]);
-    assert!(o.status.success(), "{}", text(&o.stderr));
-    assert!(std::fs::metadata(&strip).unwrap().len() > 10_000);
+    if std::env::var_os("ILG_STACK_NO_GL").is_none() {
+        let strip = dir.join("strip.png");
+        let o = ilg(&["render", "stack-ab", "-o", strip.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", text(&o.stderr));
+        assert!(std::fs::metadata(&strip).unwrap().len() > 10_000);
+    } else {
+        eprintln!("skipped the strip: ILG_STACK_NO_GL (no offscreen rendering here)");
+    }
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -220,6 +220,10 @@ fn resets_follow_robosuites_distribution() {
 
 #[test]
 fn occlusion_agrees_with_robosuites_segmentation_render() {
+    if std::env::var_os("ILG_STACK_NO_GL").is_some() {
+        eprintln!("skipped: ILG_STACK_NO_GL (no offscreen rendering here)");
+        return;
+    }
     let mut e = env(true);
     let mut qpos: Vec<Vec<f64>> = Vec::new();
     let mut ours = Vec::new();
