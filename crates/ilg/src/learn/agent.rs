@@ -89,7 +89,9 @@ pub struct ActorCritic {
     s: Scratch,
 }
 
-/// Buffers reused by every update, so the hot loop does not allocate.
+/// Buffers reused by every update, so the hot loop does not allocate. Each call site with its
+/// own batch size has its own buffers: a buffer shared between batch sizes shrinks and is
+/// zero-filled again as it regrows, every step (7% of a Stack run's time went to that memset).
 #[derive(Debug, Clone, Default)]
 struct Scratch {
     ws: Workspace,
@@ -97,9 +99,21 @@ struct Scratch {
     next: Vec<f32>,
     x: Vec<f32>,
     noise: Vec<f32>,
+    /// The critic step's actor samples (next and window-end observations, examples).
     sample: ActorSample,
+    /// The actor step's samples.
+    asample: ActorSample,
+    /// Acting, one observation at a time.
+    act: ActorSample,
+    /// The critic step's critic activations.
     cache: [MlpCache; 2],
+    /// The actor step's critic activations, and the rows of them one critic backs.
+    acache: [MlpCache; 2],
+    gcache: MlpCache,
+    /// Target-network activations.
     tcache: MlpCache,
+    /// The deterministic action, one observation at a time.
+    mcache: MlpCache,
     grads: Vec<f32>,
     critic_grads: [Vec<f32>; 2],
     dy: Vec<f32>,
@@ -163,7 +177,7 @@ impl ActorCritic {
         s.obs.extend(obs.iter().map(|&x| x as f32));
         let mut a = [0.0f32; 32];
         let ad = self.cfg.act_dim;
-        actor::act_mean(&self.actor, &s.obs, &mut s.tcache, &mut s.ws, &mut a[..ad]);
+        actor::act_mean(&self.actor, &s.obs, &mut s.mcache, &mut s.ws, &mut a[..ad]);
         for (o, &v) in action.iter_mut().zip(&a[..ad]) {
             *o = v as f64;
         }
@@ -179,8 +193,8 @@ impl ActorCritic {
         for _ in 0..ad {
             s.noise.push(self.rng.sample(StandardNormal));
         }
-        actor::sample(&self.actor, &s.obs, 1, &s.noise, &mut s.sample, &mut s.ws);
-        for (o, &v) in action.iter_mut().zip(&s.sample.action) {
+        actor::sample(&self.actor, &s.obs, 1, &s.noise, &mut s.act, &mut s.ws);
+        for (o, &v) in action.iter_mut().zip(&s.act.action) {
             *o = v as f64;
         }
     }
@@ -419,10 +433,10 @@ impl ActorCritic {
         for &i in idx {
             s.obs.extend_from_slice(replay.obs(i));
         }
-        actor::sample(&self.actor, &s.obs, b, &s.noise, &mut s.sample, &mut s.ws);
-        Self::concat(&mut s.x, &s.obs, &s.sample.action, od, ad);
+        actor::sample(&self.actor, &s.obs, b, &s.noise, &mut s.asample, &mut s.ws);
+        Self::concat(&mut s.x, &s.obs, &s.asample.action, od, ad);
         for k in 0..2 {
-            self.critic[k].forward(&s.x, b, &mut s.cache[k], &mut s.ws);
+            self.critic[k].forward(&s.x, b, &mut s.acache[k], &mut s.ws);
         }
         // Which critic each row's objective comes from, and d(objective)/d(critic output).
         let mut which = std::mem::take(&mut s.which);
@@ -433,7 +447,7 @@ impl ActorCritic {
         dv.resize(b, 0.0);
         let mut value = 0.0;
         for r in 0..b {
-            let (z0, z1) = (s.cache[0].output()[r], s.cache[1].output()[r]);
+            let (z0, z1) = (s.acache[0].output()[r], s.acache[1].output()[r]);
             let (v0, v1) = if classifier {
                 (sigmoid(z0), sigmoid(z1))
             } else {
@@ -454,11 +468,11 @@ impl ActorCritic {
             if s.rows.is_empty() {
                 continue;
             }
-            s.cache[k].gather(&s.rows, &mut s.tcache);
+            s.acache[k].gather(&s.rows, &mut s.gcache);
             s.dy.clear();
             s.dy.extend(s.rows.iter().map(|&r| -dv[r] / b as f32));
             s.dx.resize(s.rows.len() * (od + ad), 0.0);
-            self.critic[k].backward(&mut s.tcache, &s.dy, None, Some(&mut s.dx), &mut s.ws);
+            self.critic[k].backward(&mut s.gcache, &s.dy, None, Some(&mut s.dx), &mut s.ws);
             for (j, &r) in s.rows.iter().enumerate() {
                 for i in 0..ad {
                     s.da[r * ad + i] = s.dx[j * (od + ad) + od + i];
@@ -470,10 +484,10 @@ impl ActorCritic {
         s.dlp.clear();
         s.dlp.resize(b, alpha / b as f32);
         s.grads.resize(self.actor.params.len(), 0.0);
-        let mean_lp = s.sample.log_prob.iter().map(|&x| x as f64).sum::<f64>() / b as f64;
+        let mean_lp = s.asample.log_prob.iter().map(|&x| x as f64).sum::<f64>() / b as f64;
         actor::backward(
             &self.actor,
-            &mut s.sample,
+            &mut s.asample,
             &s.da,
             &s.dlp,
             &mut s.grads,
@@ -488,7 +502,7 @@ impl ActorCritic {
     /// SAC's temperature step towards the target entropy, from the last actor step's log π.
     pub fn temperature_step(&mut self, target_entropy: f32) -> Metrics {
         let _ftz = FlushDenormals::new();
-        let lp = &self.s.sample.log_prob;
+        let lp = &self.s.asample.log_prob;
         let mean_lp = lp.iter().sum::<f32>() / lp.len() as f32;
         let alpha = self.log_alpha.exp();
         // loss = α·(−mean log π − H̄): d/d ln α = α·(−mean log π − H̄).
