@@ -256,3 +256,54 @@ fn occlusion_agrees_with_robosuites_segmentation_render() {
     assert_eq!(agree, ours.len(), "{agree} of {} states agree", ours.len());
     assert!(theirs.iter().any(|v| !v[1]) && theirs.iter().any(|v| v[1]));
 }
+
+#[test]
+fn stackchoice_illustrations_follow_the_path() {
+    use ilg::env::cubes::GraspRule;
+    use ilg::teacher::Teacher;
+    use ilg::teacher::region::Region;
+    use ilg::teacher::stack::StackTeacher;
+    // start, grasp A, grasp B, stack (either order), as in StackChoice.
+    let regions = vec![
+        None,
+        Some(Region::Grasp {
+            cube: 0,
+            rule: GraspRule::Bottom,
+        }),
+        Some(Region::Grasp {
+            cube: 1,
+            rule: GraspRule::Bottom,
+        }),
+        Some(Region::Stacked { top: None }),
+    ];
+    let names = ["start", "grasp A", "grasp B", "stack"]
+        .map(String::from)
+        .to_vec();
+    let mut t = StackTeacher::new(names, regions, env(false), 3);
+    let (a_pos, b_pos) = (32, 39);
+    for (path, top) in [(vec![0, 1], 0), (vec![0, 2], 1)] {
+        let ill = t.request_illustration(3, &path, 4).unwrap();
+        assert_eq!(ill.len(), 4);
+        for o in &ill {
+            let (za, zb) = (o[a_pos + 2], o[b_pos + 2]);
+            let (hi, lo) = if top == 0 { (za, zb) } else { (zb, za) };
+            assert!(
+                hi > lo + 0.03,
+                "path {path:?}: the grasped cube is on top ({za}, {zb})"
+            );
+        }
+        // The same request, the same answer.
+        assert_eq!(t.request_illustration(3, &path, 4).unwrap(), ill);
+    }
+    // Grasp illustrations: that cube's bottom lifted ≥ 0.021 m.
+    for (v, c) in [(1, 0), (2, 1)] {
+        for o in t.request_illustration(v, &[0], 3).unwrap() {
+            let z = o[if c == 0 { a_pos } else { b_pos } + 2];
+            assert!(
+                z - 0.02 - 0.8 >= 0.021,
+                "grasp {c}: bottom at {}",
+                z - 0.02 - 0.8
+            );
+        }
+    }
+}
