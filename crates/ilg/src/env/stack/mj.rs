@@ -407,8 +407,8 @@ impl Data {
         unsafe { c::mj_fullM(self.m(), out.as_mut_ptr(), self.raw().qM) }
     }
     /// Casts rays from `from` along each direction in `dirs` (3 per ray) and writes the first
-    /// geom hit (−1 for none) of each. `groups[g]` enables geom group g; geoms of body
-    /// `exclude` (if any) are ignored.
+    /// geom hit (−1 for none) of each, and its distance into `dist`. `groups[g]` enables geom
+    /// group g; geoms of body `exclude` (if any) are ignored.
     pub fn rays(
         &mut self,
         from: [f64; 3],
@@ -416,10 +416,11 @@ impl Data {
         groups: &[u8; 6],
         exclude: Option<usize>,
         hit: &mut Vec<i32>,
+        dist: &mut Vec<f64>,
     ) {
         let n = dirs.len() / 3;
         hit.resize(n, -1);
-        let mut dist = vec![0.0; n];
+        dist.resize(n, 0.0);
         if n == 0 {
             return;
         }

@@ -194,7 +194,7 @@ pub struct StackEnv {
     data: Data,
     osc: Osc,
     ctrl: Vec<f64>,
-    rays: (Vec<f64>, Vec<i32>),
+    rays: view::Rays,
     visible: [bool; 2],
 }
 
@@ -209,7 +209,7 @@ impl StackEnv {
             spec,
             data,
             osc,
-            rays: (Vec::new(), Vec::new()),
+            rays: view::Rays::default(),
             visible: [true; 2],
         }
     }
@@ -318,16 +318,10 @@ impl StackEnv {
         d.qpos_mut().copy_from_slice(qpos);
         d.forward();
         let s = self.scene.clone();
-        let (dirs, hits) = &mut self.rays;
+        let rays = &mut self.rays;
         std::array::from_fn(|c| {
-            s.camera.sees(
-                &mut d,
-                s.cube_geom[c],
-                [HALF; 3],
-                s.cube_body[c],
-                dirs,
-                hits,
-            )
+            s.camera
+                .sees(&mut d, s.cube_geom[c], [HALF; 3], s.cube_body[c], rays)
         })
     }
 
@@ -402,15 +396,14 @@ impl StackEnv {
             return;
         }
         let s = self.scene.clone();
-        let (dirs, hits) = &mut self.rays;
+        let rays = &mut self.rays;
         for c in 0..2 {
             self.visible[c] = s.camera.sees(
                 &mut self.data,
                 s.cube_geom[c],
                 [HALF; 3],
                 s.cube_body[c],
-                dirs,
-                hits,
+                rays,
             );
         }
         mask(obs, self.visible);

@@ -12,6 +12,14 @@ pub const SIZE: usize = 84;
 /// meshes (group 0) hidden.
 const GROUPS: [u8; 6] = [0, 1, 1, 0, 0, 0];
 
+/// Buffers a test reuses: ray directions, first hits, distances.
+#[derive(Debug, Clone, Default)]
+pub struct Rays {
+    dirs: Vec<f64>,
+    hits: Vec<i32>,
+    dist: Vec<f64>,
+}
+
 /// The camera and image the test uses.
 #[derive(Debug, Clone)]
 pub struct Camera {
@@ -63,16 +71,16 @@ impl Camera {
     }
 
     /// Does the camera see any pixel of the box geom `geom` (half-sizes `half`), owned by
-    /// `body`? `dirs` and `hits` are scratch buffers.
+    /// `body`? `rays` holds reused buffers.
     pub fn sees(
         &self,
         d: &mut Data,
         geom: usize,
         half: [f64; 3],
         body: usize,
-        dirs: &mut Vec<f64>,
-        hits: &mut Vec<i32>,
+        rays: &mut Rays,
     ) -> bool {
+        let Rays { dirs, hits, dist } = rays;
         let (cp, cm) = (d.cam_xpos(self.id), d.cam_xmat(self.id));
         let (gp, gm) = (d.geom_xpos(geom), d.geom_xmat(geom));
         // The image box of the geom's 8 corners.
@@ -133,7 +141,7 @@ impl Camera {
         };
         dirs.clear();
         self.push_ray(dirs, ci, cj, &cm, c);
-        d.rays(cp, dirs, &GROUPS, self.inside, hits);
+        d.rays(cp, dirs, &GROUPS, self.inside, hits, dist);
         if seen(hits) {
             return true;
         }
@@ -145,7 +153,7 @@ impl Camera {
                 }
             }
         }
-        d.rays(cp, dirs, &GROUPS, self.inside, hits);
+        d.rays(cp, dirs, &GROUPS, self.inside, hits, dist);
         seen(hits)
     }
 
