@@ -285,3 +285,71 @@ fn bf16_updates_are_deterministic_and_close_to_f32() {
             .fold(0.0f32, f32::max);
     assert!(worst < 3e-3, "bf16 and f32 parameters differ by {worst}");
 }
+
+/// Golden values of RCE's critic loss (`rce.md`, after google-research `rce_agent.py`), on
+/// critics made constant (all weights 0, the output bias set), so every quantity is a number
+/// computed here by hand from the formulas:
+///   target c_i = (σ(t_i) + γⁿ σ(t_i)) / 2 on full n-step windows, c = max(c_1, c_2),
+///   w = c / (1 − c), label y = γw / (γw + 1), replay weight 1 + γw, example label 1 and
+///   weight 1 − γ, L = ½ · 1/(2B) · Σ weight · [BCE(σ(o_1), label) + BCE(σ(o_2), label)].
+/// With t = (0.3, −0.4), o = (0.2, 0.7), γ = 0.99, n = 10:
+///   σ(0.3) = 0.574442516811659, c = 0.574442516811659 · (1 + 0.99¹⁰)/2 = 0.547283…,
+///   w = c/(1 − c), y = 0.99w/(0.99w + 1), and L = ¼ · [(1 + 0.99w)(BCE(σ(0.2), y) +
+///   BCE(σ(0.7), y)) + 0.01 (BCE(σ(0.2), 1) + BCE(σ(0.7), 1))].
+#[test]
+fn rce_critic_loss_equals_the_formula_by_hand() {
+    let (od, ad) = (2, 1);
+    let mut ac = small(od, ad, 5);
+    let set = |net: &mut ilg::learn::mlp::Mlp, bias: f32| {
+        net.params.iter_mut().for_each(|p| *p = 0.0);
+        *net.params.last_mut().unwrap() = bias;
+    };
+    let (t, o) = ([0.3f32, -0.4], [0.2f32, 0.7]);
+    for k in 0..2 {
+        set(&mut ac.target[k], t[k]);
+        set(&mut ac.critic[k], o[k]);
+    }
+    // One episode of 40 steps: windows of 10 from the first 20 steps are all full.
+    let mut r = Replay::new(od, ad, 100);
+    for s in 0..40 {
+        let x = s as f64 / 40.0;
+        r.push(&[x, -x], &[0.5], 0.0, &[x + 0.01, -x], false);
+    }
+    r.end_episode();
+    let idx: Vec<usize> = (0..8).collect();
+    let examples = vec![vec![0.9f32, -0.9], vec![0.1, 0.2]];
+    let m = ac.rce_critic_grads(&r, &idx, 10, Combine::Max, &examples);
+    let got = m.iter().find(|(k, _)| *k == "critic_loss").unwrap().1;
+
+    let sig = |z: f64| 1.0 / (1.0 + (-z).exp());
+    let bce = |p: f64, y: f64| -(y * p.ln() + (1.0 - y) * (1.0 - p).ln());
+    let gamma: f64 = 0.99;
+    let gn = gamma.powi(10);
+    let c = (0..2)
+        .map(|k| (sig(t[k] as f64) + gn * sig(t[k] as f64)) / 2.0)
+        .fold(f64::MIN, f64::max);
+    assert!((c - 0.574442516811659 * (1.0 + gn) / 2.0).abs() < 1e-7);
+    let w = c / (1.0 - c);
+    let y = gamma * w / (gamma * w + 1.0);
+    let (p1, p2) = (sig(o[0] as f64), sig(o[1] as f64));
+    let want = 0.25
+        * ((1.0 + gamma * w) * (bce(p1, y) + bce(p2, y))
+            + (1.0 - gamma) * (bce(p1, 1.0) + bce(p2, 1.0)));
+    assert!(
+        (got - want).abs() < 1e-5 * want,
+        "critic loss {got} vs the formula's {want}"
+    );
+    // The same with the min combinator picks the other target critic.
+    let m = ac.rce_critic_grads(&r, &idx, 10, Combine::Min, &examples);
+    let got_min = m.iter().find(|(k, _)| *k == "critic_loss").unwrap().1;
+    let c = (sig(t[1] as f64) + gn * sig(t[1] as f64)) / 2.0;
+    let w = c / (1.0 - c);
+    let y = gamma * w / (gamma * w + 1.0);
+    let want_min = 0.25
+        * ((1.0 + gamma * w) * (bce(p1, y) + bce(p2, y))
+            + (1.0 - gamma) * (bce(p1, 1.0) + bce(p2, 1.0)));
+    assert!(
+        (got_min - want_min).abs() < 1e-5 * want_min,
+        "min: {got_min} vs {want_min}"
+    );
+}
