@@ -30,6 +30,13 @@ pub struct Edge {
     pub to: VertexId,
 }
 
+/// The most vertices a task's ILG may have (a teacher illustrates each landmark by hand).
+pub const MAX_VERTICES: usize = 10_000;
+/// The most edges.
+pub const MAX_EDGES: usize = 100_000;
+/// Above this many vertices the diameter (one BFS per vertex) is not computed.
+pub const DIAMETER_VERTICES: usize = 2_000;
+
 /// A validated Illustrated Landmark Graph: every name resolved, no self-loops, at least one
 /// final reachable from the source.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -120,7 +127,18 @@ impl Ilg {
 
     /// Breadth-first distances (in edges) from `starts`; along edges, or against them if `reverse`.
     fn bfs(&self, starts: &[VertexId], reverse: bool) -> Vec<Option<usize>> {
-        let mut dist = vec![None; self.vertices.len()];
+        let n = self.vertices.len();
+        // Adjacency once, so the search is O(V + E).
+        let mut adj: Vec<Vec<VertexId>> = vec![Vec::new(); n];
+        for e in &self.edges {
+            let (a, b) = if reverse {
+                (e.to, e.from)
+            } else {
+                (e.from, e.to)
+            };
+            adj[a].push(b);
+        }
+        let mut dist = vec![None; n];
         let mut queue = VecDeque::new();
         for &s in starts {
             dist[s] = Some(0);
@@ -128,13 +146,8 @@ impl Ilg {
         }
         while let Some(x) = queue.pop_front() {
             let d = dist[x].expect("invariant: queued vertices have a distance");
-            for e in &self.edges {
-                let (a, b) = if reverse {
-                    (e.to, e.from)
-                } else {
-                    (e.from, e.to)
-                };
-                if a == x && dist[b].is_none() {
+            for &b in &adj[x] {
+                if dist[b].is_none() {
                     dist[b] = Some(d + 1);
                     queue.push_back(b);
                 }
@@ -182,6 +195,7 @@ impl Ilg {
 
     /// The diameter: the longest shortest path (in edges) between any two vertices where the
     /// second is reachable from the first (Appendix B uses it to bound exploitation_bonus).
+    /// One BFS per vertex: O(V·(V + E)).
     pub fn diameter(&self) -> usize {
         (0..self.vertices.len())
             .flat_map(|s| self.bfs(&[s], false))

@@ -5,5 +5,5 @@
 mod ilg;
 mod landmark;
 
-pub use ilg::{Edge, EdgeId, Ilg, Vertex, VertexId};
+pub use ilg::{DIAMETER_VERTICES, Edge, EdgeId, Ilg, MAX_EDGES, MAX_VERTICES, Vertex, VertexId};
 pub use landmark::{Cube, Landmark, StackOrder};

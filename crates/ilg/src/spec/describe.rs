@@ -68,7 +68,16 @@ impl Task {
         if paths.len() > LISTED_PATHS {
             s += &format!("            ... and {} more\n", paths.len() - LISTED_PATHS);
         }
-        s += &format!("  diameter  {}\n", g.diameter());
+        let diameter = (g.len() <= crate::graph::DIAMETER_VERTICES).then(|| g.diameter());
+        match diameter {
+            Some(d) => s += &format!("  diameter  {d}\n"),
+            None => {
+                s += &format!(
+                    "  diameter  not computed (more than {} vertices)\n",
+                    crate::graph::DIAMETER_VERTICES
+                )
+            }
+        }
         let p = &self.planner;
         s += &format!(
             "  planner   illustrations {}, episode_length {}, interval_length {}, intervals_limit {}, \
@@ -81,8 +90,11 @@ impl Task {
             p.estimation_queries,
             p.budget_steps
         );
-        let bound = p.intervals_limit as f64 + g.diameter() as f64 * p.edge_extension_penalty;
-        if p.exploitation_bonus <= bound {
+        if let Some(d) = diameter
+            && p.exploitation_bonus
+                <= p.intervals_limit as f64 + d as f64 * p.edge_extension_penalty
+        {
+            let bound = p.intervals_limit as f64 + d as f64 * p.edge_extension_penalty;
             s += &format!(
                 "  note      exploitation_bonus {} is not above intervals_limit + diameter * \
                  edge_extension_penalty = {bound}, Appendix B's advice for a strictly best-first \

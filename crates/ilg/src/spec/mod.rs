@@ -194,6 +194,20 @@ impl Task {
             .map_err(|e| SpecErrors(vec![at(e.span(), e.message().trim_end().to_string())]))?;
         let mut errors = Vec::new();
 
+        // Sizes first: a graph past these is an input error, not a job (and one error, not
+        // one per vertex).
+        let (nv, ne) = (raw.ilg.vertices.len(), raw.ilg.edges.len());
+        if nv > crate::graph::MAX_VERTICES || ne > crate::graph::MAX_EDGES {
+            return Err(SpecErrors(vec![at(
+                Some(raw.ilg.source.span()),
+                format!(
+                    "the ILG has {nv} vertices and {ne} edges: at most {} vertices and {} edges",
+                    crate::graph::MAX_VERTICES,
+                    crate::graph::MAX_EDGES
+                ),
+            )]));
+        }
+
         // Vertices: unique names.
         let mut index: HashMap<&str, VertexId> = HashMap::new();
         let mut vertices = Vec::new();

@@ -455,3 +455,38 @@ fn mutated_task_files_never_panic_the_parser() {
         }
     }
 }
+
+/// A graph at the size limit is checked and described quickly (searches are O(V + E); the
+/// diameter is skipped above 2,000 vertices); one vertex more is a single clear error.
+#[test]
+fn a_huge_graph_is_bounded() {
+    let chain = |n: usize| {
+        let mut s = String::from(
+            "name = \"chain\"\n\n[env.point-maze]\nlayout = { diagonal = 3 }\nstart = { room = [2, 0] }\n\n[ilg]\nsource = \"v0\"\n",
+        );
+        for i in 0..n {
+            s += &format!("\n[[ilg.vertex]]\nname = \"v{i}\"\n");
+            if i > 0 {
+                s += "landmark = { room = [1, 1] }\n";
+            }
+        }
+        for i in 1..n {
+            s += &format!("\n[[ilg.edge]]\nfrom = \"v{}\"\nto = \"v{i}\"\n", i - 1);
+        }
+        s
+    };
+    let n = ilg::graph::MAX_VERTICES;
+    let t = Task::parse(Path::new("chain.toml"), &chain(n)).unwrap();
+    assert_eq!(t.ilg.len(), n);
+    let shown = t.summary();
+    assert!(
+        shown.contains("diameter  not computed"),
+        "{}",
+        &shown[shown.len() - 400..]
+    );
+    let e = errors(&chain(n + 1)).to_string();
+    assert!(
+        e.contains("at most 10000 vertices") && e.matches("error:").count() == 1,
+        "{e}"
+    );
+}
