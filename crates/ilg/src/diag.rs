@@ -75,16 +75,23 @@ impl fmt::Display for Diagnostic {
 #[derive(Debug, Clone, PartialEq)]
 pub struct SpecErrors(pub Vec<Diagnostic>);
 
+/// Errors shown in full; the rest are counted (a file with one mistake repeated thousands of
+/// times should not flood the terminal).
+pub const SHOWN_ERRORS: usize = 50;
+
 impl fmt::Display for SpecErrors {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        for (i, d) in self.0.iter().enumerate() {
+        for (i, d) in self.0.iter().take(SHOWN_ERRORS).enumerate() {
             if i > 0 {
                 writeln!(f)?;
             }
             write!(f, "error: {d}")?;
         }
-        if self.0.len() > 1 {
-            write!(f, "\n{} errors", self.0.len())?;
+        let n = self.0.len();
+        if n > SHOWN_ERRORS {
+            write!(f, "\n... and {} more errors ({n} errors)", n - SHOWN_ERRORS)?;
+        } else if n > 1 {
+            write!(f, "\n{n} errors")?;
         }
         Ok(())
     }
@@ -95,6 +102,20 @@ impl std::error::Error for SpecErrors {}
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_flood_of_errors_shows_the_first_fifty_and_counts_the_rest() {
+        let src = "a = 1\n";
+        let e = SpecErrors(
+            (0..500)
+                .map(|i| Diagnostic::new(Path::new("t.toml"), src, Some(0..1), format!("bad {i}")))
+                .collect(),
+        )
+        .to_string();
+        assert_eq!(e.matches("error:").count(), SHOWN_ERRORS);
+        assert!(e.contains("bad 49") && !e.contains("bad 50"), "{e}");
+        assert!(e.ends_with("... and 450 more errors (500 errors)"), "{e}");
+    }
 
     #[test]
     fn places_a_span_on_its_line_and_column() {
