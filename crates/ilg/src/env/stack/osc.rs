@@ -2,7 +2,8 @@
 //! of the arm's pose (OSC_POSE: kp 150, damping ratio 1, fixed impedance, delta input in the
 //! robot base's frame, goal from the achieved pose) and the gripper's "GRIP" controller.
 //!
-//! What makes it equal robosuite's to ~1e-12 (`docs/stack.md` lists how each was found):
+//! What makes its controls equal robosuite's (to ~1e-12 on most steps of the fixture, 5.4e-9 at
+//! worst; `docs/stack.md` says how each point was found):
 //! - the goal is set once per env step, after the first substep's `mj_step1`;
 //! - `quat2mat` rounds the quaternion to f32 and squares its norm as OpenBLAS `sdot` does;
 //! - `axisangle2quat` treats only an exactly zero rotation as none (`math.isclose(a, 0)`);
