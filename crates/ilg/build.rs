@@ -1,6 +1,6 @@
-//! With the `stack` feature, the binaries find MuJoCo where `scripts/setup-stack` put it: the
-//! link directory is baked in as an rpath and as `ILG_STACK_LIB_DIR`, so the built program
-//! needs no environment variables at run time.
+// With the `stack` feature, the binaries find MuJoCo where `scripts/setup-stack` put it: the
+// link directory is baked in as an rpath and as `ILG_STACK_LIB_DIR`, so the built program
+// needs no environment variables at run time.
 
 fn main() {
     println!("cargo:rerun-if-env-changed=MUJOCO_DYNAMIC_LINK_DIR");

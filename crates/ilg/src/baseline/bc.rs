@@ -164,6 +164,23 @@ fn demo_seed(seed: u64, k: u64) -> u64 {
 pub fn maze_demos(mt: &MazeTask, cfg: &BcConfig, seed: u64) -> Result<DemoSet, BaselineError> {
     let demo = mt.demonstrator();
     let mut env = mt.env.clone();
+    collect_demos(cfg, |k| {
+        let d = demo.run(&mut env, demo_seed(seed, k), mt.horizon);
+        d.reached.map(|_| {
+            let mut pairs = Pairs::default();
+            pairs.push_demo(&d);
+            pairs
+        })
+    })
+}
+
+/// Demonstrations 0, 1, … from `attempt(k)` (the pairs of demonstration k, or None if it
+/// missed the final landmark) until `cfg.demos` training and then `cfg.val_demos` validation
+/// ones have succeeded, giving up after 10× the number asked.
+fn collect_demos(
+    cfg: &BcConfig,
+    mut attempt: impl FnMut(u64) -> Option<Pairs>,
+) -> Result<DemoSet, BaselineError> {
     let want = cfg.demos + cfg.val_demos;
     let (mut train, mut val, mut failed, mut k) = (Pairs::default(), Pairs::default(), 0, 0u64);
     let mut got = 0;
@@ -174,17 +191,19 @@ pub fn maze_demos(mt: &MazeTask, cfg: &BcConfig, seed: u64) -> Result<DemoSet, B
                 attempts: k,
             });
         }
-        let d = demo.run(&mut env, demo_seed(seed, k), mt.horizon);
-        k += 1;
-        if d.reached.is_none() {
+        let Some(pairs) = attempt(k) else {
+            k += 1;
             failed += 1;
             continue;
-        }
-        if got < cfg.demos {
-            train.push_demo(&d);
+        };
+        k += 1;
+        let into = if got < cfg.demos {
+            &mut train
         } else {
-            val.push_demo(&d);
-        }
+            &mut val
+        };
+        into.obs.extend(pairs.obs);
+        into.act.extend(pairs.act);
         got += 1;
     }
     Ok(DemoSet { train, val, failed })
@@ -217,16 +236,7 @@ pub fn stack_demos(
         _ => grasped.unwrap_or(0),
     };
     let goal = Goal::Stack(top);
-    let want = cfg.demos + cfg.val_demos;
-    let (mut train, mut val, mut failed, mut k) = (Pairs::default(), Pairs::default(), 0, 0u64);
-    let mut got = 0;
-    while got < want {
-        if k as usize >= 10 * want {
-            return Err(BaselineError::Demonstrations {
-                reached: got,
-                attempts: k,
-            });
-        }
+    collect_demos(cfg, |k| {
         let mut pairs = Pairs::default();
         let reached = demonstrate(&mut env, goal, demo_seed(seed, k), DEMO_STEPS, |o, _, a| {
             if let Some(a) = a {
@@ -234,21 +244,8 @@ pub fn stack_demos(
                 pairs.act.extend(a.iter().map(|&x| x as f32));
             }
         });
-        k += 1;
-        if reached.is_none() {
-            failed += 1;
-            continue;
-        }
-        let into = if got < cfg.demos {
-            &mut train
-        } else {
-            &mut val
-        };
-        into.obs.extend(pairs.obs);
-        into.act.extend(pairs.act);
-        got += 1;
-    }
-    Ok(DemoSet { train, val, failed })
+        reached.map(|_| pairs)
+    })
 }
 
 /// A cloned policy: the network's output on the standardised observation, clipped to [−1, 1].

@@ -81,13 +81,20 @@ impl BoxTeacher {
     }
 
     fn region(&self, v: VertexId) -> Result<&Region, TeacherError> {
-        self.regions[v]
-            .as_ref()
-            .ok_or_else(|| TeacherError::Unknown {
-                vertex: self.names[v].clone(),
-                reason: "it has no landmark in the task file".into(),
-            })
+        region_of(&self.names, &self.regions, v)
     }
+}
+
+/// Vertex `v`'s region, or the teacher's error naming the vertex that has none.
+pub(crate) fn region_of<'a>(
+    names: &[String],
+    regions: &'a [Option<Region>],
+    v: VertexId,
+) -> Result<&'a Region, TeacherError> {
+    regions[v].as_ref().ok_or_else(|| TeacherError::Unknown {
+        vertex: names[v].clone(),
+        reason: "it has no landmark in the task file".into(),
+    })
 }
 
 impl Teacher for BoxTeacher {

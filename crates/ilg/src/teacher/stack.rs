@@ -12,7 +12,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::maze::{judge, request_seed};
-use super::region::Region;
+use super::region::{Region, region_of};
 use super::{Rollout, Teacher, TeacherError, Verdict};
 use crate::env::Env;
 use crate::env::cubes::{GraspRule, Truth};
@@ -106,12 +106,7 @@ impl StackTeacher {
     }
 
     fn region(&self, v: VertexId) -> Result<&Region, TeacherError> {
-        self.regions[v]
-            .as_ref()
-            .ok_or_else(|| TeacherError::Unknown {
-                vertex: self.names[v].clone(),
-                reason: "it has no landmark in the task file".into(),
-            })
+        region_of(&self.names, &self.regions, v)
     }
 
     /// What a demonstration must reach to illustrate vertex `v` after `path`.
