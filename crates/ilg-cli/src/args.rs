@@ -105,6 +105,36 @@ pub enum Command {
         #[arg(short, long)]
         output: Option<PathBuf>,
     },
+    /// Run a sweep file (tasks × seeds × methods) as one run directory each under --out, on
+    /// this machine, a Ray cluster or Slurm; re-running it skips finished runs and resumes the
+    /// others; at the end the table of every run and a learning-curve figure per task.
+    Sweep {
+        /// The sweep file (`[sweep]` or `[[sweep]]` tables: tasks, seeds, method, set; see
+        /// docs/sweeps.md).
+        spec: PathBuf,
+        /// The sweep directory (with --backend ray on a cluster: storage every worker sees).
+        #[arg(long)]
+        out: PathBuf,
+        /// Where the runs execute.
+        #[arg(long, value_enum, default_value = "local")]
+        backend: crate::commands::sweep::Backend,
+        /// With --backend ray: the address of a running Ray cluster (else a local one is
+        /// started and stopped).
+        #[arg(long)]
+        address: Option<String>,
+        /// Runs at a time (local: child processes, default one per core; ray: the CPUs of the
+        /// local cluster; slurm: the array's throttle, default none).
+        #[arg(long)]
+        jobs: Option<usize>,
+    },
+    /// Start, resume or skip run K of a sweep directory's plan (what every sweep backend's
+    /// workers run).
+    SweepOne {
+        /// The sweep directory.
+        dir: PathBuf,
+        /// The run's index in DIR/sweep.json (0-based).
+        index: usize,
+    },
     /// Environment tools.
     Env {
         #[command(subcommand)]

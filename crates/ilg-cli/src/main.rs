@@ -12,7 +12,7 @@ use ilg::run::RunError;
 use ilg::spec::LoadError;
 
 use args::{Cli, Command, EnvCommand};
-use commands::{baseline, env, inspect, train};
+use commands::{baseline, env, inspect, sweep, train};
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
@@ -57,5 +57,13 @@ fn run(cli: Cli) -> Result<ExitCode> {
         Command::Resume(a) => train::resume(a),
         Command::Eval { run, episodes } => inspect::eval(&run, episodes),
         Command::Baseline { command } => baseline::baseline(command),
+        Command::Sweep {
+            spec,
+            out,
+            backend,
+            address,
+            jobs,
+        } => sweep::sweep(&spec, &out, backend, address.as_deref(), jobs),
+        Command::SweepOne { dir, index } => sweep::sweep_one(&dir, index),
     }
 }

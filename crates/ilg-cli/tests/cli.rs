@@ -1062,3 +1062,211 @@ fn copy_dir(from: &std::path::Path, to: &std::path::Path) {
         }
     }
 }
+
+/// A sweep directory with two short ILG-Learn runs and one short BC run of the two-room task.
+fn small_sweep(tag: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("ilg-cli-sweep-{tag}-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::copy(
+        root().join("examples/two-rooms.toml"),
+        dir.join("two-rooms.toml"),
+    )
+    .unwrap();
+    std::fs::write(
+        dir.join("sweep.toml"),
+        "[[sweep]]\ntasks = [\"two-rooms.toml\"]\nseeds = \"0-1\"\nmethod = \"ilg\"\n\
+         set = [\"planner.budget_steps=8000\", \"planner.interval_length=4000\", \
+         \"learner.random_steps=1000\"]\nfinal_episodes = 20\neval_episodes = 5\n\
+         [[sweep]]\ntasks = [\"two-rooms.toml\"]\nseeds = \"0\"\nmethod = \"bc\"\ndemos = 2\n\
+         set = [\"bc.max_steps=300\", \"bc.eval_every=150\"]\nfinal_episodes = 20\n",
+    )
+    .unwrap();
+    dir
+}
+
+fn in_dir(dir: &std::path::Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_ilg"))
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("runs")
+}
+
+#[test]
+fn sweep_runs_every_run_then_skips_finished_ones_and_reports() {
+    let dir = small_sweep("local");
+    let o = in_dir(
+        &dir,
+        &["sweep", "sweep.toml", "--out", "out", "--jobs", "2"],
+    );
+    let out = text(&o.stdout);
+    assert!(o.status.success(), "{out}\n{}", text(&o.stderr));
+    assert!(out.contains("3 runs, 3 finished now, 0 skipped"), "{out}");
+    for run in [
+        "tworooms-ilg-seed0",
+        "tworooms-ilg-seed1",
+        "tworooms-bc2-seed0",
+    ] {
+        assert!(
+            dir.join("out").join(run).join("result.json").exists(),
+            "{run}"
+        );
+        assert!(
+            dir.join("out/logs").join(format!("{run}.log")).exists(),
+            "{run}"
+        );
+    }
+    let table = std::fs::read_to_string(dir.join("out/table.md")).unwrap();
+    assert!(
+        table.contains("BC (MLP), 2 demos") && table.contains("ILG-Learn"),
+        "{table}"
+    );
+    assert!(dir.join("out/tworooms.svg").exists());
+    assert!(dir.join("out/tasks/tworooms.toml").exists());
+    let before = std::fs::read(dir.join("out/tworooms-ilg-seed1/result.json")).unwrap();
+
+    // Again: nothing to do. A run whose directory was made but never got its run.json (killed
+    // in its first moments) starts afresh; the others are skipped.
+    std::fs::remove_dir_all(dir.join("out/tworooms-ilg-seed1")).unwrap();
+    std::fs::create_dir_all(dir.join("out/tworooms-ilg-seed1/checkpoints")).unwrap();
+    std::fs::write(dir.join("out/tworooms-ilg-seed1/task.toml"), "partial").unwrap();
+    let o = in_dir(&dir, &["sweep", "sweep.toml", "--out", "out"]);
+    let out = text(&o.stdout);
+    assert!(o.status.success(), "{out}\n{}", text(&o.stderr));
+    assert!(out.contains("1 finished now, 2 skipped"), "{out}");
+    let after = std::fs::read(dir.join("out/tworooms-ilg-seed1/result.json")).unwrap();
+    let strip = |b: &[u8]| {
+        let mut v: serde_json::Value = serde_json::from_slice(b).unwrap();
+        v.as_object_mut().unwrap().remove("wall_s");
+        v
+    };
+    assert_eq!(
+        strip(&before),
+        strip(&after),
+        "the re-made run equals the first"
+    );
+
+    // A different sweep into the same directory is refused.
+    let other = std::fs::read_to_string(dir.join("sweep.toml"))
+        .unwrap()
+        .replace("seeds = \"0-1\"", "seeds = \"0-2\"");
+    std::fs::write(dir.join("other.toml"), other).unwrap();
+    let o = in_dir(&dir, &["sweep", "other.toml", "--out", "out"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o.stderr).contains("holds another sweep"),
+        "{}",
+        text(&o.stderr)
+    );
+
+    // A worker asked for a run the plan does not have.
+    let o = in_dir(&dir, &["sweep-one", "out", "7"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o.stderr).contains("has 3 runs"),
+        "{}",
+        text(&o.stderr)
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn sweep_file_mistakes_stop_before_any_run() {
+    let dir = small_sweep("bad");
+    std::fs::write(
+        dir.join("bad.toml"),
+        "[sweep]\ntasks = [\"two-rooms.toml\"]\nseeds = \"0\"\nmethod = \"ilg\"\n\
+         set = [\"learner.hiden=3\"]\n",
+    )
+    .unwrap();
+    let o = in_dir(&dir, &["sweep", "bad.toml", "--out", "out"]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = text(&o.stderr);
+    assert!(
+        err.contains("bad.toml:5:") && err.contains("hiden"),
+        "{err}"
+    );
+    assert!(!dir.join("out").exists(), "nothing made");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn sweep_slurm_writes_an_array_script_of_one_index_per_run() {
+    let dir = small_sweep("slurm");
+    let o = Command::new(env!("CARGO_BIN_EXE_ilg"))
+        .args([
+            "sweep",
+            "sweep.toml",
+            "--out",
+            "out it's",
+            "--backend",
+            "slurm",
+        ])
+        .args(["--jobs", "2"])
+        .current_dir(&dir)
+        .env("PATH", "/nonexistent")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(text(&o.stdout).contains("no sbatch"), "{}", text(&o.stdout));
+    let out = dir.join("out it's").canonicalize().unwrap();
+    let script = std::fs::read_to_string(out.join("sweep.sbatch")).unwrap();
+    assert!(script.contains("#SBATCH --array=0-2%2\n"), "{script}");
+    assert!(script.contains("#SBATCH --cpus-per-task=1\n"), "{script}");
+    let quoted = format!("'{}'", out.display().to_string().replace('\'', r"'\''"));
+    assert!(
+        script.contains(&format!(" sweep-one {quoted} \"$SLURM_ARRAY_TASK_ID\"")),
+        "{script}"
+    );
+    // What an array index runs: the worker, which starts run 2 (BC) of the plan.
+    let o = in_dir(&dir, &["sweep-one", "out it's", "2"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stdout).contains("\"status\":\"finished\""),
+        "{}",
+        text(&o.stdout)
+    );
+    assert!(out.join("tworooms-bc2-seed0/result.json").exists());
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The Ray backend on a local Ray cluster. Runs when a Python with ray is found
+/// (`scripts/setup-ray`'s target/ray-venv, or ILG_RAY_PYTHON); `.ci/run` sets ILG_REQUIRE_RAY=1
+/// after making it, so there it must run.
+#[test]
+fn sweep_on_a_local_ray_cluster() {
+    let venv = root().join("target/ray-venv/bin/python");
+    let python = std::env::var_os("ILG_RAY_PYTHON")
+        .map(PathBuf::from)
+        .or_else(|| venv.exists().then_some(venv));
+    let Some(python) = python else {
+        assert!(
+            std::env::var_os("ILG_REQUIRE_RAY").is_none(),
+            "ILG_REQUIRE_RAY is set but no Python with ray was found"
+        );
+        eprintln!("skipped: no Python with ray (run scripts/setup-ray)");
+        return;
+    };
+    let dir = small_sweep("ray");
+    let o = Command::new(env!("CARGO_BIN_EXE_ilg"))
+        .args([
+            "sweep",
+            "sweep.toml",
+            "--out",
+            "out",
+            "--backend",
+            "ray",
+            "--jobs",
+            "2",
+        ])
+        .current_dir(&dir)
+        .env("ILG_RAY_PYTHON", &python)
+        .output()
+        .unwrap();
+    let out = text(&o.stdout);
+    assert!(o.status.success(), "{out}\n{}", text(&o.stderr));
+    assert!(out.contains("3 runs, 3 finished now"), "{out}");
+    assert!(dir.join("out/table.md").exists());
+    std::fs::remove_dir_all(&dir).ok();
+}

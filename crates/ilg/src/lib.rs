@@ -14,4 +14,5 @@ pub mod planner;
 pub mod report;
 pub mod run;
 pub mod spec;
+pub mod sweep;
 pub mod teacher;

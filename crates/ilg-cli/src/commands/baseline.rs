@@ -7,7 +7,7 @@ use anyhow::Result;
 use ilg::baseline::bc::BcConfig;
 use ilg::baseline::hrm::HrmConfig;
 use ilg::baseline::rce::{RCE_QUICK_PROFILE, end_to_end_task};
-use ilg::baseline::{BcInfo, HrmInfo, run_bc, run_hrm};
+use ilg::baseline::{BcInfo, HrmInfo, rerun_bc, run_bc, run_hrm};
 use ilg::run::{RunHeader, RunKind};
 use ilg::spec::{LoadError, Task};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -90,10 +90,8 @@ fn bc(run: BaselineRun, demos: usize) -> Result<ExitCode> {
         bc: cfg,
     };
     baseline_bc(
-        &t,
-        &text,
-        &info,
         &run.dir(&name),
+        Some((&t, &text, &info)),
         run.final_episodes,
         run.quiet,
     )
@@ -155,15 +153,27 @@ pub(crate) fn baseline_hrm(
     Ok(ExitCode::SUCCESS)
 }
 
-/// `ilg baseline bc`: trains with a spinner naming the step and losses, prints the summary.
+/// True if `dir` holds a BC run.
+pub(crate) fn is_bc_run(dir: &Path) -> bool {
+    RunKind::read(dir).is_ok_and(|(kind, _)| kind == RunKind::Bc)
+}
+
+/// `ilg baseline bc` (`start`: the task, its text and the settings) and `ilg resume` of a BC
+/// run that stopped early (`None`: trained again from its directory): a bar naming the step
+/// and losses, then the summary.
 pub(crate) fn baseline_bc(
-    t: &Task,
-    text: &str,
-    info: &BcInfo,
     dir: &Path,
+    start: Option<(&Task, &str, &BcInfo)>,
     final_episodes: usize,
     quiet: bool,
 ) -> Result<ExitCode> {
+    let info = match start {
+        Some((_, _, info)) => info.clone(),
+        None => {
+            let text = std::fs::read_to_string(dir.join("run.json"))?;
+            serde_json::from_str::<BcInfo>(&text)?
+        }
+    };
     let bar = if quiet {
         ProgressBar::hidden()
     } else {
@@ -193,7 +203,10 @@ pub(crate) fn baseline_bc(
             if best { " (best)" } else { "" }
         ));
     };
-    let r = run_bc(t, text, info, dir, final_episodes, &mut progress)?;
+    let r = match start {
+        Some((t, text, info)) => run_bc(t, text, info, dir, final_episodes, &mut progress)?,
+        None => rerun_bc(dir, final_episodes, &mut progress)?,
+    };
     bar.finish_and_clear();
     println!(
         "{} BC seed {}: whole-task success {:.3} over {} rollouts (horizon {}); {} demonstrations \

@@ -3,4 +3,5 @@
 pub mod baseline;
 pub mod env;
 pub mod inspect;
+pub mod sweep;
 pub mod train;

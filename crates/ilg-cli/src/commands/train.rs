@@ -10,7 +10,7 @@ use ilg::spec::{LoadError, Task};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::args::{ResumeArgs, TrainArgs};
-use crate::commands::baseline::{baseline_hrm, is_hrm_run};
+use crate::commands::baseline::{baseline_bc, baseline_hrm, is_bc_run, is_hrm_run};
 
 /// `ilg train`.
 pub fn train(a: TrainArgs) -> Result<ExitCode> {
@@ -42,6 +42,16 @@ pub fn resume(a: ResumeArgs) -> Result<ExitCode> {
     set_threads(a.threads)?;
     if is_hrm_run(&a.run) {
         return baseline_hrm(&a.run, None, a.final_episodes, a.quiet);
+    }
+    if is_bc_run(&a.run) {
+        if a.run.join("result.json").exists() {
+            eprintln!(
+                "{}: this BC run had already finished; nothing to do",
+                a.run.display()
+            );
+            return Ok(ExitCode::SUCCESS);
+        }
+        return baseline_bc(&a.run, None, a.final_episodes, a.quiet);
     }
     let mut r = Run::open(&a.run)?;
     r.lock()?;
@@ -136,33 +146,9 @@ pub(crate) fn train_seeds(seeds: &str, jobs: Option<usize>, base: &Path) -> Resu
     })
 }
 
-/// Seeds one `--seeds` may name (each is a child process and a run directory).
-const MAX_SEEDS: u64 = 10_000;
-
-/// "0-4" or "0,2,5".
+/// "0-4" or "0,2,5" (`ilg::sweep::parse_seeds`).
 pub(crate) fn parse_seeds(s: &str) -> Result<Vec<u64>> {
-    let bad = || anyhow::anyhow!("--seeds {s}: expected a range like 0-4 or a list like 0,2,5");
-    if let Some((a, b)) = s.split_once('-') {
-        let (a, b): (u64, u64) = (
-            a.trim().parse().map_err(|_| bad())?,
-            b.trim().parse().map_err(|_| bad())?,
-        );
-        anyhow::ensure!(a <= b, bad());
-        anyhow::ensure!(
-            b - a < MAX_SEEDS,
-            "--seeds {s}: at most {MAX_SEEDS} seeds in one command"
-        );
-        return Ok((a..=b).collect());
-    }
-    let list: Vec<u64> = s
-        .split(',')
-        .map(|x| x.trim().parse().map_err(|_| bad()))
-        .collect::<Result<_>>()?;
-    anyhow::ensure!(
-        list.len() as u64 <= MAX_SEEDS,
-        "--seeds {s}: at most {MAX_SEEDS} seeds in one command"
-    );
-    Ok(list)
+    ilg::sweep::parse_seeds(s).map_err(|e| anyhow::anyhow!("--seeds {e}"))
 }
 
 /// The overrides of `--profile NAME`, with `quick` meaning `quick`.

@@ -162,9 +162,52 @@ pub fn run_bc(
     }
     let world = World::new(task).map_err(RunError::World)?;
     let _lock = run::dir::create(dir, RunKind::Bc, task_text, info, &[])?;
+    train_bc(&world, task, info, dir, final_episodes, progress)
+}
 
+/// `ilg resume` of a BC run that stopped before its result.json: BC trains offline in minutes
+/// and keeps no checkpoint, so it trains again from its run.json and task.toml (the same seed
+/// gives the same demonstrations, network and result), replacing the partial metrics.csv.
+pub fn rerun_bc(
+    dir: &Path,
+    final_episodes: usize,
+    progress: BcProgress,
+) -> Result<BcResult, RunError> {
+    let _lock = run::dir::lock(dir)?;
+    if dir.join("result.json").exists() {
+        return Err(RunError::Dir(format!(
+            "{}: this BC run has finished (result.json); nothing to resume",
+            dir.display()
+        )));
+    }
+    let (kind, text) = RunKind::read(dir)?;
+    if kind != RunKind::Bc {
+        return Err(RunError::Dir(format!("{}: not a BC run", dir.display())));
+    }
+    let info: BcInfo = serde_json::from_str(&text).map_err(|e| {
+        RunError::Dir(format!(
+            "{}: damaged run.json: {e}",
+            dir.join("run.json").display()
+        ))
+    })?;
+    info.bc.validate()?;
+    let task_path = dir.join("task.toml");
+    let task = Task::from_file(&task_path).map_err(|e| RunError::Dir(e.to_string()))?;
+    let world = World::new(&task).map_err(RunError::World)?;
+    train_bc(&world, &task, &info, dir, final_episodes, progress)
+}
+
+/// BC's training and final evaluation, into the locked run directory `dir`.
+fn train_bc(
+    world: &World,
+    task: &Task,
+    info: &BcInfo,
+    dir: &Path,
+    final_episodes: usize,
+    progress: BcProgress,
+) -> Result<BcResult, RunError> {
     let started = Instant::now();
-    let data = demos(&world, &info.bc, info.header.seed)?;
+    let data = demos(world, &info.bc, info.header.seed)?;
     let failed = data.failed;
     let (od, ad) = (world.env.obs_dim(), world.env.act_dim());
     let mut learner = BcLearner::new(info.bc.clone(), data, od, ad, info.header.seed);

@@ -58,14 +58,9 @@ pub struct Task {
 /// Why a task file could not be loaded.
 #[derive(Debug, thiserror::Error)]
 pub enum LoadError {
-    /// The file could not be read.
-    #[error("cannot read task file {path}: {cause}")]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// The OS error.
-        cause: std::io::Error,
-    },
+    /// The file could not be read (or is not a regular file, or is too large).
+    #[error("{0}")]
+    Read(String),
     /// Neither a file nor a built-in task.
     #[error("no task file or built-in task \"{name}\" (built-in: {known})")]
     Unknown {
@@ -77,6 +72,31 @@ pub enum LoadError {
     /// The file was read but is not a valid task.
     #[error("{0}")]
     Invalid(#[from] SpecErrors),
+}
+
+/// The largest task (or sweep) file read, in bytes: a task file is a page of TOML; anything
+/// near this is a mistake (a log or a data file named by accident).
+pub const MAX_FILE_BYTES: u64 = 16 << 20;
+
+/// The text of the task or sweep file at `path`: a regular file (not a FIFO or a device, which
+/// could block forever) of at most [`MAX_FILE_BYTES`], in UTF-8. The error names the file.
+pub fn read_task_text(path: &Path) -> Result<String, String> {
+    let fail = |what: String| format!("cannot read {}: {what}", path.display());
+    let meta = std::fs::metadata(path).map_err(|e| fail(e.to_string()))?;
+    if !meta.is_file() {
+        return Err(fail("not a regular file".into()));
+    }
+    if meta.len() > MAX_FILE_BYTES {
+        return Err(fail(format!(
+            "{} bytes, more than the {MAX_FILE_BYTES} a task file may have",
+            meta.len()
+        )));
+    }
+    let bytes = std::fs::read(path).map_err(|e| fail(e.to_string()))?;
+    if bytes.len() as u64 > MAX_FILE_BYTES {
+        return Err(fail("grew past the size limit while being read".into()));
+    }
+    String::from_utf8(bytes).map_err(|e| fail(format!("not UTF-8 ({e})")))
 }
 
 #[derive(Deserialize)]
@@ -121,10 +141,7 @@ struct EdgeRaw {
 impl Task {
     /// Reads and validates the task file at `path`.
     pub fn from_file(path: &Path) -> Result<Task, LoadError> {
-        let source = std::fs::read_to_string(path).map_err(|cause| LoadError::Io {
-            path: path.to_path_buf(),
-            cause,
-        })?;
+        let source = read_task_text(path).map_err(LoadError::Read)?;
         Ok(Task::parse(path, &source)?)
     }
 
@@ -147,10 +164,7 @@ impl Task {
                     .join(", "),
             });
         }
-        let text = std::fs::read_to_string(path).map_err(|cause| LoadError::Io {
-            path: path.to_path_buf(),
-            cause,
-        })?;
+        let text = read_task_text(path).map_err(LoadError::Read)?;
         Ok((path.to_path_buf(), text))
     }
 
