@@ -679,6 +679,14 @@ mod tests {
     }
 
     #[test]
+    fn the_example_sweep_is_valid() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/sweep.toml");
+        let p = Plan::from_file(&path).unwrap();
+        assert_eq!(p.runs.len(), 12);
+        assert_eq!(p.by_task().len(), 2);
+    }
+
+    #[test]
     fn task_files_are_relative_to_the_sweep_file_and_copied() {
         let dir = std::env::temp_dir().join(format!("ilg-sweep-test-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();

@@ -489,6 +489,7 @@ fn one(dir: &Path, run: &PlannedRun) -> Result<Option<String>> {
         .open(&log_path)
         .with_context(|| format!("opening {}", log_path.display()))?;
     writeln!(log, "$ ilg {}", args.join(" "))?;
+    let from = log.metadata()?.len() as usize;
     let exe = std::env::current_exe().context("finding the ilg executable")?;
     let mut cmd = Command::new(exe);
     cmd.args(&args)
@@ -499,11 +500,13 @@ fn one(dir: &Path, run: &PlannedRun) -> Result<Option<String>> {
     let status = cmd
         .status()
         .with_context(|| format!("starting `ilg {}`", args.join(" ")))?;
+    // This attempt's summary: its line naming the success, else its last line.
     let text = std::fs::read_to_string(&log_path).unwrap_or_default();
-    let last = text
-        .lines()
-        .rev()
-        .find(|l| !l.trim().is_empty())
+    let mine = text.get(from..).unwrap_or("");
+    let lines = || mine.lines().rev().filter(|l| !l.trim().is_empty());
+    let last = lines()
+        .find(|l| l.contains("success"))
+        .or_else(|| lines().next())
         .unwrap_or("");
     if !status.success() {
         anyhow::bail!("`ilg {}` failed ({status}): {last}", args.join(" "));
