@@ -1270,3 +1270,33 @@ fn sweep_on_a_local_ray_cluster() {
     assert!(dir.join("out/table.md").exists());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn sequential_estimation_asks_fewer_questions_for_the_same_run() {
+    let dir = std::env::temp_dir().join(format!("ilg-cli-seq-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    let out = dir.to_str().unwrap();
+    let o = ilg(&[
+        "train",
+        "examples/two-rooms.toml",
+        "--set",
+        "planner.estimation=sequential",
+        "--quiet",
+        "--final-episodes",
+        "100",
+        "--out",
+        out,
+    ]);
+    let s = text(&o.stdout);
+    assert!(o.status.success(), "{s}{}", text(&o.stderr));
+    // The fixed estimate's run of this seed: 4 intervals, 98,000 env steps, 120 queries, 1.000.
+    assert!(s.contains("whole-task success 1.000"), "{s}");
+    assert!(s.contains("98000 env steps"), "the same env steps: {s}");
+    let log = std::fs::read_to_string(dir.join("teacher.jsonl")).unwrap();
+    let queries = log.lines().filter(|l| l.contains("\"query\"")).count();
+    assert!(
+        (4..=48).contains(&queries),
+        "{queries} queries (fixed: 120)"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

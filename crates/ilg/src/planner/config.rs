@@ -32,6 +32,60 @@ pub struct PlannerConfig {
     pub budget_steps: u64,
     /// Steps added to the latest successful entry step to give an edge's horizon (App. D).
     pub horizon_slack: usize,
+    /// How many of the `estimation_queries` rollouts the teacher is asked about: all of them
+    /// (`fixed`, the paper's), or one at a time until a sequential test decides (`sequential`).
+    pub estimation: Estimation,
+    /// `sequential`: the test tells p ≤ threshold − this from p ≥ threshold + this.
+    pub sequential_margin: f64,
+    /// `sequential`: the test's error rate at those two points (each way).
+    pub sequential_error: f64,
+}
+
+/// How an estimate asks its queries.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Estimation {
+    /// Every rollout is asked about (estimateProbability as the paper states it).
+    Fixed,
+    /// Wald's sequential probability ratio test, truncated at `estimation_queries`: the
+    /// rollouts (already run) are asked about one at a time, and the questions stop as soon as
+    /// the test decides "below" or "above" the success threshold (`Sprt`).
+    Sequential,
+}
+
+/// Wald's SPRT of H0: p = p0 against H1: p = p1 (p0 < p1) on Bernoulli outcomes, with error
+/// rates α (deciding H1 under p0) and β (deciding H0 under p1): after s successes and f
+/// failures, the log-likelihood ratio s·ln(p1/p0) + f·ln((1−p1)/(1−p0)) is compared with
+/// ln(β/(1−α)) and ln((1−β)/α) (Wald's bounds, which keep the errors at most about α and β).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sprt {
+    win: f64,
+    loss: f64,
+    lower: f64,
+    upper: f64,
+}
+
+impl Sprt {
+    /// The test of the planner's settings: p0, p1 = threshold ∓ margin (kept inside
+    /// [0.001, 0.999]), α = β = `sequential_error`.
+    pub fn new(cfg: &PlannerConfig) -> Sprt {
+        let t = cfg.success_threshold;
+        let p0 = (t - cfg.sequential_margin).clamp(1e-3, 1.0 - 2e-3);
+        let p1 = (t + cfg.sequential_margin).clamp(p0 + 1e-3, 1.0 - 1e-3);
+        let a = cfg.sequential_error;
+        Sprt {
+            win: (p1 / p0).ln(),
+            loss: ((1.0 - p1) / (1.0 - p0)).ln(),
+            lower: (a / (1.0 - a)).ln(),
+            upper: ((1.0 - a) / a).ln(),
+        }
+    }
+
+    /// Whether `successes` of `asked` outcomes decide the test (either way).
+    pub fn decided(&self, successes: usize, asked: usize) -> bool {
+        let llr = successes as f64 * self.win + (asked - successes) as f64 * self.loss;
+        llr <= self.lower || llr >= self.upper
+    }
 }
 
 impl Default for PlannerConfig {
@@ -47,6 +101,9 @@ impl Default for PlannerConfig {
             edge_extension_penalty: 3.0,
             budget_steps: 10_000_000,
             horizon_slack: 15,
+            estimation: Estimation::Fixed,
+            sequential_margin: 0.1,
+            sequential_error: 0.05,
         }
     }
 }
@@ -104,6 +161,20 @@ impl PlannerConfig {
                 ),
             ));
         }
+        let m = self.sequential_margin;
+        if !(m > 0.0 && m < 0.5) {
+            bad.push((
+                "sequential_margin",
+                format!("`sequential_margin` must be in (0, 0.5), got {m}"),
+            ));
+        }
+        let e = self.sequential_error;
+        if !(e > 0.0 && e < 0.5) {
+            bad.push((
+                "sequential_error",
+                format!("`sequential_error` must be in (0, 0.5), got {e}"),
+            ));
+        }
         let p = self.edge_extension_penalty;
         if !(p.is_finite() && p >= 0.0) {
             bad.push((
@@ -112,5 +183,82 @@ impl PlannerConfig {
             ));
         }
         bad
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Exactly (by dynamic programming over (asked, successes)): the probability that an
+    /// estimate of a policy of true success rate `p` lands at or above the threshold, and the
+    /// expected number of questions, for `cfg`'s estimation.
+    pub(crate) fn operating(cfg: &PlannerConfig, p: f64) -> (f64, f64) {
+        let n = cfg.estimation_queries;
+        let sprt = (cfg.estimation == Estimation::Sequential).then(|| Sprt::new(cfg));
+        // live[s]: probability of having s successes after k questions and not having stopped.
+        let mut live = vec![0.0; n + 1];
+        live[0] = 1.0;
+        let (mut above, mut questions) = (0.0, 0.0);
+        for k in 1..=n {
+            let mut next = vec![0.0; n + 1];
+            for s in 0..k {
+                next[s] += live[s] * (1.0 - p);
+                next[s + 1] += live[s] * p;
+            }
+            for (s, q) in next.iter_mut().enumerate() {
+                if *q == 0.0 {
+                    continue;
+                }
+                let stop = k == n || sprt.is_some_and(|t| t.decided(s, k));
+                if stop {
+                    questions += *q * k as f64;
+                    if s as f64 / k as f64 >= cfg.success_threshold {
+                        above += *q;
+                    }
+                    *q = 0.0;
+                }
+            }
+            live = next;
+        }
+        (above, questions)
+    }
+
+    #[test]
+    fn the_sequential_test_asks_less_and_errs_no_more_than_thirty_questions() {
+        let fixed = PlannerConfig::default();
+        let seq = PlannerConfig {
+            estimation: Estimation::Sequential,
+            ..PlannerConfig::default()
+        };
+        let t = seq.success_threshold;
+        for i in 0..=20 {
+            let p = i as f64 / 20.0;
+            let (fa, fq) = operating(&fixed, p);
+            let (sa, sq) = operating(&seq, p);
+            assert!((fq - 30.0).abs() < 1e-9);
+            // The wrong side's probability: landing above when p < t, below when p > t.
+            let (ferr, serr) = if p < t {
+                (fa, sa)
+            } else {
+                (1.0 - fa, 1.0 - sa)
+            };
+            println!(
+                "p {p:.2}: fixed error {ferr:.4}, sequential error {serr:.4}, questions {sq:.1}"
+            );
+            // Below the margin the sequential estimate errs about as rarely as the fixed one
+            // (at p = 0.7: 0.151 vs 0.160); above it a little more often (at p = 0.9: 0.038
+            // vs 0.026). No test that stops by 30 questions can beat the fixed one at both
+            // points: for its size, the fixed test is the most powerful (Neyman–Pearson).
+            if p <= t - seq.sequential_margin + 1e-9 {
+                assert!(serr <= ferr + 1e-3, "p {p}: {serr} vs {ferr}");
+            }
+            if p >= t + seq.sequential_margin - 1e-9 {
+                assert!(serr <= ferr + 0.015, "p {p}: {serr} vs {ferr}");
+            }
+        }
+        // Policies far from the threshold, the usual case (App. B), need few questions.
+        assert!(operating(&seq, 0.0).1 <= 3.0 + 1e-9);
+        assert!(operating(&seq, 1.0).1 <= 12.0 + 1e-9);
     }
 }

@@ -6,8 +6,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::{
-    Budget, IntervalResult, IntervalRunner, PathPolicy, PlanError, PlannerConfig, PlannerState,
-    Policy, StepKind, path_vertices,
+    Budget, Estimation, IntervalResult, IntervalRunner, PathPolicy, PlanError, PlannerConfig,
+    PlannerState, Policy, Sprt, StepKind, path_vertices,
 };
 use crate::env::{Env, Outcome, VecEnv};
 use crate::graph::{EdgeId, Ilg};
@@ -245,16 +245,23 @@ impl<E: Env + Clone, L: EdgeLearner<E>, T: Teacher> EnvRunner<E, L, T> {
             envs.truth(&mut truth);
             record(&mut rollouts, &obs, &truth);
         }
-        let mut successes = 0;
+        // The questions: all of them (fixed), or one at a time until the sequential test
+        // decides; the estimate is the success fraction of the rollouts asked about.
+        let sprt = (cfg.estimation == Estimation::Sequential).then(|| Sprt::new(cfg));
+        let (mut successes, mut asked) = (0, 0);
         let mut latest: Option<usize> = None;
         for rollout in &rollouts {
             let verdict = self.teacher.query_success(v, rollout)?;
+            asked += 1;
             if verdict.success {
                 successes += 1;
                 latest = latest.max(verdict.entry_step);
             }
+            if sprt.is_some_and(|t| t.decided(successes, asked)) {
+                break;
+            }
         }
-        Ok((successes as f64 / cfg.estimation_queries as f64, latest))
+        Ok((successes as f64 / asked as f64, latest))
     }
 }
 

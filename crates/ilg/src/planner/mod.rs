@@ -12,7 +12,7 @@ mod select;
 mod simulate;
 mod trace;
 
-pub use config::PlannerConfig;
+pub use config::{Estimation, PlannerConfig, Sprt};
 pub use env_runner::{EdgeLearner, EnvRunner, IntervalJob, LearnError, ProgressFn};
 pub use policy::{PathPolicy, Policy};
 pub use select::{PlannerState, Selection};

@@ -81,13 +81,20 @@ impl Task {
         let p = &self.planner;
         s += &format!(
             "  planner   illustrations {}, episode_length {}, interval_length {}, intervals_limit {}, \
-             success_threshold {}, estimation_queries {}, budget_steps {}\n",
+             success_threshold {}, estimation_queries {}{}, budget_steps {}\n",
             p.illustration_count,
             p.episode_length,
             p.interval_length,
             p.intervals_limit,
             p.success_threshold,
             p.estimation_queries,
+            match p.estimation {
+                crate::planner::Estimation::Fixed => String::new(),
+                crate::planner::Estimation::Sequential => format!(
+                    " (sequential: SPRT, margin {}, error {})",
+                    p.sequential_margin, p.sequential_error
+                ),
+            },
             p.budget_steps
         );
         if let Some(d) = diameter
