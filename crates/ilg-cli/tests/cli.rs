@@ -1300,3 +1300,45 @@ fn sequential_estimation_asks_fewer_questions_for_the_same_run() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_stopped_or_dead_gymnasium_bridge_ends_the_run_with_an_error_not_a_hang() {
+    use std::os::unix::fs::PermissionsExt;
+    let dir = std::env::temp_dir().join(format!("ilg-cli-bridge-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    std::fs::create_dir_all(&dir).unwrap();
+    // A "Python" that reads its requests and never answers (as a process under kill -STOP
+    // would), and one that dies at once.
+    for (name, body, expect) in [
+        (
+            "silent",
+            "#!/bin/sh\nexec sleep 1000\n",
+            "no answer within 1 s",
+        ),
+        ("dead", "#!/bin/sh\nexit 3\n", "the Python process ended"),
+    ] {
+        let py = dir.join(name);
+        std::fs::write(&py, body).unwrap();
+        std::fs::set_permissions(&py, std::fs::Permissions::from_mode(0o755)).unwrap();
+        let started = std::time::Instant::now();
+        let o = Command::new(env!("CARGO_BIN_EXE_ilg"))
+            .args([
+                "train",
+                "examples/pendulum-upright.toml",
+                "--quiet",
+                "--out",
+            ])
+            .arg(dir.join(format!("run-{name}")))
+            .current_dir(root())
+            .env("ILG_PYTHON", &py)
+            .env("ILG_BRIDGE_TIMEOUT", "1")
+            .output()
+            .unwrap();
+        let err = text(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{name}: {err}");
+        assert!(err.contains(expect), "{name}: {err}");
+        assert!(!err.contains("panicked"), "{name}: {err}");
+        assert!(started.elapsed().as_secs() < 60, "{name}: it ended");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

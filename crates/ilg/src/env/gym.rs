@@ -10,7 +10,9 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 use std::io::{BufRead, BufReader, Write};
 use std::process::{Child, ChildStdin, ChildStdout, Command, Stdio};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
 use std::sync::{Arc, Mutex};
+use std::time::Duration;
 
 use super::{Env, Outcome};
 
@@ -60,9 +62,41 @@ pub enum GymError {
 struct Bridge {
     child: Child,
     stdin: ChildStdin,
-    stdout: BufReader<ChildStdout>,
+    /// The bridge's answers, one line each, read by a thread so that a wait can time out.
+    lines: Receiver<std::io::Result<String>>,
     next_id: u64,
-    line: String,
+    timeout: Duration,
+}
+
+/// How long the bridge may take to answer one request (`ILG_BRIDGE_TIMEOUT`, in seconds;
+/// default 600: an env's `make` may import a large package, a step is milliseconds). A bridge
+/// that is stopped (`kill -STOP`) or stuck ends the run with an error after this, not a hang.
+fn bridge_timeout() -> Duration {
+    let secs = std::env::var("ILG_BRIDGE_TIMEOUT")
+        .ok()
+        .and_then(|s| s.trim().parse::<f64>().ok())
+        .filter(|s| s.is_finite() && *s > 0.0)
+        .unwrap_or(600.0);
+    Duration::from_secs_f64(secs.min(1e9))
+}
+
+fn read_lines(stdout: ChildStdout, tx: Sender<std::io::Result<String>>) {
+    let mut r = BufReader::new(stdout);
+    loop {
+        let mut line = String::new();
+        match r.read_line(&mut line) {
+            Ok(0) => return,
+            Ok(_) => {
+                if tx.send(Ok(line)).is_err() {
+                    return;
+                }
+            }
+            Err(e) => {
+                let _ = tx.send(Err(e));
+                return;
+            }
+        }
+    }
 }
 
 impl Bridge {
@@ -79,13 +113,15 @@ impl Bridge {
                 cause,
             })?;
         let stdin = child.stdin.take().expect("invariant: piped");
-        let stdout = BufReader::new(child.stdout.take().expect("invariant: piped"));
+        let stdout = child.stdout.take().expect("invariant: piped");
+        let (tx, lines) = channel();
+        std::thread::spawn(move || read_lines(stdout, tx));
         Ok(Bridge {
             child,
             stdin,
-            stdout,
+            lines,
             next_id: 0,
-            line: String::new(),
+            timeout: bridge_timeout(),
         })
     }
 
@@ -93,17 +129,35 @@ impl Bridge {
         let gone = |e: &dyn std::fmt::Display| GymError::Gone(e.to_string());
         writeln!(self.stdin, "{req}").map_err(|e| gone(&e))?;
         self.stdin.flush().map_err(|e| gone(&e))?;
-        self.line.clear();
-        let n = self
-            .stdout
-            .read_line(&mut self.line)
-            .map_err(|e| gone(&e))?;
-        if n == 0 {
-            return Err(GymError::Gone("end of output".into()));
-        }
-        let rep: Value = serde_json::from_str(&self.line).map_err(|e| {
-            GymError::Gone(format!("unreadable answer {:?}: {e}", self.line.trim()))
-        })?;
+        let line = match self.lines.recv_timeout(self.timeout) {
+            Ok(Ok(line)) => line,
+            Ok(Err(e)) => return Err(gone(&e)),
+            Err(RecvTimeoutError::Timeout) => {
+                // Stopped or stuck: it will not answer; end it so nothing waits on it.
+                let _ = self.child.kill();
+                return Err(GymError::Gone(format!(
+                    "no answer within {:.0} s: the Python process is stopped or stuck                      (ILG_BRIDGE_TIMEOUT sets the limit, in seconds)",
+                    self.timeout.as_secs_f64()
+                )));
+            }
+            Err(RecvTimeoutError::Disconnected) => {
+                // Its output closed: it has ended or is ending; give it a moment to say how.
+                let mut status = None;
+                for _ in 0..50 {
+                    status = self.child.try_wait().ok().flatten();
+                    if status.is_some() {
+                        break;
+                    }
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+                return Err(GymError::Gone(match status {
+                    Some(s) => format!("end of output: the Python process ended ({s})"),
+                    None => "end of output: the Python process closed its output".into(),
+                }));
+            }
+        };
+        let rep: Value = serde_json::from_str(&line)
+            .map_err(|e| GymError::Gone(format!("unreadable answer {:?}: {e}", line.trim())))?;
         if let Some(msg) = rep.get("error").and_then(Value::as_str) {
             return Err(GymError::Env {
                 env: env.to_string(),
