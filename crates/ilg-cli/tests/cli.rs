@@ -1342,3 +1342,42 @@ fn a_stopped_or_dead_gymnasium_bridge_ends_the_run_with_an_error_not_a_hang() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn resume_rechecks_the_settings_in_run_json() {
+    let dir = std::env::temp_dir().join(format!("ilg-cli-rerun-json-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    let out = dir.to_str().unwrap();
+    let o = ilg(&[
+        "train",
+        "examples/two-rooms.toml",
+        "--set",
+        "planner.budget_steps=6000",
+        "--set",
+        "planner.interval_length=3000",
+        "--set",
+        "learner.random_steps=500",
+        "--quiet",
+        "--final-episodes",
+        "10",
+        "--out",
+        out,
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let path = dir.join("run.json");
+    let original = std::fs::read_to_string(&path).unwrap();
+    for (key, value) in [("hidden", "9223372036854775807"), ("batch_size", "0")] {
+        let mut v: serde_json::Value = serde_json::from_str(&original).unwrap();
+        v["learner"][key] = serde_json::from_str(value).unwrap();
+        std::fs::write(&path, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+        let o = ilg(&["resume", out, "--quiet"]);
+        let err = text(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{key}: {err}");
+        assert!(
+            err.contains("run.json") && err.contains(key),
+            "{key}: {err}"
+        );
+        assert!(!err.contains("panicked"), "{key}: {err}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

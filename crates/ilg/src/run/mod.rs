@@ -300,6 +300,26 @@ impl Run {
         let mut task = Task::parse(&dir.join("task.toml"), &text)?;
         task.planner = info.planner.clone();
         task.learner = info.learner.clone();
+        // run.json is a file a user can edit: its settings pass the task file's checks again.
+        let bad: Vec<String> = (task
+            .planner
+            .check()
+            .into_iter()
+            .map(|(k, m)| format!("planner.{k}: {m}")))
+        .chain(
+            task.learner
+                .check()
+                .into_iter()
+                .map(|(k, m)| format!("learner.{k}: {m}")),
+        )
+        .collect();
+        if !bad.is_empty() {
+            return Err(RunError::Dir(format!(
+                "{}: settings out of range (edited or damaged?): {}",
+                dir.join("run.json").display(),
+                bad.join("; ")
+            )));
+        }
         let Some(ckpt) = latest_checkpoint(dir)? else {
             return Self::fresh(task, info, dir);
         };
