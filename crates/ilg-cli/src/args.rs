@@ -180,6 +180,14 @@ pub struct TrainArgs {
     /// No progress display; only the final summary.
     #[arg(long)]
     pub quiet: bool,
+    /// Who answers the questions: `simulated` (the task file's landmark rule), `browser` (a
+    /// person, or a script, through a page and JSON API on loopback; the address is printed),
+    /// or `replay:FILE` (a run's recorded answers.jsonl).
+    #[arg(long, default_value = "simulated")]
+    pub teacher: String,
+    /// With --teacher browser: where to serve (loopback only; port 0 = any free port).
+    #[arg(long, default_value = "127.0.0.1:0")]
+    pub listen: String,
 }
 
 /// `ilg resume`.
@@ -200,6 +208,10 @@ pub struct ResumeArgs {
     /// No progress display; only the final summary.
     #[arg(long)]
     pub quiet: bool,
+    /// With a run taught through --teacher browser: where to serve its page again (loopback
+    /// only; port 0 = any free port). The teacher is the one the run was started with.
+    #[arg(long, default_value = "127.0.0.1:0")]
+    pub listen: String,
 }
 
 /// What every baseline command takes besides its own settings.

@@ -1381,3 +1381,185 @@ fn resume_rechecks_the_settings_in_run_json() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// One HTTP/1.1 request to 127.0.0.1:`port` (no client crate needed for a test): (status, body).
+fn http(port: u16, method: &str, path: &str, bearer: Option<&str>, body: &str) -> (u16, String) {
+    use std::io::{Read, Write};
+    // (0, "") when the server is gone (the run has ended).
+    let Ok(mut s) = std::net::TcpStream::connect(("127.0.0.1", port)) else {
+        return (0, String::new());
+    };
+    let auth = bearer.map_or(String::new(), |t| format!("Authorization: Bearer {t}\r\n"));
+    let req = format!(
+        "{method} {path} HTTP/1.1\r\nHost: 127.0.0.1\r\n{auth}Content-Length: {}\r\n\
+         Connection: close\r\n\r\n{body}",
+        body.len()
+    );
+    let mut out = String::new();
+    if s.write_all(req.as_bytes()).is_err() || s.read_to_string(&mut out).is_err() || out.len() < 12
+    {
+        return (0, String::new());
+    }
+    let code = out[9..12].parse().unwrap_or(0);
+    let body = out
+        .split_once("\r\n\r\n")
+        .map_or("", |(_, b)| b)
+        .to_string();
+    (code, body)
+}
+
+/// A person-like script through the JSON API: it judges a rollout by whether its (x, y) comes
+/// within the landmark's disk (the first such step is the entry step), and illustrates a
+/// landmark with points near its centre at rest.
+#[test]
+fn a_scripted_person_teaches_the_two_room_task_through_the_api() {
+    use std::io::BufRead;
+    let dir = std::env::temp_dir().join(format!("ilg-cli-browser-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ilg"))
+        .args([
+            "train",
+            "examples/two-rooms.toml",
+            "--teacher",
+            "browser",
+            "--quiet",
+        ])
+        .args(["--final-episodes", "200", "--out"])
+        .arg(&dir)
+        .current_dir(root())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = std::io::BufReader::new(child.stdout.take().unwrap()).lines();
+    let first = lines.next().unwrap().unwrap();
+    let url = first
+        .strip_prefix("teacher: open http://127.0.0.1:")
+        .expect(&first);
+    let (port, token) = url.split_once("/?token=").unwrap();
+    let port: u16 = port.parse().unwrap();
+    // Without the token: 401, on every route.
+    assert_eq!(http(port, "GET", "/api/pending", None, "").0, 401);
+    assert_eq!(http(port, "GET", "/?token=wrong", None, "").0, 401);
+    let (code, page) = http(port, "GET", &format!("/?token={token}"), None, "");
+    assert!(code == 200 && page.contains("<svg") || page.contains("ilg teacher"));
+    let (_, status) = http(port, "GET", "/api/status", Some(token), "");
+    let status: serde_json::Value = serde_json::from_str(&status).unwrap();
+    let disks = status["plane"]["disks"].as_array().unwrap().clone();
+    let disk = |name: &str| {
+        let d = disks.iter().find(|d| d[0] == name).unwrap();
+        (
+            d[1][0].as_f64().unwrap(),
+            d[1][1].as_f64().unwrap(),
+            d[2].as_f64().unwrap(),
+        )
+    };
+    let (mut queries, mut illustrations, mut bad_checked) = (0, 0, false);
+    loop {
+        if let Some(st) = child.try_wait().unwrap() {
+            assert!(st.success());
+            break;
+        }
+        let (code, body) = http(port, "GET", "/api/pending", Some(token), "");
+        if code != 200 {
+            break;
+        }
+        let pending: Vec<serde_json::Value> = serde_json::from_str(&body).unwrap();
+        let Some(p) = pending.first() else {
+            std::thread::sleep(std::time::Duration::from_millis(5));
+            continue;
+        };
+        let id = p["id"].as_u64().unwrap();
+        let (cx, cy, r) = disk(p["vertex"].as_str().unwrap());
+        let answer = if p["kind"] == "illustration" {
+            illustrations += 1;
+            let n = p["count"].as_u64().unwrap() as usize;
+            let obs: Vec<Vec<f64>> = (0..n)
+                .map(|k| {
+                    let a = k as f64 * 2.4;
+                    vec![cx + 0.3 * r * a.cos(), cy + 0.3 * r * a.sin(), 0.0, 0.0]
+                })
+                .collect();
+            if !bad_checked {
+                // Wrong answers are refused with a reason, and the request stays.
+                let short = serde_json::json!({"id": id, "observations": [[0.0, 0.0]]});
+                let (c, b) = http(port, "POST", "/api/answer", Some(token), &short.to_string());
+                assert_eq!(c, 400, "{b}");
+                let (c, _) = http(
+                    port,
+                    "POST",
+                    "/api/answer",
+                    Some(token),
+                    "{\"id\": 0, \"observations\": [[NaN]]}",
+                );
+                assert_eq!(c, 400);
+                let (c, b) = http(
+                    port,
+                    "POST",
+                    "/api/answer",
+                    Some(token),
+                    &serde_json::json!({"id": id + 7, "observations": obs}).to_string(),
+                );
+                assert!(c == 400 && b.contains("waiting"), "{b}");
+                bad_checked = true;
+            }
+            serde_json::json!({"id": id, "observations": obs})
+        } else {
+            queries += 1;
+            let obs = p["observations"].as_array().unwrap();
+            let entry = obs.iter().position(|o| {
+                let (x, y) = (o[0].as_f64().unwrap(), o[1].as_f64().unwrap());
+                (x - cx).hypot(y - cy) <= r
+            });
+            serde_json::json!({"id": id, "success": entry.is_some(), "entry_step": entry})
+        };
+        let (c, b) = http(
+            port,
+            "POST",
+            "/api/answer",
+            Some(token),
+            &answer.to_string(),
+        );
+        assert_eq!(c, 200, "{b}");
+    }
+    let rest: Vec<String> = lines.map(|l| l.unwrap()).collect();
+    let summary = rest.join("\n");
+    assert!(
+        bad_checked && illustrations >= 1 && queries >= 30,
+        "{summary}"
+    );
+    // The path policy the person taught reaches B (measured with the task file's rule).
+    let s = summary
+        .split("whole-task success ")
+        .nth(1)
+        .and_then(|t| t.split_whitespace().next())
+        .and_then(|t| t.parse::<f64>().ok())
+        .unwrap_or_else(|| panic!("{summary}"));
+    assert!(s >= 0.9, "{summary}");
+    let book = std::fs::read_to_string(dir.join("answers.jsonl")).unwrap();
+    assert_eq!(book.lines().count(), queries + illustrations);
+    let run = std::fs::read_to_string(dir.join("run.json")).unwrap();
+    assert!(run.contains("\"teacher\": \"browser\""), "{run}");
+    // The run re-done from the person's answers alone, with no person.
+    let again = dir.with_extension("replay");
+    std::fs::remove_dir_all(&again).ok();
+    let replay = format!("replay:{}", dir.join("answers.jsonl").display());
+    let o = ilg(&[
+        "train",
+        "examples/two-rooms.toml",
+        "--teacher",
+        &replay,
+        "--quiet",
+        "--final-episodes",
+        "200",
+        "--out",
+        again.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stdout).contains(&format!("whole-task success {s:.3}")),
+        "{}",
+        text(&o.stdout)
+    );
+    std::fs::remove_dir_all(&dir).ok();
+    std::fs::remove_dir_all(&again).ok();
+}

@@ -65,6 +65,8 @@ fn rce(run: BaselineRun, examples: usize, profile: &str) -> Result<ExitCode> {
         eval_episodes: run.eval_episodes,
         final_episodes: run.final_episodes,
         quiet: run.quiet,
+        teacher: crate::commands::browser::TeacherChoice::Simulated,
+        listen: String::new(),
     };
     let derived_path = PathBuf::from(format!("<{} as RCE end to end>", path.display()));
     train_one(&derived_path, &derived, job)

@@ -11,6 +11,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::args::{ResumeArgs, TrainArgs};
 use crate::commands::baseline::{baseline_bc, baseline_hrm, is_bc_run, is_hrm_run};
+use crate::commands::browser::{TeacherChoice, attach};
 
 /// `ilg train`.
 pub fn train(a: TrainArgs) -> Result<ExitCode> {
@@ -33,6 +34,8 @@ pub fn train(a: TrainArgs) -> Result<ExitCode> {
         eval_episodes: a.eval_episodes,
         final_episodes: a.final_episodes,
         quiet: a.quiet,
+        teacher: TeacherChoice::parse(&a.teacher)?,
+        listen: a.listen,
     };
     train_one(&path, &text, job)
 }
@@ -55,6 +58,10 @@ pub fn resume(a: ResumeArgs) -> Result<ExitCode> {
     }
     let mut r = Run::open(&a.run)?;
     r.lock()?;
+    // The teacher the run was started with answers again (a person's page is served anew;
+    // answers already given come from RUN/answers.jsonl).
+    let teacher = TeacherChoice::parse(&r.info.teacher)?;
+    let _desk = attach(&mut r, &teacher, &a.listen)?;
     if let Some(b) = a.budget_steps {
         r.extend_budget(b)?;
         eprintln!("{}: budget now {b} env steps", a.run.display());
@@ -173,6 +180,10 @@ pub(crate) struct TrainJob {
     pub(crate) eval_episodes: usize,
     pub(crate) final_episodes: usize,
     pub(crate) quiet: bool,
+    /// Who answers the questions.
+    pub(crate) teacher: TeacherChoice,
+    /// With a browser teacher: where to serve.
+    pub(crate) listen: String,
 }
 
 /// Trains ILG-Learn on the task file `text` (read from `path`) and prints the summary.
@@ -185,6 +196,8 @@ pub(crate) fn train_one(path: &Path, text: &str, job: TrainJob) -> Result<ExitCo
         eval_episodes,
         final_episodes,
         quiet,
+        teacher,
+        listen,
     } = job;
     let mut t = Task::parse(path, text).map_err(LoadError::Invalid)?;
     let mut all: Vec<String> = profile.iter().map(|s| s.to_string()).collect();
@@ -220,8 +233,10 @@ pub(crate) fn train_one(path: &Path, text: &str, job: TrainJob) -> Result<ExitCo
         planner: t.planner.clone(),
         learner: t.learner.clone(),
         kernels: kernel_report(),
+        teacher: teacher.name(),
     };
-    let run = Run::create(t, text, info, &dir)?;
+    let mut run = Run::create(t, text, info, &dir)?;
+    let _desk = attach(&mut run, &teacher, &listen)?;
     drive(run, quiet, final_episodes)
 }
 

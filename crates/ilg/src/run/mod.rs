@@ -84,6 +84,15 @@ pub struct RunInfo {
     /// (`ilg::learn::bf16::kernel_report`); empty in runs from before it was recorded.
     #[serde(default)]
     pub kernels: String,
+    /// Who answers the teacher's questions: `simulated` (the task file's landmark rule), or
+    /// `browser` (a person or script through `--teacher browser`'s API); a replay of recorded
+    /// answers is `replay`.
+    #[serde(default = "simulated")]
+    pub teacher: String,
+}
+
+fn simulated() -> String {
+    "simulated".into()
 }
 
 /// One row of `metrics.csv` (written after every interval).
@@ -227,6 +236,71 @@ impl Run {
             &["checkpoints"],
         )?);
         Ok(run)
+    }
+
+    /// Answers this run's questions through `source` instead of the simulated teacher: a
+    /// person's [`Desk`](crate::teacher::remote::Desk), or only the answer book `book`
+    /// (default RUN/answers.jsonl, where a desk's answers are recorded).
+    pub fn use_remote_teacher(
+        &mut self,
+        source: crate::teacher::remote::Source,
+        book: Option<&Path>,
+    ) -> Result<(), RunError> {
+        let names = self
+            .task
+            .ilg
+            .vertices
+            .iter()
+            .map(|v| v.name.clone())
+            .collect();
+        let book = book.map_or_else(|| self.dir.join("answers.jsonl"), Path::to_path_buf);
+        let t = crate::teacher::remote::RemoteTeacher::new(
+            names,
+            crate::env::Env::obs_dim(&self.world.env),
+            source,
+            &book,
+        )
+        .map_err(|e| RunError::Dir(e.to_string()))?;
+        *self.runner.teacher.inner_mut() = crate::teacher::region::AnyTeacher::Remote(Box::new(t));
+        Ok(())
+    }
+
+    /// What a remote teacher's page shows of this run: the task and its ILG.
+    pub fn remote_status(&self) -> crate::teacher::remote::Status {
+        let g = &self.task.ilg;
+        let plane = self.world.maze.as_ref().map(|mt| {
+            let map = mt.env.walls().map();
+            let s = mt.env.walls().scaling();
+            let mut walls = Vec::new();
+            for i in 0..map.rows {
+                for j in 0..map.cols {
+                    if map.is_wall(i, j) {
+                        let [x, y] = map.cell_center(i, j, s);
+                        walls.push([x - s / 2.0, y - s / 2.0, x + s / 2.0, y + s / 2.0]);
+                    }
+                }
+            }
+            let (w, h) = (map.cols as f64 * s / 2.0, map.rows as f64 * s / 2.0);
+            let disks = mt
+                .disks
+                .iter()
+                .enumerate()
+                .filter_map(|(v, d)| d.map(|d| (g.name(v).to_string(), d.center, d.radius)))
+                .collect();
+            crate::teacher::remote::Plane {
+                bounds: [-w, -h, w, h],
+                walls,
+                disks,
+            }
+        });
+        crate::teacher::remote::Status {
+            task: self.task.name.clone(),
+            vertices: g.vertices.iter().map(|v| v.name.clone()).collect(),
+            edges: g.edges.iter().map(|e| (e.from, e.to)).collect(),
+            obs_dim: crate::env::Env::obs_dim(&self.world.env),
+            plane,
+            ..Default::default()
+        }
     }
 
     /// A run at its start: Algorithm 1's initial state, untrained learners.

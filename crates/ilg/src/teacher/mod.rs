@@ -7,6 +7,7 @@ use crate::graph::VertexId;
 
 pub mod maze;
 pub mod region;
+pub mod remote;
 #[cfg(feature = "stack")]
 pub mod stack;
 
@@ -189,6 +190,10 @@ impl<T: Teacher> TeacherLog<T> {
     /// The wrapped teacher.
     pub fn inner(&self) -> &T {
         &self.inner
+    }
+    /// The wrapped teacher, to replace it (a person taking over from the simulated teacher).
+    pub fn inner_mut(&mut self) -> &mut T {
+        &mut self.inner
     }
     /// Asks for an illustration and counts it, unless the same request was served before.
     pub fn request_illustration(

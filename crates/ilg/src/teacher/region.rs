@@ -136,6 +136,8 @@ pub enum AnyTeacher {
     /// The Stack family's demonstrator and true state.
     #[cfg(feature = "stack")]
     Stack(Box<super::stack::StackTeacher>),
+    /// A person or script through the JSON API, or a replay of recorded answers.
+    Remote(Box<super::remote::RemoteTeacher>),
 }
 
 impl Teacher for AnyTeacher {
@@ -150,6 +152,7 @@ impl Teacher for AnyTeacher {
             AnyTeacher::Box(t) => t.request_illustration(v, path, count),
             #[cfg(feature = "stack")]
             AnyTeacher::Stack(t) => t.request_illustration(v, path, count),
+            AnyTeacher::Remote(t) => t.request_illustration(v, path, count),
         }
     }
     fn query_success(&mut self, v: VertexId, rollout: &Rollout) -> Result<Verdict, TeacherError> {
@@ -158,6 +161,7 @@ impl Teacher for AnyTeacher {
             AnyTeacher::Box(t) => t.query_success(v, rollout),
             #[cfg(feature = "stack")]
             AnyTeacher::Stack(t) => t.query_success(v, rollout),
+            AnyTeacher::Remote(t) => t.query_success(v, rollout),
         }
     }
 }

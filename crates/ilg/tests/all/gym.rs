@@ -171,6 +171,7 @@ fn pendulum_run(dir: &std::path::Path) -> ilg::run::Run {
         planner: task.planner.clone(),
         learner: task.learner.clone(),
         kernels: String::new(),
+        teacher: "simulated".into(),
     };
     Run::create(task, &text, info, dir).unwrap()
 }

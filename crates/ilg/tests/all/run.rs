@@ -58,6 +58,7 @@ fn start(dir: &Path) -> Run {
         planner: task.planner.clone(),
         learner: task.learner.clone(),
         kernels: String::new(),
+        teacher: "simulated".into(),
     };
     Run::create(task, TINY, info, dir).unwrap()
 }
@@ -148,6 +149,7 @@ fn a_new_run_refuses_a_directory_that_holds_a_run() {
         planner: task.planner.clone(),
         learner: task.learner.clone(),
         kernels: String::new(),
+        teacher: "simulated".into(),
     };
     let err = Run::create(task, TINY, info, &d)
         .err()
@@ -175,6 +177,7 @@ fn a_tiny_two_room_task_trains_to_90_percent_success_within_its_budget() {
         planner: task.planner.clone(),
         learner: task.learner.clone(),
         kernels: String::new(),
+        teacher: "simulated".into(),
     };
     let d = tmp("two-rooms");
     let mut run = Run::create(task, &text, info, &d).unwrap();
