@@ -599,8 +599,18 @@ fn baseline_bc_trains_and_rejects_bad_input() {
         text(&o.stdout)
     );
     assert!(std::fs::read_to_string(&svg).unwrap().contains("<polyline"));
-    // Commands of ILG-Learn runs say what a BC run is instead.
+    // Resume of a finished BC run: nothing to do, nothing touched.
+    let before = std::fs::read(dir.join("result.json")).unwrap();
     let o = ilg(&["resume", dir.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(0), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stderr).contains("had already finished"),
+        "{}",
+        text(&o.stderr)
+    );
+    assert_eq!(std::fs::read(dir.join("result.json")).unwrap(), before);
+    // Commands of ILG-Learn runs say what a BC run is instead.
+    let o = ilg(&["graph", dir.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
     assert!(
         text(&o.stderr).contains("is a BC baseline run"),
@@ -1321,20 +1331,30 @@ fn a_stopped_or_dead_gymnasium_bridge_ends_the_run_with_an_error_not_a_hang() {
         std::fs::write(&py, body).unwrap();
         std::fs::set_permissions(&py, std::fs::Permissions::from_mode(0o755)).unwrap();
         let started = std::time::Instant::now();
-        let o = Command::new(env!("CARGO_BIN_EXE_ilg"))
-            .args([
-                "train",
-                "examples/pendulum-upright.toml",
-                "--quiet",
-                "--out",
-            ])
-            .arg(dir.join(format!("run-{name}")))
-            .current_dir(root())
-            .env("ILG_PYTHON", &py)
-            .env("ILG_BRIDGE_TIMEOUT", "1")
-            .output()
-            .unwrap();
-        let err = text(&o.stderr);
+        // A script just written may be "Text file busy" for a moment while another test's
+        // child (forked before it was closed) still holds it: try again then.
+        let mut attempts = 0;
+        let (o, err) = loop {
+            let o = Command::new(env!("CARGO_BIN_EXE_ilg"))
+                .args([
+                    "train",
+                    "examples/pendulum-upright.toml",
+                    "--quiet",
+                    "--out",
+                ])
+                .arg(dir.join(format!("run-{name}-{attempts}")))
+                .current_dir(root())
+                .env("ILG_PYTHON", &py)
+                .env("ILG_BRIDGE_TIMEOUT", "1")
+                .output()
+                .unwrap();
+            let err = text(&o.stderr);
+            attempts += 1;
+            if !err.contains("Text file busy") || attempts == 20 {
+                break (o, err);
+            }
+            std::thread::sleep(std::time::Duration::from_millis(100));
+        };
         assert_eq!(o.status.code(), Some(2), "{name}: {err}");
         assert!(err.contains(expect), "{name}: {err}");
         assert!(!err.contains("panicked"), "{name}: {err}");
@@ -1562,4 +1582,103 @@ fn a_scripted_person_teaches_the_two_room_task_through_the_api() {
     );
     std::fs::remove_dir_all(&dir).ok();
     std::fs::remove_dir_all(&again).ok();
+}
+
+/// The page itself in headless Chromium (Debian's `chromium`): it loads with the token, shows
+/// the waiting illustration request over the maze, then a success query with its trajectory.
+/// Runs when `chromium` is on PATH; `.ci/run` installs it and sets ILG_REQUIRE_CHROMIUM=1.
+#[test]
+fn the_teacher_page_renders_requests_in_headless_chromium() {
+    let chromium = ["chromium", "chromium-browser"].into_iter().find(|c| {
+        Command::new(c)
+            .arg("--version")
+            .output()
+            .is_ok_and(|o| o.status.success())
+    });
+    let Some(chromium) = chromium else {
+        assert!(
+            std::env::var_os("ILG_REQUIRE_CHROMIUM").is_none(),
+            "ILG_REQUIRE_CHROMIUM is set but there is no chromium"
+        );
+        eprintln!("skipped: no chromium on PATH");
+        return;
+    };
+    use std::io::BufRead;
+    let dir = std::env::temp_dir().join(format!("ilg-cli-page-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ilg"))
+        .args([
+            "train",
+            "examples/two-rooms.toml",
+            "--teacher",
+            "browser",
+            "--quiet",
+        ])
+        .args([
+            "--set",
+            "planner.interval_length=3000",
+            "--set",
+            "learner.random_steps=500",
+        ])
+        .arg("--out")
+        .arg(&dir)
+        .current_dir(root())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = std::io::BufReader::new(child.stdout.take().unwrap()).lines();
+    let first = lines.next().unwrap().unwrap();
+    let url = first.strip_prefix("teacher: open ").unwrap().to_string();
+    let (port, token) = url
+        .strip_prefix("http://127.0.0.1:")
+        .unwrap()
+        .split_once("/?token=")
+        .unwrap();
+    let port: u16 = port.parse().unwrap();
+    let dom = |url: &str| {
+        let o = Command::new(chromium)
+            .args([
+                "--headless",
+                "--no-sandbox",
+                "--disable-gpu",
+                "--virtual-time-budget=4000",
+            ])
+            .arg("--dump-dom")
+            .arg(url)
+            .output()
+            .unwrap();
+        text(&o.stdout)
+    };
+    let page = dom(&url);
+    assert!(page.contains("observations of <b>B</b>"), "{page}");
+    assert!(
+        page.contains("<rect") && page.contains("click 10 points"),
+        "the maze to click on"
+    );
+    let wrong = dom(&format!("http://127.0.0.1:{port}/?token=nope"));
+    assert!(!wrong.contains("observations of"), "{wrong}");
+    let obs: Vec<Vec<f64>> = (0..10).map(|_| vec![1.8, 0.0, 0.0, 0.0]).collect();
+    let a = serde_json::json!({"id": 0, "observations": obs});
+    assert_eq!(
+        http(port, "POST", "/api/answer", Some(token), &a.to_string()).0,
+        200
+    );
+    // The first success query comes after one short interval.
+    let mut query = String::new();
+    for _ in 0..600 {
+        let (_, p) = http(port, "GET", "/api/pending", Some(token), "");
+        if p.contains("\"query\"") {
+            query = dom(&url);
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    assert!(query.contains("Did this rollout reach <b>B</b>"), "{query}");
+    assert!(
+        query.contains("<polyline") && query.contains("type=\"range\""),
+        "{query}"
+    );
+    child.kill().ok();
+    child.wait().ok();
+    std::fs::remove_dir_all(&dir).ok();
 }

@@ -126,9 +126,14 @@ impl Bridge {
     }
 
     fn call(&mut self, env: &str, req: &Value) -> Result<Value, GymError> {
+        let sent = writeln!(self.stdin, "{req}").and_then(|()| self.stdin.flush());
+        if let Err(e) = sent {
+            return Err(GymError::Gone(match self.exit_status() {
+                Some(s) => format!("the Python process ended ({s})"),
+                None => e.to_string(),
+            }));
+        }
         let gone = |e: &dyn std::fmt::Display| GymError::Gone(e.to_string());
-        writeln!(self.stdin, "{req}").map_err(|e| gone(&e))?;
-        self.stdin.flush().map_err(|e| gone(&e))?;
         let line = match self.lines.recv_timeout(self.timeout) {
             Ok(Ok(line)) => line,
             Ok(Err(e)) => return Err(gone(&e)),
@@ -141,16 +146,7 @@ impl Bridge {
                 )));
             }
             Err(RecvTimeoutError::Disconnected) => {
-                // Its output closed: it has ended or is ending; give it a moment to say how.
-                let mut status = None;
-                for _ in 0..50 {
-                    status = self.child.try_wait().ok().flatten();
-                    if status.is_some() {
-                        break;
-                    }
-                    std::thread::sleep(Duration::from_millis(20));
-                }
-                return Err(GymError::Gone(match status {
+                return Err(GymError::Gone(match self.exit_status() {
                     Some(s) => format!("end of output: the Python process ended ({s})"),
                     None => "end of output: the Python process closed its output".into(),
                 }));
@@ -165,6 +161,20 @@ impl Bridge {
             });
         }
         Ok(rep)
+    }
+}
+
+impl Bridge {
+    /// The bridge's exit status, if it has ended or ends within a second (its pipe closed:
+    /// it is ending; give it a moment to say how).
+    fn exit_status(&mut self) -> Option<std::process::ExitStatus> {
+        for _ in 0..50 {
+            if let Some(s) = self.child.try_wait().ok().flatten() {
+                return Some(s);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        None
     }
 }
 
