@@ -1428,14 +1428,18 @@ fn http(port: u16, method: &str, path: &str, bearer: Option<&str>, body: &str) -
     (code, body)
 }
 
-/// A person-like script through the JSON API: it judges a rollout by whether its (x, y) comes
-/// within the landmark's disk (the first such step is the entry step), and illustrates a
-/// landmark with points near its centre at rest.
-#[test]
-fn a_scripted_person_teaches_the_two_room_task_through_the_api() {
+/// A two-room run taught through `--teacher browser` with `extra` arguments, into `dir`: the
+/// child, the rest of its stdout, and the page's port and token (from its first line).
+fn browser_run(
+    extra: &[&str],
+    dir: &std::path::Path,
+) -> (
+    std::process::Child,
+    std::io::Lines<std::io::BufReader<std::process::ChildStdout>>,
+    u16,
+    String,
+) {
     use std::io::BufRead;
-    let dir = std::env::temp_dir().join(format!("ilg-cli-browser-{}", std::process::id()));
-    std::fs::remove_dir_all(&dir).ok();
     let mut child = Command::new(env!("CARGO_BIN_EXE_ilg"))
         .args([
             "train",
@@ -1444,8 +1448,9 @@ fn a_scripted_person_teaches_the_two_room_task_through_the_api() {
             "browser",
             "--quiet",
         ])
-        .args(["--final-episodes", "200", "--out"])
-        .arg(&dir)
+        .args(extra)
+        .arg("--out")
+        .arg(dir)
         .current_dir(root())
         .stdout(std::process::Stdio::piped())
         .spawn()
@@ -1454,9 +1459,20 @@ fn a_scripted_person_teaches_the_two_room_task_through_the_api() {
     let first = lines.next().unwrap().unwrap();
     let url = first
         .strip_prefix("teacher: open http://127.0.0.1:")
-        .expect(&first);
+        .unwrap_or_else(|| panic!("{first}"));
     let (port, token) = url.split_once("/?token=").unwrap();
-    let port: u16 = port.parse().unwrap();
+    (child, lines, port.parse().unwrap(), token.to_string())
+}
+
+/// A person-like script through the JSON API: it judges a rollout by whether its (x, y) comes
+/// within the landmark's disk (the first such step is the entry step), and illustrates a
+/// landmark with points near its centre at rest.
+#[test]
+fn a_scripted_person_teaches_the_two_room_task_through_the_api() {
+    let dir = std::env::temp_dir().join(format!("ilg-cli-browser-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    let (mut child, lines, port, token) = browser_run(&["--final-episodes", "200"], &dir);
+    let token = token.as_str();
     // Without the token: 401, on every route.
     assert_eq!(http(port, "GET", "/api/pending", None, "").0, 401);
     assert_eq!(http(port, "GET", "/?token=wrong", None, "").0, 401);
@@ -1603,38 +1619,17 @@ fn the_teacher_page_renders_requests_in_headless_chromium() {
         eprintln!("skipped: no chromium on PATH");
         return;
     };
-    use std::io::BufRead;
     let dir = std::env::temp_dir().join(format!("ilg-cli-page-{}", std::process::id()));
     std::fs::remove_dir_all(&dir).ok();
-    let mut child = Command::new(env!("CARGO_BIN_EXE_ilg"))
-        .args([
-            "train",
-            "examples/two-rooms.toml",
-            "--teacher",
-            "browser",
-            "--quiet",
-        ])
-        .args([
-            "--set",
-            "planner.interval_length=3000",
-            "--set",
-            "learner.random_steps=500",
-        ])
-        .arg("--out")
-        .arg(&dir)
-        .current_dir(root())
-        .stdout(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut lines = std::io::BufReader::new(child.stdout.take().unwrap()).lines();
-    let first = lines.next().unwrap().unwrap();
-    let url = first.strip_prefix("teacher: open ").unwrap().to_string();
-    let (port, token) = url
-        .strip_prefix("http://127.0.0.1:")
-        .unwrap()
-        .split_once("/?token=")
-        .unwrap();
-    let port: u16 = port.parse().unwrap();
+    let extra = [
+        "--set",
+        "planner.interval_length=3000",
+        "--set",
+        "learner.random_steps=500",
+    ];
+    let (mut child, _lines, port, token) = browser_run(&extra, &dir);
+    let token = token.as_str();
+    let url = format!("http://127.0.0.1:{port}/?token={token}");
     let dom = |url: &str| {
         let o = Command::new(chromium)
             .args([

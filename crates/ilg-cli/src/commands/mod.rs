@@ -2,6 +2,7 @@
 
 pub mod baseline;
 pub mod browser;
+pub mod children;
 pub mod env;
 pub mod inspect;
 pub mod sweep;

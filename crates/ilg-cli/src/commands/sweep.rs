@@ -15,6 +15,8 @@ use anyhow::{Context, Result};
 use ilg::run::{RunError, write_atomic};
 use ilg::sweep::{Method, Plan, PlannedRun, SweepError};
 use indicatif::{ProgressBar, ProgressStyle};
+
+use crate::commands::children::run_children;
 use serde::{Deserialize, Serialize};
 
 /// The plan's file in a sweep directory.
@@ -185,52 +187,31 @@ fn show(bar: &ProgressBar, o: &Outcome) {
 /// `--backend local`: `ilg sweep-one DIR K` child processes, `jobs` at a time.
 fn local(exe: &Path, dir: &Path, plan: &Plan, jobs: usize) -> Result<Vec<Outcome>> {
     let bar = bar(plan.runs.len());
-    let mut pending = 0..plan.runs.len();
-    let mut running: Vec<(usize, std::process::Child)> = Vec::new();
+    let commands = (0..plan.runs.len()).map(|k| {
+        let mut cmd = Command::new(exe);
+        cmd.arg("sweep-one").arg(dir).arg(k.to_string());
+        die_with_parent(&mut cmd);
+        (k, cmd)
+    });
     let mut outcomes = Vec::new();
-    loop {
-        while running.len() < jobs {
-            let Some(k) = pending.next() else { break };
-            let mut cmd = Command::new(exe);
-            cmd.args(["sweep-one"])
-                .arg(dir)
-                .arg(k.to_string())
-                .stdout(Stdio::piped())
-                .stderr(Stdio::inherit());
-            die_with_parent(&mut cmd);
-            let child = cmd
-                .spawn()
-                .with_context(|| format!("starting run {}", plan.runs[k].name))?;
-            running.push((k, child));
-        }
-        if running.is_empty() {
-            break;
-        }
-        let done = loop {
-            let mut found = None;
-            for (i, (_, child)) in running.iter_mut().enumerate() {
-                if child.try_wait().context("polling a run")?.is_some() {
-                    found = Some(i);
-                    break;
-                }
-            }
-            match found {
-                Some(i) => break i,
-                None => std::thread::sleep(std::time::Duration::from_millis(100)),
-            }
-        };
-        let (k, child) = running.remove(done);
-        let out = child.wait_with_output()?;
-        let o = parse_outcome(&String::from_utf8_lossy(&out.stdout)).unwrap_or_else(|| Outcome {
-            index: k,
-            name: plan.runs[k].name.clone(),
-            status: "failed".into(),
-            detail: format!("its worker stopped without an answer ({})", out.status),
-            wall_s: 0.0,
-        });
-        show(&bar, &o);
-        outcomes.push(o);
-    }
+    run_children(
+        jobs,
+        commands,
+        |_| {},
+        |k, out| {
+            let o =
+                parse_outcome(&String::from_utf8_lossy(&out.stdout)).unwrap_or_else(|| Outcome {
+                    index: k,
+                    name: plan.runs[k].name.clone(),
+                    status: "failed".into(),
+                    detail: format!("its worker stopped without an answer ({})", out.status),
+                    wall_s: 0.0,
+                });
+            show(&bar, &o);
+            outcomes.push(o);
+            Ok(())
+        },
+    )?;
     bar.finish_and_clear();
     Ok(outcomes)
 }

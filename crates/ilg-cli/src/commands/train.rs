@@ -12,6 +12,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use crate::args::{ResumeArgs, TrainArgs};
 use crate::commands::baseline::{baseline_bc, baseline_hrm, is_bc_run, is_hrm_run};
 use crate::commands::browser::{TeacherChoice, attach};
+use crate::commands::children::run_children;
 
 /// `ilg train`.
 pub fn train(a: TrainArgs) -> Result<ExitCode> {
@@ -96,51 +97,28 @@ pub(crate) fn train_seeds(seeds: &str, jobs: Option<usize>, base: &Path) -> Resu
         }
     }
     let exe = std::env::current_exe().context("finding the ilg executable")?;
-    let mut pending = list.into_iter();
-    let mut running: Vec<(u64, std::process::Child)> = Vec::new();
+    let commands = list.into_iter().map(|seed| {
+        let dir = base.join(format!("seed{seed}"));
+        let mut cmd = std::process::Command::new(&exe);
+        cmd.args(&args)
+            .args(["--seed", &seed.to_string(), "--quiet", "--out"])
+            .arg(&dir);
+        ((seed, dir), cmd)
+    });
     let mut failed = 0;
-    loop {
-        while running.len() < jobs {
-            let Some(seed) = pending.next() else { break };
-            let dir = base.join(format!("seed{seed}"));
-            let child = std::process::Command::new(&exe)
-                .args(&args)
-                .args(["--seed", &seed.to_string(), "--quiet", "--out"])
-                .arg(&dir)
-                .stdout(std::process::Stdio::piped())
-                .spawn()
-                .with_context(|| format!("starting the run of seed {seed}"))?;
-            eprintln!("seed {seed}: started in {}", dir.display());
-            running.push((seed, child));
-        }
-        if running.is_empty() {
-            break;
-        }
-        // Collect whichever run finishes first (a quiet run prints two lines, so its pipe
-        // never fills while it waits here).
-        let done = loop {
-            let mut found = None;
-            for (k, (_, child)) in running.iter_mut().enumerate() {
-                if child.try_wait().context("polling a run")?.is_some() {
-                    found = Some(k);
-                    break;
-                }
+    run_children(
+        jobs,
+        commands,
+        |(seed, dir)| eprintln!("seed {seed}: started in {}", dir.display()),
+        |(seed, _), out| {
+            print!("{}", String::from_utf8_lossy(&out.stdout));
+            if !out.status.success() {
+                eprintln!("seed {seed}: failed ({})", out.status);
+                failed += 1;
             }
-            match found {
-                Some(k) => break k,
-                None => std::thread::sleep(std::time::Duration::from_millis(200)),
-            }
-        };
-        let (seed, child) = running.remove(done);
-        let out = child
-            .wait_with_output()
-            .with_context(|| format!("waiting for seed {seed}"))?;
-        print!("{}", String::from_utf8_lossy(&out.stdout));
-        if !out.status.success() {
-            eprintln!("seed {seed}: failed ({})", out.status);
-            failed += 1;
-        }
-    }
+            Ok(())
+        },
+    )?;
     println!(
         "runs in {}: tabulate them with `ilg table {}/seed*`",
         base.display(),
