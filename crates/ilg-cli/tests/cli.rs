@@ -1673,6 +1673,10 @@ fn the_teacher_page_renders_requests_in_headless_chromium() {
         query.contains("<polyline") && query.contains("type=\"range\""),
         "{query}"
     );
+    assert!(
+        query.contains("training A -&gt; B"),
+        "the header names the edge in training: {query}"
+    );
     child.kill().ok();
     child.wait().ok();
     std::fs::remove_dir_all(&dir).ok();

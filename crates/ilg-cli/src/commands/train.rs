@@ -13,6 +13,8 @@ use crate::args::{ResumeArgs, TrainArgs};
 use crate::commands::baseline::{baseline_bc, baseline_hrm, is_bc_run, is_hrm_run};
 use crate::commands::browser::{TeacherChoice, attach};
 use crate::commands::children::run_children;
+use ilg::teacher::remote::Desk;
+use std::sync::Arc;
 
 /// `ilg train`.
 pub fn train(a: TrainArgs) -> Result<ExitCode> {
@@ -62,7 +64,7 @@ pub fn resume(a: ResumeArgs) -> Result<ExitCode> {
     // The teacher the run was started with answers again (a person's page is served anew;
     // answers already given come from RUN/answers.jsonl).
     let teacher = TeacherChoice::parse(&r.info.teacher)?;
-    let _desk = attach(&mut r, &teacher, &a.listen)?;
+    let desk = attach(&mut r, &teacher, &a.listen)?;
     if let Some(b) = a.budget_steps {
         r.extend_budget(b)?;
         eprintln!("{}: budget now {b} env steps", a.run.display());
@@ -72,7 +74,7 @@ pub fn resume(a: ResumeArgs) -> Result<ExitCode> {
             a.run.display()
         );
     }
-    drive(r, a.quiet, a.final_episodes)
+    drive(r, a.quiet, a.final_episodes, desk)
 }
 
 /// `ilg train --seeds`: one child process per seed (the same command line with --seed N and
@@ -214,8 +216,8 @@ pub(crate) fn train_one(path: &Path, text: &str, job: TrainJob) -> Result<ExitCo
         teacher: teacher.name(),
     };
     let mut run = Run::create(t, text, info, &dir)?;
-    let _desk = attach(&mut run, &teacher, &listen)?;
-    drive(run, quiet, final_episodes)
+    let desk = attach(&mut run, &teacher, &listen)?;
+    drive(run, quiet, final_episodes, desk)
 }
 
 /// Sizes the learner's thread pool. Default 1: on this project's 2-vCPU machine two threads
@@ -229,7 +231,14 @@ pub(crate) fn set_threads(threads: Option<usize>) -> Result<()> {
 }
 
 /// Runs to the end with a progress display, then prints the summary.
-pub(crate) fn drive(mut run: Run, quiet: bool, final_episodes: usize) -> Result<ExitCode> {
+/// With `desk` (a person teaching): its page's header says which edge trains and what the
+/// last estimates were.
+pub(crate) fn drive(
+    mut run: Run,
+    quiet: bool,
+    final_episodes: usize,
+    desk: Option<Arc<Desk>>,
+) -> Result<ExitCode> {
     let cfg = run.task.planner.clone();
     let bar = if quiet {
         ProgressBar::hidden()
@@ -249,6 +258,14 @@ pub(crate) fn drive(mut run: Run, quiet: bool, final_episodes: usize) -> Result<
     let labels: Vec<String> = (0..run.task.ilg.edges.len())
         .map(|e| run.task.ilg.edge_label(e))
         .collect();
+    let asks = match cfg.estimation {
+        ilg::planner::Estimation::Fixed => format!("{} questions", cfg.estimation_queries),
+        ilg::planner::Estimation::Sequential => {
+            format!("at most {} questions", cfg.estimation_queries)
+        }
+    };
+    let (d, last) = (desk.clone(), Arc::new(std::sync::Mutex::new(String::new())));
+    let l = last.clone();
     run.on_progress(Box::new(move |edge, left, budget| {
         b.set_position(interval_length - left);
         b.set_message(format!(
@@ -256,6 +273,16 @@ pub(crate) fn drive(mut run: Run, quiet: bool, final_episodes: usize) -> Result<
             labels[edge],
             budget.used.total()
         ));
+        if let Some(d) = &d {
+            let last = l.lock().map(|s| s.clone()).unwrap_or_default();
+            d.note(format!(
+                "training {}: {}/{interval_length} edge steps, then its estimate ({asks}); \
+                 env steps {}/{budget_steps}{last}",
+                labels[edge],
+                interval_length - left,
+                budget.used.total()
+            ));
+        }
     }));
     let summary = run.run(final_episodes, |row| {
         let line = format!(
@@ -272,6 +299,14 @@ pub(crate) fn drive(mut run: Run, quiet: bool, final_episodes: usize) -> Result<
         }
         bar.set_prefix(format!("interval {}", row.interval + 1));
         bar.set_position(0);
+        if let Ok(mut l) = last.lock() {
+            *l = format!(
+                "; last: interval {} {} estimate {}",
+                row.interval,
+                row.edge,
+                row.estimate.map_or("-".into(), |p| format!("{p:.2}"))
+            );
+        }
     })?;
     bar.finish_and_clear();
     let path = summary
