@@ -1399,6 +1399,17 @@ fn resume_rechecks_the_settings_in_run_json() {
         );
         assert!(!err.contains("panicked"), "{key}: {err}");
     }
+    std::fs::write(&path, &original).unwrap();
+    // A checkpoint directory ilg did not write (empty): refused with what to do, not skipped
+    // silently nor a bare "No such file".
+    std::fs::create_dir_all(dir.join("checkpoints/ckpt-999999")).unwrap();
+    let o = ilg(&["resume", out, "--quiet"]);
+    let err = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("ckpt-999999 is not a complete checkpoint") && err.contains("move it away"),
+        "{err}"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
 

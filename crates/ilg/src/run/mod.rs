@@ -728,22 +728,46 @@ pub fn latest_checkpoint(dir: &Path) -> Result<Option<PathBuf>, RunError> {
     if !root.exists() {
         return Ok(None);
     }
-    let mut best: Option<PathBuf> = None;
+    let mut all: Vec<PathBuf> = Vec::new();
     for entry in std::fs::read_dir(&root).map_err(io(&root))? {
         let path = entry.map_err(io(&root))?.path();
         let name = path
             .file_name()
             .map(|f| f.to_string_lossy().into_owned())
             .unwrap_or_default();
-        if name.starts_with("ckpt-")
-            && !name.ends_with(".tmp")
-            && best.as_ref().is_none_or(|b| path > *b)
-        {
-            best = Some(path);
+        if name.starts_with("ckpt-") && !name.ends_with(".tmp") {
+            all.push(path);
         }
     }
-    Ok(best)
+    all.sort();
+    let Some(best) = all.last() else {
+        return Ok(None);
+    };
+    // ilg writes a checkpoint into ckpt-N.tmp and renames it when complete, so a ckpt-N
+    // without its files was made or damaged by something else: say so, and what to do.
+    let complete = |p: &Path| CHECKPOINT_FILES.iter().all(|f| p.join(f).is_file());
+    if !complete(best) {
+        let missing: Vec<&str> = CHECKPOINT_FILES
+            .iter()
+            .copied()
+            .filter(|f| !best.join(f).is_file())
+            .collect();
+        let before = all[..all.len() - 1].iter().rev().find(|p| complete(p));
+        return Err(RunError::Dir(format!(
+            "{} is not a complete checkpoint (no {}): ilg did not write it so; move it away{}",
+            best.display(),
+            missing.join(", "),
+            before.map_or(
+                " (there is no earlier complete checkpoint)".to_string(),
+                |p| { format!(" and the run continues from {}", p.display()) }
+            )
+        )));
+    }
+    Ok(Some(best.clone()))
 }
+
+/// The files every checkpoint directory holds.
+const CHECKPOINT_FILES: &[&str] = &["state.json", "learner.safetensors", "policies.safetensors"];
 
 /// One JSON line per record.
 fn jsonl<T: Serialize>(items: &[T]) -> String {
