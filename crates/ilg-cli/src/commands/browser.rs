@@ -44,7 +44,11 @@ impl TeacherChoice {
             "simulated" => Ok(TeacherChoice::Simulated),
             "browser" => Ok(TeacherChoice::Browser),
             _ => match s.strip_prefix("replay:") {
-                Some(f) if !f.is_empty() => Ok(TeacherChoice::Replay(PathBuf::from(f))),
+                // Absolute, so that run.json names it wherever the run is resumed from.
+                Some(f) if !f.is_empty() => Ok(TeacherChoice::Replay(
+                    std::fs::canonicalize(f)
+                        .with_context(|| format!("--teacher replay:{f}: no answer book there"))?,
+                )),
                 _ => anyhow::bail!(
                     "--teacher {s}: use simulated, browser or replay:FILE (a run's answers.jsonl)"
                 ),

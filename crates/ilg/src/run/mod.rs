@@ -84,9 +84,9 @@ pub struct RunInfo {
     /// (`ilg::learn::bf16::kernel_report`); empty in runs from before it was recorded.
     #[serde(default)]
     pub kernels: String,
-    /// Who answers the teacher's questions: `simulated` (the task file's landmark rule), or
-    /// `browser` (a person or script through `--teacher browser`'s API); a replay of recorded
-    /// answers is `replay`.
+    /// Who answers the teacher's questions: `simulated` (the task file's landmark rule),
+    /// `browser` (a person or script through `--teacher browser`'s API), or `replay:FILE` (only
+    /// the recorded answers in FILE, an absolute path).
     #[serde(default = "simulated")]
     pub teacher: String,
 }
