@@ -1410,6 +1410,26 @@ fn resume_rechecks_the_settings_in_run_json() {
         err.contains("ckpt-999999 is not a complete checkpoint") && err.contains("move it away"),
         "{err}"
     );
+    std::fs::remove_dir(dir.join("checkpoints/ckpt-999999")).unwrap();
+    // One flipped bit deep in the weights still parses as safetensors: the checkpoint's
+    // manifest (size and CRC-32 per file) catches it and names the file.
+    let ckpt = std::fs::read_dir(dir.join("checkpoints"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .max()
+        .unwrap();
+    let weights = ckpt.join("learner.safetensors");
+    let mut bytes = std::fs::read(&weights).unwrap();
+    let k = bytes.len() - 17;
+    bytes[k] ^= 0x01;
+    std::fs::write(&weights, &bytes).unwrap();
+    let o = ilg(&["resume", out, "--quiet"]);
+    let err = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("learner.safetensors is damaged") && err.contains("CRC-32"),
+        "{err}"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -397,6 +397,7 @@ impl Run {
         let Some(ckpt) = latest_checkpoint(dir)? else {
             return Self::fresh(task, info, dir);
         };
+        verify_checkpoint(&ckpt)?;
         let world = world(&task)?;
         let teacher = world
             .teacher(&task, info.header.seed)
@@ -664,6 +665,14 @@ impl Run {
             }
         }
         tf.write(&tmp.join("policies.safetensors"))?;
+        // The manifest last: the size and CRC-32 of each file, checked when the run is
+        // opened, so a file damaged later is an error naming it, not silently wrong weights.
+        let mut manifest = std::collections::BTreeMap::new();
+        for f in CHECKPOINT_FILES {
+            manifest.insert(f.to_string(), file_sum(&tmp.join(f))?);
+        }
+        let json = serde_json::to_vec_pretty(&manifest).expect("invariant: plain data serialises");
+        std::fs::write(tmp.join(MANIFEST), json).map_err(io(&tmp))?;
         std::fs::rename(&tmp, &done).map_err(io(&done))?;
         // Older checkpoints go once the new one is complete.
         for entry in std::fs::read_dir(&root).map_err(io(&root))? {
@@ -764,6 +773,52 @@ pub fn latest_checkpoint(dir: &Path) -> Result<Option<PathBuf>, RunError> {
         )));
     }
     Ok(Some(best.clone()))
+}
+
+/// A checkpoint's manifest: each file's size and CRC-32 (written since session 5; older
+/// checkpoints have none and are read unchecked).
+const MANIFEST: &str = "manifest.json";
+
+/// The size and CRC-32 of a file, as a checkpoint's manifest records them.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+struct FileSum {
+    bytes: u64,
+    crc32: String,
+}
+
+fn file_sum(path: &Path) -> Result<FileSum, RunError> {
+    let bytes = std::fs::read(path).map_err(io(path))?;
+    Ok(FileSum {
+        bytes: bytes.len() as u64,
+        crc32: format!("{:08x}", crc32fast::hash(&bytes)),
+    })
+}
+
+/// Checks checkpoint `ckpt`'s files against its manifest, if it has one.
+fn verify_checkpoint(ckpt: &Path) -> Result<(), RunError> {
+    let path = ckpt.join(MANIFEST);
+    if !path.exists() {
+        return Ok(());
+    }
+    let text = std::fs::read_to_string(&path).map_err(io(&path))?;
+    let manifest: std::collections::BTreeMap<String, FileSum> = serde_json::from_str(&text)
+        .map_err(|e| RunError::Dir(format!("{}: damaged manifest: {e}", path.display())))?;
+    for (name, want) in &manifest {
+        let got = file_sum(&ckpt.join(name))?;
+        if got != *want {
+            return Err(RunError::Dir(format!(
+                "{} is damaged: {} bytes with CRC-32 {}, where the checkpoint's manifest says \
+                 {} bytes with CRC-32 {}; the run cannot continue from it (a copy of the run \
+                 directory from before the damage can)",
+                ckpt.join(name).display(),
+                got.bytes,
+                got.crc32,
+                want.bytes,
+                want.crc32
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// The files every checkpoint directory holds.
