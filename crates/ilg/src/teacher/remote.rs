@@ -369,6 +369,23 @@ impl RemoteTeacher {
             )));
         }
         let record = matches!(source, Source::Desk(_)).then(|| book.to_path_buf());
+        // A last line cut short by a kill held no complete answer: drop it before appending,
+        // so that the next answer starts a line of its own.
+        if record.is_some() && book.exists() {
+            let text = std::fs::read(book).map_err(|e| {
+                TeacherError::Unavailable(format!("reading {}: {e}", book.display()))
+            })?;
+            if !text.is_empty() && !text.ends_with(b"\n") {
+                let keep = text.iter().rposition(|&b| b == b'\n').map_or(0, |i| i + 1);
+                std::fs::OpenOptions::new()
+                    .write(true)
+                    .open(book)
+                    .and_then(|f| f.set_len(keep as u64))
+                    .map_err(|e| {
+                        TeacherError::Unavailable(format!("repairing {}: {e}", book.display()))
+                    })?;
+            }
+        }
         Ok(RemoteTeacher {
             names,
             obs_dim,
@@ -607,6 +624,23 @@ mod tests {
         person.join().unwrap();
         // The same questions again (a resumed interval): from the book, nobody asked.
         assert_eq!(t.query_success(1, &rollout(5)).unwrap().entry_step, Some(3));
+        // A kill in the middle of writing an answer leaves half a line: the next teacher of
+        // the run drops it and records on a line of its own.
+        let mut f = std::fs::OpenOptions::new()
+            .append(true)
+            .open(&book)
+            .unwrap();
+        std::io::Write::write_all(&mut f, b"{\"kind\":\"query\",\"ver").unwrap();
+        drop(f);
+        let t2 = RemoteTeacher::new(
+            vec!["S".into(), "G".into()],
+            2,
+            Source::Desk(desk.clone()),
+            &book,
+        )
+        .unwrap();
+        drop(t2);
+        assert!(std::fs::read_to_string(&book).unwrap().ends_with("}\n"));
         // A replay answers from the book alone, and says what it lacks.
         let mut r = RemoteTeacher::new(names, 2, Source::Replay, &book).unwrap();
         assert_eq!(
