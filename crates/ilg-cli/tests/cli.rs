@@ -443,6 +443,20 @@ fn train_seeds_runs_one_child_per_seed() {
         "{}",
         text(&o.stdout)
     );
+    let o = ilg(&[
+        "train",
+        "examples/two-rooms.toml",
+        "--seeds",
+        "0-1",
+        "--teacher",
+        "browser",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o.stderr).contains("teaches one run"),
+        "{}",
+        text(&o.stderr)
+    );
     let o = ilg(&["train", "examples/two-rooms.toml", "--seeds", "4-2"]);
     assert_eq!(o.status.code(), Some(2));
     let o = ilg(&[

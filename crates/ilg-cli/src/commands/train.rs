@@ -18,6 +18,14 @@ use std::sync::Arc;
 
 /// `ilg train`.
 pub fn train(a: TrainArgs) -> Result<ExitCode> {
+    if a.seeds.is_some() && a.teacher != "simulated" {
+        // The children's output is collected until they end: nobody would see the page's
+        // address, and every run would wait for an answer forever.
+        anyhow::bail!(
+            "--teacher {} teaches one run: run each seed with its own `ilg train --seed N`",
+            a.teacher
+        );
+    }
     if let Some(seeds) = &a.seeds {
         // One naming scheme for every default run directory: runs/<task name>[-<method>] with
         // -seed<N> for one seed and /seed<N> under it for several.
