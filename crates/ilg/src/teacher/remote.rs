@@ -106,7 +106,6 @@ struct DeskState {
     pending: Option<Pending>,
     answer: Option<Answer>,
     status: Status,
-    closed: bool,
 }
 
 /// The queue between the run (which asks and waits) and a server (which shows and answers).
@@ -153,12 +152,6 @@ impl Desk {
         self.lock().status.note = note;
     }
 
-    /// Ends the desk: a waiting run stops with an error instead of waiting forever.
-    pub fn close(&self) {
-        self.lock().closed = true;
-        self.changed.notify_all();
-    }
-
     /// Delivers an answer, checked against its request (`obs_dim`: the observation size).
     pub fn answer(&self, a: Answer, obs_dim: usize) -> Result<(), BadAnswer> {
         let mut s = self.lock();
@@ -182,7 +175,7 @@ impl Desk {
     }
 
     /// Posts `ask` and waits for its answer.
-    fn ask(&self, ask: Ask) -> Result<Answer, TeacherError> {
+    fn ask(&self, ask: Ask) -> Answer {
         let mut s = self.lock();
         let id = s.next_id;
         s.next_id += 1;
@@ -190,14 +183,9 @@ impl Desk {
         s.answer = None;
         self.changed.notify_all();
         loop {
-            if s.closed {
-                return Err(TeacherError::Unavailable(
-                    "the teacher's desk closed".into(),
-                ));
-            }
             if let Some(a) = s.answer.take_if(|a| a.id == id) {
                 s.status.answered += 1;
-                return Ok(a);
+                return a;
             }
             s = self.changed.wait(s).unwrap_or_else(|e| e.into_inner());
         }
@@ -431,7 +419,7 @@ impl RemoteTeacher {
                 )));
             }
         };
-        let a = desk.ask(ask)?;
+        let a = desk.ask(ask);
         let e = Entry {
             key: key.clone(),
             success: a.success,
