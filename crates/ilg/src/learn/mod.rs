@@ -1,5 +1,6 @@
 //! Learners: the GEMM and MLP they run on, Adam, the tanh-Gaussian actor, replay, SAC and RCE
-//! updates (JaxRL split), RCE as the planner's edge learner, checkpoints (`docs/learners.md`).
+//! updates (JaxRL split), RCE as the planner's edge learner, checkpoints (`docs/learners.md`);
+//! Diffusion Policy's 1-D convolutions, U-Net and noise schedule (`docs/baselines.md`).
 
 pub mod actor;
 pub mod adam;
@@ -7,10 +8,13 @@ pub mod agent;
 pub mod bf16;
 pub mod checkpoint;
 pub mod config;
+pub mod conv;
 pub mod ddpg;
+pub mod ddpm;
 pub mod denormal;
 pub mod edge;
 pub mod gemm;
 pub mod mlp;
 pub mod replay;
 pub mod sac;
+pub mod unet;
