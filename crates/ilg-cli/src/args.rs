@@ -303,6 +303,23 @@ pub enum BaselineCommand {
         #[arg(long, default_value_t = 100)]
         demos: usize,
     },
+    /// Behaviour cloning with Diffusion Policy (Chi et al. 2023's 1-D U-Net, FiLM on the last
+    /// 2 observations, 8-step plans of which 4 are executed) on demonstrations of the scripted
+    /// demonstrator; keeps the EMA network with the lowest action-reconstruction error on
+    /// held-out demonstrations; resumable with `ilg resume` (per epoch). Settings: --set
+    /// diffusion.key=value (docs/baselines.md).
+    Diffusion {
+        #[command(flatten)]
+        run: BaselineRun,
+        /// Training demonstrations (the paper: 1000).
+        #[arg(long)]
+        demos: Option<usize>,
+        /// `cpu` (down dims 32/64/128, DDIM with 10 steps, 10 epochs: under an hour for a maze
+        /// on 2 cores without AVX-512) or `paper` (Table 5: 256/512/1024, DDPM with 100 steps,
+        /// 100 epochs).
+        #[arg(long, default_value = "cpu")]
+        profile: String,
+    },
 }
 
 #[derive(Subcommand)]

@@ -1,10 +1,12 @@
-//! `ilg baseline rce|bc|hrm`: the paper's baselines, each a normal run directory.
+//! `ilg baseline rce|bc|hrm|diffusion`: the paper's baselines, each a normal run directory.
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::Result;
 use ilg::baseline::bc::BcConfig;
+use ilg::baseline::diffusion::DiffusionConfig;
+use ilg::baseline::diffusion_run::{DiffusionInfo, DiffusionRow, run_diffusion};
 use ilg::baseline::hrm::HrmConfig;
 use ilg::baseline::rce::{RCE_QUICK_PROFILE, end_to_end_task};
 use ilg::baseline::{BcInfo, HrmInfo, rerun_bc, run_bc, run_hrm};
@@ -25,7 +27,123 @@ pub fn baseline(command: BaselineCommand) -> Result<ExitCode> {
             profile,
         } => rce(run, examples, &profile),
         BaselineCommand::Bc { run, demos } => bc(run, demos),
+        BaselineCommand::Diffusion {
+            run,
+            demos,
+            profile,
+        } => diffusion(run, demos, &profile),
     }
+}
+
+fn diffusion(run: BaselineRun, demos: Option<usize>, profile: &str) -> Result<ExitCode> {
+    let (path, text) = Task::resolve_text(&run.task)?;
+    let t = Task::parse(&path, &text).map_err(LoadError::Invalid)?;
+    let mut cfg = DiffusionConfig::profile(profile)?;
+    if let Some(d) = demos {
+        cfg.demos = d;
+    }
+    for o in &run.overrides {
+        cfg.apply_override(o)?;
+    }
+    cfg.validate()?;
+    let name = format!("{}-diffusion{}", t.name.to_lowercase(), cfg.demos);
+    if let Some(done) = run.seeds(&name) {
+        return done;
+    }
+    set_threads(run.threads)?;
+    let info = DiffusionInfo {
+        header: RunHeader::now(run.seed, &t.name, run.eval_episodes),
+        diffusion: cfg,
+    };
+    baseline_diffusion(
+        &run.dir(&name),
+        Some((&t, &text, &info)),
+        run.final_episodes,
+        run.quiet,
+    )
+}
+
+/// True if `dir` holds a Diffusion Policy run.
+pub(crate) fn is_diffusion_run(dir: &Path) -> bool {
+    RunKind::read(dir).is_ok_and(|(kind, _)| kind == RunKind::Diffusion)
+}
+
+/// `ilg baseline diffusion` and `ilg resume` of a Diffusion Policy run: a bar over gradient
+/// steps naming the epoch, loss and validation error, then the summary.
+pub(crate) fn baseline_diffusion(
+    dir: &Path,
+    start: Option<(&Task, &str, &DiffusionInfo)>,
+    final_episodes: usize,
+    quiet: bool,
+) -> Result<ExitCode> {
+    let info = match start {
+        Some((_, _, info)) => info.clone(),
+        None => {
+            let text = std::fs::read_to_string(dir.join("run.json"))?;
+            serde_json::from_str::<DiffusionInfo>(&text)?
+        }
+    };
+    let cfg = &info.diffusion;
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(cfg.epochs as u64)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "Diffusion Policy [{bar:30}] epoch {pos}/{len}, {elapsed}, ETA {eta} | {msg}",
+        )
+        .expect("invariant: valid template")
+        .progress_chars("=> "),
+    );
+    bar.set_message(format!(
+        "{} demonstrations of {}; making them",
+        cfg.demos, info.header.task
+    ));
+    let b = bar.clone();
+    let mut progress = move |row: &DiffusionRow, best: bool| {
+        b.set_position(row.epoch as u64);
+        let val = row
+            .val_mse
+            .map_or(String::new(), |v| format!("  val action error {v:.4}"));
+        let success = row
+            .success_rate
+            .map_or(String::new(), |s| format!("  whole-task success {s:.2}"));
+        b.set_message(format!(
+            "loss {:.4}{val}{}{success}",
+            row.train_loss,
+            if best { " (best)" } else { "" }
+        ));
+        true
+    };
+    let b2 = bar.clone();
+    let mut steps = move |s: u64| {
+        if s % 50 == 0 {
+            b2.tick();
+        }
+    };
+    let r = run_diffusion(dir, start, final_episodes, &mut progress, &mut steps)?
+        .expect("invariant: the progress callback never stops the run");
+    bar.finish_and_clear();
+    println!(
+        "{} Diffusion Policy seed {}: whole-task success {:.3} over {} rollouts (horizon {}); {} \
+         demonstrations ({} windows), {} parameters, kept the EMA network of epoch {} of {} \
+         (validation action error {}); {:.0} s; run directory {}",
+        r.task,
+        r.seed,
+        r.eval.success_rate,
+        r.eval.episodes,
+        r.eval.horizon,
+        r.demos,
+        r.windows,
+        r.params,
+        r.best_epoch,
+        r.epochs,
+        r.best_val_mse.map_or("not measured".into(), |v| format!("{v:.4}")),
+        r.wall_s,
+        dir.display()
+    );
+    Ok(ExitCode::SUCCESS)
 }
 
 fn hrm(run: BaselineRun) -> Result<ExitCode> {

@@ -147,7 +147,13 @@ pub(crate) fn render(
         return stack_render(&r.task.clone(), Some(&r), output);
     }
     let bc = if is_run {
-        ilg::baseline::bc_run_rollouts(Path::new(task), policy_rollouts)?
+        match ilg::baseline::bc_run_rollouts(Path::new(task), policy_rollouts)? {
+            Some(found) => Some(found),
+            None => ilg::baseline::diffusion_run::diffusion_run_rollouts(
+                Path::new(task),
+                policy_rollouts,
+            )?,
+        }
     } else {
         None
     };

@@ -10,7 +10,9 @@ use ilg::spec::{LoadError, Task};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::args::{ResumeArgs, TrainArgs};
-use crate::commands::baseline::{baseline_bc, baseline_hrm, is_bc_run, is_hrm_run};
+use crate::commands::baseline::{
+    baseline_bc, baseline_diffusion, baseline_hrm, is_bc_run, is_diffusion_run, is_hrm_run,
+};
 use crate::commands::browser::{TeacherChoice, attach};
 use crate::commands::children::run_children;
 use ilg::teacher::remote::Desk;
@@ -56,6 +58,16 @@ pub fn resume(a: ResumeArgs) -> Result<ExitCode> {
     set_threads(a.threads)?;
     if is_hrm_run(&a.run) {
         return baseline_hrm(&a.run, None, a.final_episodes, a.quiet);
+    }
+    if is_diffusion_run(&a.run) {
+        if a.run.join("result.json").exists() {
+            eprintln!(
+                "{}: this Diffusion Policy run had already finished; nothing to do",
+                a.run.display()
+            );
+            return Ok(ExitCode::SUCCESS);
+        }
+        return baseline_diffusion(&a.run, None, a.final_episodes, a.quiet);
     }
     if is_bc_run(&a.run) {
         if a.run.join("result.json").exists() {

@@ -141,7 +141,7 @@ impl Pairs {
     }
 }
 
-/// The demonstrations of a BC run.
+/// The demonstrations of a BC run, pooled into pairs.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DemoSet {
     /// Training pairs.
@@ -152,19 +152,54 @@ pub struct DemoSet {
     pub failed: usize,
 }
 
+/// Demonstrations one by one (Diffusion Policy learns from their sequences).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Episodes {
+    /// Training demonstrations, each its pairs in order.
+    pub train: Vec<Pairs>,
+    /// Validation demonstrations.
+    pub val: Vec<Pairs>,
+    /// Demonstrations drawn that never reached the final landmark and were replaced.
+    pub failed: usize,
+}
+
+impl Episodes {
+    /// All pairs of the training and of the validation demonstrations, pooled.
+    pub fn pooled(self) -> DemoSet {
+        let pool = |eps: Vec<Pairs>| {
+            let mut all = Pairs::default();
+            for p in eps {
+                all.obs.extend(p.obs);
+                all.act.extend(p.act);
+            }
+            all
+        };
+        DemoSet {
+            train: pool(self.train),
+            val: pool(self.val),
+            failed: self.failed,
+        }
+    }
+}
+
 /// Demonstration `k` of a run with seed `seed` starts from this env seed (far from the
 /// evaluation seeds, which start at 2^40).
 fn demo_seed(seed: u64, k: u64) -> u64 {
     (seed << 24) | k
 }
 
-/// `cfg.demos` training and `cfg.val_demos` validation demonstrations of the demonstrator along
-/// the task's route, each of at most the task's whole-task horizon; demonstrations that miss
-/// the final landmark are replaced by further ones (up to 10× the number asked).
-pub fn maze_demos(mt: &MazeTask, cfg: &BcConfig, seed: u64) -> Result<DemoSet, BaselineError> {
+/// `demos` training and `val_demos` validation demonstrations of the demonstrator along the
+/// task's route, each of at most the task's whole-task horizon; demonstrations that miss the
+/// final landmark are replaced by further ones (up to 10× the number asked).
+pub fn maze_demos(
+    mt: &MazeTask,
+    demos: usize,
+    val_demos: usize,
+    seed: u64,
+) -> Result<Episodes, BaselineError> {
     let demo = mt.demonstrator();
     let mut env = mt.env.clone();
-    collect_demos(cfg, |k| {
+    collect_demos(demos, val_demos, |k| {
         let d = demo.run(&mut env, demo_seed(seed, k), mt.horizon);
         d.reached.map(|_| {
             let mut pairs = Pairs::default();
@@ -175,38 +210,31 @@ pub fn maze_demos(mt: &MazeTask, cfg: &BcConfig, seed: u64) -> Result<DemoSet, B
 }
 
 /// Demonstrations 0, 1, … from `attempt(k)` (the pairs of demonstration k, or None if it
-/// missed the final landmark) until `cfg.demos` training and then `cfg.val_demos` validation
-/// ones have succeeded, giving up after 10× the number asked.
+/// missed the final landmark) until `demos` training and then `val_demos` validation ones have
+/// succeeded, giving up after 10× the number asked.
 fn collect_demos(
-    cfg: &BcConfig,
+    demos: usize,
+    val_demos: usize,
     mut attempt: impl FnMut(u64) -> Option<Pairs>,
-) -> Result<DemoSet, BaselineError> {
-    let want = cfg.demos + cfg.val_demos;
-    let (mut train, mut val, mut failed, mut k) = (Pairs::default(), Pairs::default(), 0, 0u64);
-    let mut got = 0;
-    while got < want {
-        if k as usize >= 10 * want {
+) -> Result<Episodes, BaselineError> {
+    let want = demos + val_demos;
+    let (mut train, mut val, mut failed, mut k) = (Vec::new(), Vec::new(), 0, 0u64);
+    while train.len() + val.len() < want {
+        if k as usize >= want.saturating_mul(10) {
             return Err(BaselineError::Demonstrations {
-                reached: got,
+                reached: train.len() + val.len(),
                 attempts: k,
             });
         }
-        let Some(pairs) = attempt(k) else {
-            k += 1;
-            failed += 1;
-            continue;
-        };
+        let got = attempt(k);
         k += 1;
-        let into = if got < cfg.demos {
-            &mut train
-        } else {
-            &mut val
-        };
-        into.obs.extend(pairs.obs);
-        into.act.extend(pairs.act);
-        got += 1;
+        match got {
+            None => failed += 1,
+            Some(pairs) if train.len() < demos => train.push(pairs),
+            Some(pairs) => val.push(pairs),
+        }
     }
-    Ok(DemoSet { train, val, failed })
+    Ok(Episodes { train, val, failed })
 }
 
 /// Stack demonstrations (`--features stack`): `cfg.demos` training and `cfg.val_demos`
@@ -217,9 +245,10 @@ fn collect_demos(
 #[cfg(feature = "stack")]
 pub fn stack_demos(
     world: &crate::run::world::World,
-    cfg: &BcConfig,
+    demos: usize,
+    val_demos: usize,
     seed: u64,
-) -> Result<DemoSet, BaselineError> {
+) -> Result<Episodes, BaselineError> {
     use crate::teacher::region::Region;
     use crate::teacher::stack::{DEMO_STEPS, Goal, demonstrate};
     let crate::env::any::AnyEnv::Stack(env) = &world.env else {
@@ -236,7 +265,7 @@ pub fn stack_demos(
         _ => grasped.unwrap_or(0),
     };
     let goal = Goal::Stack(top);
-    collect_demos(cfg, |k| {
+    collect_demos(demos, val_demos, |k| {
         let mut pairs = Pairs::default();
         let reached = demonstrate(&mut env, goal, demo_seed(seed, k), DEMO_STEPS, |o, _, a| {
             if let Some(a) = a {

@@ -14,6 +14,8 @@
 //! ```
 
 pub mod bc;
+pub mod diffusion;
+pub mod diffusion_run;
 pub mod hrm;
 pub mod rce;
 
@@ -32,7 +34,7 @@ use crate::run::maze_task::MazeTask;
 use crate::run::world::World;
 use crate::run::{self, EVAL_SEED, LabelledCurve, RunError, RunHeader, RunKind, write_atomic};
 use crate::spec::Task;
-use bc::{BcConfig, BcLearner, BcPolicy, maze_demos};
+use bc::{BcConfig, BcLearner, BcPolicy, Episodes, maze_demos};
 
 /// Why a baseline cannot start or go on.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -207,7 +209,7 @@ fn train_bc(
     progress: BcProgress,
 ) -> Result<BcResult, RunError> {
     let started = Instant::now();
-    let data = demos(world, &info.bc, info.header.seed)?;
+    let data = demos(world, info.bc.demos, info.bc.val_demos, info.header.seed)?.pooled();
     let failed = data.failed;
     let (od, ad) = (world.env.obs_dim(), world.env.act_dim());
     let mut learner = BcLearner::new(info.bc.clone(), data, od, ad, info.header.seed);
@@ -272,15 +274,20 @@ fn train_bc(
     Ok(result)
 }
 
-/// The demonstrations of a BC run on `world`: the maze demonstrator along the route, or the
-/// Stack pick-and-place.
-fn demos(world: &World, cfg: &BcConfig, seed: u64) -> Result<bc::DemoSet, RunError> {
+/// The demonstrations of a BC or Diffusion Policy run on `world`: the maze demonstrator along
+/// the route, or the Stack pick-and-place.
+pub(crate) fn demos(
+    world: &World,
+    demos: usize,
+    val_demos: usize,
+    seed: u64,
+) -> Result<Episodes, RunError> {
     if let Some(mt) = &world.maze {
-        return Ok(maze_demos(mt, cfg, seed)?);
+        return Ok(maze_demos(mt, demos, val_demos, seed)?);
     }
     #[cfg(feature = "stack")]
     if let crate::env::any::AnyEnv::Stack(_) = world.env {
-        return Ok(bc::stack_demos(world, cfg, seed)?);
+        return Ok(bc::stack_demos(world, demos, val_demos, seed)?);
     }
     Err(RunError::Dir(NO_DEMONSTRATOR.into()))
 }

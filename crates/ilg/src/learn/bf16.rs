@@ -82,11 +82,7 @@ pub fn bf16_path() -> Bf16Path {
 
 /// One line saying which kernels the products of each precision use here.
 pub fn kernel_report() -> String {
-    let f32_path = if cfg!(target_arch = "x86_64") && std::is_x86_feature_detected!("avx512f") {
-        "AVX-512 f32"
-    } else {
-        "portable f32"
-    };
+    let f32_path = super::gemm::f32_kernel();
     let bf16 = match bf16_path() {
         Bf16Path::Amx => "AMX tiles (tdpbf16ps, bf16 in, f32 accumulate)",
         Bf16Path::Avx512Bf16 => "AVX-512-BF16 (vdpbf16ps, bf16 in, f32 accumulate; no AMX here)",

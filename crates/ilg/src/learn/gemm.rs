@@ -1,6 +1,6 @@
 //! Single-precision matrix multiply for the small MLPs of SAC/RCE: C = [C +] op(A)·op(B), with an
-//! optional fused bias / bias+ReLU epilogue. Packed panels and an 8×32 AVX-512 micro-kernel (with
-//! a portable fallback); skinny outputs (n < 8) take a dot-product path. Single-threaded and
+//! optional fused bias / bias+ReLU epilogue. Packed panels and an 8×32 AVX-512 micro-kernel (an
+//! AVX2+FMA one for CPUs without AVX-512, a portable fallback for the rest); skinny outputs (n < 8) take a dot-product path. Single-threaded and
 //! deterministic: the summation order depends only on the shapes. A bf16 workspace sends large
 //! products to `bf16.rs` (AMX tiles or emulated).
 
@@ -145,7 +145,36 @@ fn gemm_f32(
         // SAFETY: the CPU supports AVX-512F (checked at run time).
         return unsafe { gemm_avx512(m, n, k, a, b, c, accumulate, epi, ws) };
     }
-    gemm_impl::<false>(m, n, k, a, b, c, accumulate, epi, ws)
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2_fma() {
+        // SAFETY: the CPU supports AVX2 and FMA (checked at run time).
+        return unsafe { gemm_avx2(m, n, k, a, b, c, accumulate, epi, ws) };
+    }
+    gemm_impl::<GENERIC>(m, n, k, a, b, c, accumulate, epi, ws)
+}
+
+/// Which micro-kernel a compiled copy of the product uses.
+const GENERIC: u8 = 0;
+const AVX2: u8 = 1;
+const AVX512: u8 = 2;
+
+/// The whole product compiled for AVX2 + FMA (CPUs without AVX-512, e.g. AMD Zen 1–3): 8-wide
+/// packing and thin paths, and the 4×16 FMA micro-kernel.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+unsafe fn gemm_avx2(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: MatRef,
+    b: MatRef,
+    c: &mut [f32],
+    accumulate: bool,
+    epi: Epilogue,
+    ws: &mut Workspace,
+) {
+    gemm_impl::<AVX2>(m, n, k, a, b, c, accumulate, epi, ws)
 }
 
 /// The whole product compiled for AVX-512, so that the packing, the thin paths and the
@@ -164,12 +193,12 @@ unsafe fn gemm_avx512(
     epi: Epilogue,
     ws: &mut Workspace,
 ) {
-    gemm_impl::<true>(m, n, k, a, b, c, accumulate, epi, ws)
+    gemm_impl::<AVX512>(m, n, k, a, b, c, accumulate, epi, ws)
 }
 
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn gemm_impl<const AVX512: bool>(
+fn gemm_impl<const ISA: u8>(
     m: usize,
     n: usize,
     k: usize,
@@ -202,7 +231,7 @@ fn gemm_impl<const AVX512: bool>(
                 cs: b.cs,
             };
             let epi_b = if last { epi } else { Epilogue::None };
-            gemm_impl::<AVX512>(m, n, kc, sa, sb, c, accumulate || kb > 0, epi_b, ws);
+            gemm_impl::<ISA>(m, n, kc, sa, sb, c, accumulate || kb > 0, epi_b, ws);
             kb += kc;
         }
         return;
@@ -269,9 +298,9 @@ fn gemm_impl<const AVX512: bool>(
         c[..m * n]
             .par_chunks_mut(rows)
             .enumerate()
-            .for_each(|(t, block)| panels.run::<AVX512>(t * per, (t * per + per).min(mp), block));
+            .for_each(|(t, block)| panels.run::<ISA>(t * per, (t * per + per).min(mp), block));
     } else {
-        panels.run::<AVX512>(0, mp, &mut c[..m * n]);
+        panels.run::<ISA>(0, mp, &mut c[..m * n]);
     }
 }
 
@@ -297,7 +326,7 @@ struct Panels<'a> {
 impl Panels<'_> {
     /// Computes row panels p_lo..p_hi into `c`, which holds rows p_lo·MR.. of C.
     #[inline(always)]
-    fn run<const AVX512: bool>(&self, p_lo: usize, p_hi: usize, c: &mut [f32]) {
+    fn run<const ISA: u8>(&self, p_lo: usize, p_hi: usize, c: &mut [f32]) {
         let Panels {
             m,
             n,
@@ -331,7 +360,12 @@ impl Panels<'_> {
                     (&wa[p * MR * k..], 1, MR)
                 };
                 #[cfg(target_arch = "x86_64")]
-                if AVX512 {
+                if ISA == AVX2 {
+                    // SAFETY: ISA is AVX2 only inside gemm_avx2, reached after the CPU check;
+                    // the panels cover k steps of MR rows and NR columns at these strides.
+                    unsafe { kernel_avx2(k, ap, a_rs, a_cs, bp, b_rs, &mut tile) };
+                    store(m, n, p, q, r0, &tile, c, accumulate, epi);
+                } else if ISA == AVX512 {
                     let full = (p + 1) * MR <= m && (q + 1) * NR <= n;
                     let (i0, j0) = (p * MR, q * NR);
                     let direct = full.then(|| Direct {
@@ -347,7 +381,7 @@ impl Panels<'_> {
                             }
                         },
                     });
-                    // SAFETY: AVX512 is only true inside gemm_avx512, reached after the CPU
+                    // SAFETY: ISA is AVX512 only inside gemm_avx512, reached after the CPU
                     // check; the panels cover k steps of MR rows and NR columns at these
                     // strides, and a direct tile lies inside this block of C (and the mask).
                     unsafe { kernel_avx512(k, ap, a_rs, a_cs, bp, b_rs, &mut tile, direct) };
@@ -373,6 +407,28 @@ impl Panels<'_> {
 fn grow(v: &mut Vec<f32>, n: usize) {
     if v.len() < n {
         v.resize(n, 0.0);
+    }
+}
+
+/// The micro-kernel of f32 products on this CPU, for `ilg --version`.
+pub fn f32_kernel() -> &'static str {
+    if has_avx512() {
+        "AVX-512 f32 (8×32 tiles)"
+    } else if has_avx2_fma() {
+        "AVX2+FMA f32 (8×32 tiles as 4×16 blocks; no AVX-512 here)"
+    } else {
+        "portable f32 (no AVX2/FMA or AVX-512 here)"
+    }
+}
+
+fn has_avx2_fma() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
     }
 }
 
@@ -527,6 +583,56 @@ fn kernel_generic(
     }
     for r in 0..MR {
         tile[r * NR..(r + 1) * NR].copy_from_slice(&acc[r]);
+    }
+}
+
+/// The 8×32 tile on AVX2 + FMA, as four 4×16 blocks: 8 ymm accumulators, two B loads and four
+/// broadcasts of A per k step (16 ymm registers cannot hold a whole row pair of the tile).
+/// Each element is one FMA chain over k in order, as in the AVX-512 kernel, so the two give
+/// the same bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn kernel_avx2(
+    k: usize,
+    a: &[f32],
+    a_rs: usize,
+    a_cs: usize,
+    b: &[f32],
+    b_rs: usize,
+    tile: &mut [f32; MR * NR],
+) {
+    use std::arch::x86_64::*;
+    debug_assert!(k == 0 || a.len() > (MR - 1) * a_rs + (k - 1) * a_cs);
+    debug_assert!(k == 0 || b.len() >= (k - 1) * b_rs + NR);
+    for rh in 0..2 {
+        let rows: [*const f32; 4] = std::array::from_fn(|r| a[(4 * rh + r) * a_rs..].as_ptr());
+        for ch in 0..2 {
+            let mut c = [_mm256_setzero_ps(); 8];
+            let mut bp = b[16 * ch..].as_ptr();
+            for kk in 0..k {
+                let off = kk * a_cs;
+                // SAFETY: the debug-asserted extents above bound every read.
+                unsafe {
+                    let b0 = _mm256_loadu_ps(bp);
+                    let b1 = _mm256_loadu_ps(bp.add(8));
+                    for r in 0..4 {
+                        let av = _mm256_set1_ps(*rows[r].add(off));
+                        c[2 * r] = _mm256_fmadd_ps(av, b0, c[2 * r]);
+                        c[2 * r + 1] = _mm256_fmadd_ps(av, b1, c[2 * r + 1]);
+                    }
+                    bp = bp.add(b_rs);
+                }
+            }
+            let t = tile.as_mut_ptr();
+            for r in 0..4 {
+                // SAFETY: the tile holds MR·NR floats; row 4·rh + r, columns 16·ch.. + 16.
+                unsafe {
+                    let dst = t.add((4 * rh + r) * NR + 16 * ch);
+                    _mm256_storeu_ps(dst, c[2 * r]);
+                    _mm256_storeu_ps(dst.add(8), c[2 * r + 1]);
+                }
+            }
+        }
     }
 }
 

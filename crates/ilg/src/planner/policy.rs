@@ -18,6 +18,11 @@ pub trait Policy {
             self.act(o, a);
         }
     }
+
+    /// `n` new episodes start (run in lockstep from here): a policy with memory (Diffusion
+    /// Policy's observation history and action chunks) forgets the previous ones. Memoryless
+    /// policies ignore it.
+    fn begin(&self, _n: usize) {}
 }
 
 /// A path policy: edge policies run one after another, each for its horizon (Algorithm 3).
@@ -79,6 +84,13 @@ impl<P: Policy> PathPolicy<P> {
 }
 
 impl<P: Policy> PathPolicy<P> {
+    /// `n` new episodes start: every segment's policy forgets the previous ones.
+    pub fn begin(&self, n: usize) {
+        for (p, _) in &self.segments {
+            p.begin(n);
+        }
+    }
+
     /// π_v(t) for `n` rollouts in lockstep (all at step `t`).
     pub fn act_batch(&self, t: usize, obs: &[f64], n: usize, actions: &mut [f64]) {
         let seg = self

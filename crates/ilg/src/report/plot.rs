@@ -307,8 +307,9 @@ pub fn run_curve(dir: &Path) -> Result<LabelledCurve, RunError> {
     match RunKind::read(dir)?.0 {
         RunKind::Hrm => crate::baseline::hrm_curve(dir),
         RunKind::Ilg => Ok(Run::open(dir)?.curve()),
-        RunKind::Bc => Err(RunError::Dir(format!(
-            "{} is a BC run: it has no learning curve (`ilg table` shows its success)",
+        RunKind::Bc | RunKind::Diffusion => Err(RunError::Dir(format!(
+            "{} is a behaviour-cloning run: it has no learning curve over env steps (`ilg \
+             table` shows its success, its metrics.csv the losses)",
             dir.display()
         ))),
     }

@@ -8,6 +8,7 @@ use std::fmt::Write;
 use std::path::{Path, PathBuf};
 
 use crate::baseline::rce::parse_end_to_end_name;
+use crate::baseline::diffusion_run::{DiffusionInfo, DiffusionResult};
 use crate::baseline::{BcInfo, BcResult, HrmInfo, HrmResult, HrmRow};
 use crate::planner::StopReason;
 use crate::run::{RunError, RunInfo, RunKind, RunResult};
@@ -20,7 +21,8 @@ pub struct RunSummary {
     pub dir: PathBuf,
     /// The task (for RCE end to end, the task it was derived from).
     pub task: String,
-    /// "ILG-Learn", "RCE end to end, N examples", "BC (MLP), N demos" or "HRM".
+    /// "ILG-Learn", "RCE end to end, N examples", "BC (MLP), N demos", "BC (DiffP), N demos"
+    /// or "HRM".
     pub method: String,
     /// The settings that tell configurations of one method apart (overrides, or BC settings
     /// that differ from the defaults).
@@ -107,6 +109,9 @@ pub fn summarise(dir: &Path) -> Result<RunSummary, RunError> {
     match kind {
         RunKind::Bc => return summarise_bc(dir, parse(dir, "run.json", &info_text)?),
         RunKind::Hrm => return summarise_hrm(dir, parse(dir, "run.json", &info_text)?),
+        RunKind::Diffusion => {
+            return summarise_diffusion(dir, parse(dir, "run.json", &info_text)?);
+        }
         RunKind::Ilg => {}
     }
     let info: RunInfo = parse(dir, "run.json", &info_text)?;
@@ -174,6 +179,48 @@ fn summarise_bc(dir: &Path, info: BcInfo) -> Result<RunSummary, RunError> {
         } else {
             "validation loss stopped falling".into()
         };
+    }
+    Ok(s)
+}
+
+fn summarise_diffusion(dir: &Path, info: DiffusionInfo) -> Result<RunSummary, RunError> {
+    let cfg = &info.diffusion;
+    // Settings are told apart from the profile they most resemble (paper or CPU-sized).
+    let paper = crate::baseline::diffusion::DiffusionConfig::paper();
+    let (profile, base) = if cfg.down_dims == paper.down_dims {
+        ("paper", paper)
+    } else {
+        ("cpu", Default::default())
+    };
+    let base = crate::baseline::diffusion::DiffusionConfig {
+        demos: cfg.demos,
+        ..base
+    };
+    let changed = changed_settings("diffusion", &base, cfg);
+    let mut s = RunSummary::new(
+        dir,
+        &info.header.task,
+        format!("BC (DiffP), {} demos", cfg.demos),
+        format!("profile {profile} {changed}").trim_end().to_string(),
+        info.header.seed,
+    );
+    match read(dir, "result.json") {
+        Ok(text) => {
+            let r: DiffusionResult = parse(dir, "result.json", &text)?;
+            s.success = Some((r.eval.success_rate, r.eval.episodes));
+            s.grad_steps = Some((r.steps as usize, r.best_step as usize));
+            s.wall_s = Some(r.wall_s);
+            s.stop = format!(
+                "{} epochs; kept epoch {} (lowest validation action error)",
+                r.epochs, r.best_epoch
+            );
+        }
+        Err(_) => {
+            let epochs = read(dir, "metrics.csv")
+                .map(|m| m.lines().count().saturating_sub(1))
+                .unwrap_or(0);
+            s.stop = format!("unfinished: {epochs} of {} epochs on disk", cfg.epochs);
+        }
     }
     Ok(s)
 }

@@ -64,6 +64,8 @@ pub enum RunKind {
     Bc,
     /// `ilg baseline hrm`.
     Hrm,
+    /// `ilg baseline diffusion`.
+    Diffusion,
 }
 
 impl RunKind {

@@ -54,6 +54,7 @@ pub fn evaluate_path<E: Env + Clone, P: Policy>(
         let mut truth = vec![0.0; n * td];
         let mut out = vec![Outcome::default(); n];
         envs.reset(&seeds, &mut obs);
+        policy.begin(n);
         let mut hit = vec![false; n * path.len()];
         let mut done = vec![false; n];
         let mut stopped = vec![false; n];
@@ -123,6 +124,7 @@ pub fn rollout_positions<E: Env, P: Policy>(
     (0..n)
         .map(|k| {
             env.reset(seed0.wrapping_add(k), &mut obs);
+            policy.begin(1);
             let mut path = vec![[obs[0], obs[1]]];
             for t in 0..policy.horizon() {
                 policy.act(t, &obs, &mut act);

@@ -727,6 +727,11 @@ fn baseline_run_note(dir: &Path, kind: RunKind) -> Option<String> {
             "{d} is an HRM baseline run (`ilg baseline hrm`), not an ILG-Learn run: `ilg resume \
              {d}` continues it, `ilg table {d}` and `ilg plot {d}` show it"
         )),
+        RunKind::Diffusion => Some(format!(
+            "{d} is a Diffusion Policy baseline run (`ilg baseline diffusion`), not an ILG-Learn \
+             run: `ilg resume {d}` continues it, `ilg table {d}` shows it, `ilg render {d}` \
+             draws its rollouts"
+        )),
         RunKind::Ilg => None,
     }
 }
