@@ -12,8 +12,19 @@ fn main() {
         .split(',')
         .map(|s| s.parse().unwrap())
         .collect();
-    let prec = if std::env::args().nth(2).as_deref() == Some("bf16") { Precision::Bf16 } else { Precision::F32 };
-    let shape = UnetShape { act_dim: 2, cond_dim: 8, step_embed: dims[0], down_dims: dims, kernel: 5, groups: 8 };
+    let prec = if std::env::args().nth(2).as_deref() == Some("bf16") {
+        Precision::Bf16
+    } else {
+        Precision::F32
+    };
+    let shape = UnetShape {
+        act_dim: 2,
+        cond_dim: 8,
+        step_embed: dims[0],
+        down_dims: dims,
+        kernel: 5,
+        groups: 8,
+    };
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
     let net = Unet::new(&shape, &mut rng);
     let (b, h) = (128, 8);
@@ -31,6 +42,12 @@ fn main() {
         net.backward(&mut c, &dy, &mut g, &mut ws);
         let t2 = Instant::now();
         let macs = net.macs_per_sample(h) as f64 * b as f64;
-        println!("rep {rep}: params {} forward {:.1} ms ({:.1} GFLOP/s) backward {:.1} ms", net.params.len(), (t1 - t0).as_secs_f64() * 1e3, 2.0 * macs / (t1 - t0).as_secs_f64() / 1e9, (t2 - t1).as_secs_f64() * 1e3);
+        println!(
+            "rep {rep}: params {} forward {:.1} ms ({:.1} GFLOP/s) backward {:.1} ms",
+            net.params.len(),
+            (t1 - t0).as_secs_f64() * 1e3,
+            2.0 * macs / (t1 - t0).as_secs_f64() / 1e9,
+            (t2 - t1).as_secs_f64() * 1e3
+        );
     }
 }

@@ -29,6 +29,7 @@ use serde::{Deserialize, Serialize};
 use toml::Spanned;
 
 use crate::baseline::bc::BcConfig;
+use crate::baseline::diffusion::DiffusionConfig;
 use crate::baseline::hrm::HrmConfig;
 use crate::baseline::rce::{RCE_QUICK_PROFILE, end_to_end_task};
 use crate::diag::{Diagnostic, SpecErrors};
@@ -53,6 +54,8 @@ pub enum Method {
     Bc,
     /// `ilg baseline hrm`.
     Hrm,
+    /// `ilg baseline diffusion`.
+    Diffusion,
 }
 
 impl Method {
@@ -62,13 +65,9 @@ impl Method {
             "rce" => Ok(Method::Rce),
             "bc" => Ok(Method::Bc),
             "hrm" => Ok(Method::Hrm),
-            "diffusion" => Err(
-                "method `diffusion`: Diffusion Policy is not in this version of ilg yet; \
-                 methods: ilg, rce, bc, hrm"
-                    .into(),
-            ),
+            "diffusion" => Ok(Method::Diffusion),
             other => Err(format!(
-                "unknown method `{other}`: methods are ilg, rce, bc, hrm"
+                "unknown method `{other}`: methods are ilg, rce, bc, hrm, diffusion"
             )),
         }
     }
@@ -81,6 +80,7 @@ impl fmt::Display for Method {
             Method::Rce => "rce",
             Method::Bc => "bc",
             Method::Hrm => "hrm",
+            Method::Diffusion => "diffusion",
         })
     }
 }
@@ -156,17 +156,17 @@ impl Plan {
                 (
                     "profile",
                     t.profile.as_ref().map(|p| p.span()),
-                    [Method::Ilg, Method::Rce],
+                    [Method::Ilg, Method::Rce, Method::Diffusion],
                 ),
                 (
                     "examples",
                     t.examples.as_ref().map(|p| p.span()),
-                    [Method::Rce, Method::Rce],
+                    [Method::Rce, Method::Rce, Method::Rce],
                 ),
                 (
                     "demos",
                     t.demos.as_ref().map(|p| p.span()),
-                    [Method::Bc, Method::Bc],
+                    [Method::Bc, Method::Diffusion, Method::Diffusion],
                 ),
             ];
             let mut table_ok = true;
@@ -182,17 +182,32 @@ impl Plan {
                 }
             }
             let profile = t.profile.as_ref().map(|p| p.get_ref().as_str());
+            let profiles: &[&str] = if method == Method::Diffusion {
+                &["cpu", "paper"]
+            } else {
+                &["quick", "paper"]
+            };
             if let Some(p) = &t.profile
-                && !["quick", "paper"].contains(&p.get_ref().as_str())
+                && table_ok
+                && !profiles.contains(&p.get_ref().as_str())
             {
                 errors.push(at(
                     Some(p.span()),
-                    format!("unknown profile `{}`: use quick or paper", p.get_ref()),
+                    format!(
+                        "unknown profile `{}`: use {}",
+                        p.get_ref(),
+                        profiles.join(" or ")
+                    ),
                 ));
                 table_ok = false;
             }
             let examples = t.examples.as_ref().map_or(100, |e| *e.get_ref());
-            let demos = t.demos.as_ref().map_or(100, |d| *d.get_ref());
+            let default_demos = if method == Method::Diffusion {
+                1000
+            } else {
+                100
+            };
+            let demos = t.demos.as_ref().map_or(default_demos, |d| *d.get_ref());
             if let Some(e) = &t.examples
                 && !(1..=1_000_000).contains(e.get_ref())
             {
@@ -228,6 +243,7 @@ impl Plan {
                 (None, Method::Rce) => format!("rce{examples}"),
                 (None, Method::Bc) => format!("bc{demos}"),
                 (None, Method::Hrm) => "hrm".into(),
+                (None, Method::Diffusion) => format!("diffusion{demos}"),
             };
             for task in &t.tasks {
                 let resolved = match resolve_task(base, task.get_ref()) {
@@ -456,6 +472,13 @@ fn check_settings(
             let mut cfg = HrmConfig::default();
             each(&mut |o| overrides::apply(&mut cfg, "hrm", o).map_err(|e| e.to_string()))
         }
+        Method::Diffusion => {
+            let mut cfg = DiffusionConfig::profile(profile.unwrap_or("cpu"))
+                .map_err(|e| task_err(e.to_string()))?;
+            cfg.demos = demos as usize;
+            each(&mut |o| cfg.apply_override(o).map_err(|e| e.to_string()))?;
+            cfg.validate().map_err(|e| task_err(e.to_string()))
+        }
     }
 }
 
@@ -476,6 +499,7 @@ fn run_args(
         Method::Rce => vec!["baseline".into(), "rce".into()],
         Method::Bc => vec!["baseline".into(), "bc".into()],
         Method::Hrm => vec!["baseline".into(), "hrm".into()],
+        Method::Diffusion => vec!["baseline".into(), "diffusion".into()],
     };
     a.push(task.into());
     a.extend(["--seed".into(), seed.to_string(), "--quiet".into()]);
@@ -485,7 +509,7 @@ fn run_args(
     }
     match method {
         Method::Rce => a.extend(["--examples".into(), examples.to_string()]),
-        Method::Bc => a.extend(["--demos".into(), demos.to_string()]),
+        Method::Bc | Method::Diffusion => a.extend(["--demos".into(), demos.to_string()]),
         Method::Ilg | Method::Hrm => {}
     }
     if let Some(n) = &t.final_episodes {
@@ -634,8 +658,16 @@ mod tests {
                 "unknown method",
             ),
             (
-                "[sweep]\ntasks = [\"diagonal-maze-3x3\"]\nseeds = \"0\"\nmethod = \"diffusion\"\n",
-                "Diffusion",
+                "[sweep]\ntasks = [\"diagonal-maze-3x3\"]\nseeds = \"0\"\nmethod = \"diffusion\"\nprofile = \"quick\"\n",
+                "use cpu or paper",
+            ),
+            (
+                "[sweep]\ntasks = [\"diagonal-maze-3x3\"]\nseeds = \"0\"\nmethod = \"diffusion\"\nset = [\"diffusion.horizon=6\"]\n",
+                "divisible",
+            ),
+            (
+                "[sweep]\ntasks = [\"diagonal-maze-3x3\"]\nseeds = \"0\"\nmethod = \"diffusion\"\nexamples = 10\n",
+                "does not apply",
             ),
             (
                 "[sweep]\ntasks = [\"no-such-task\"]\nseeds = \"0\"\nmethod = \"ilg\"\n",

@@ -118,7 +118,7 @@ pub(crate) fn baseline_diffusion(
     };
     let b2 = bar.clone();
     let mut steps = move |s: u64| {
-        if s % 50 == 0 {
+        if s.is_multiple_of(50) {
             b2.tick();
         }
     };
@@ -139,7 +139,8 @@ pub(crate) fn baseline_diffusion(
         r.params,
         r.best_epoch,
         r.epochs,
-        r.best_val_mse.map_or("not measured".into(), |v| format!("{v:.4}")),
+        r.best_val_mse
+            .map_or("not measured".into(), |v| format!("{v:.4}")),
         r.wall_s,
         dir.display()
     );

@@ -394,7 +394,10 @@ fn report(dir: &Path, plan: &Plan) -> Result<()> {
         let curves = runs
             .iter()
             // BC trains offline: it has a success, not a curve over env steps.
-            .filter(|r| r.method != Method::Bc && dir.join(&r.name).join("result.json").exists())
+            .filter(|r| {
+                !matches!(r.method, Method::Bc | Method::Diffusion)
+                    && dir.join(&r.name).join("result.json").exists()
+            })
             .map(|r| ilg::report::plot::run_curve(&dir.join(&r.name)))
             .collect::<Result<Vec<_>, _>>()?;
         if curves.is_empty() {

@@ -7,8 +7,8 @@ use std::collections::BTreeSet;
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
 
-use crate::baseline::rce::parse_end_to_end_name;
 use crate::baseline::diffusion_run::{DiffusionInfo, DiffusionResult};
+use crate::baseline::rce::parse_end_to_end_name;
 use crate::baseline::{BcInfo, BcResult, HrmInfo, HrmResult, HrmRow};
 use crate::planner::StopReason;
 use crate::run::{RunError, RunInfo, RunKind, RunResult};
@@ -201,7 +201,9 @@ fn summarise_diffusion(dir: &Path, info: DiffusionInfo) -> Result<RunSummary, Ru
         dir,
         &info.header.task,
         format!("BC (DiffP), {} demos", cfg.demos),
-        format!("profile {profile} {changed}").trim_end().to_string(),
+        format!("profile {profile} {changed}")
+            .trim_end()
+            .to_string(),
         info.header.seed,
     );
     match read(dir, "result.json") {

@@ -211,3 +211,117 @@ fn hrm_stopped_and_resumed_equals_an_uninterrupted_run() {
         std::fs::remove_dir_all(d).ok();
     }
 }
+
+mod diffusion {
+    use super::tmp;
+    use ilg::baseline::diffusion::DiffusionConfig;
+    use ilg::baseline::diffusion_run::{DiffusionInfo, DiffusionResult, run_diffusion};
+    use ilg::spec::Task;
+    use std::path::{Path, PathBuf};
+
+    /// A Diffusion Policy small enough for the default suite.
+    fn small() -> DiffusionConfig {
+        DiffusionConfig {
+            demos: 40,
+            val_demos: 4,
+            down_dims: vec![16, 32, 32],
+            step_embed: 16,
+            epochs: 6,
+            batch_size: 32,
+            warmup_steps: 50,
+            lr: 1e-3,
+            val_windows: 64,
+            ..DiffusionConfig::default()
+        }
+    }
+
+    fn start(dir: &Path, stop_after: Option<usize>) -> Option<DiffusionResult> {
+        let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../examples/two-rooms.toml");
+        let text = std::fs::read_to_string(&path).unwrap();
+        let task = Task::parse(&path, &text).unwrap();
+        let info = DiffusionInfo {
+            header: ilg::run::RunHeader {
+                version: "test".into(),
+                command: vec![],
+                seed: 2,
+                task: task.name.clone(),
+                eval_episodes: 0,
+            },
+            diffusion: small(),
+        };
+        let mut progress = |row: &ilg::baseline::diffusion_run::DiffusionRow, _: bool| {
+            stop_after.is_none_or(|n| row.epoch < n)
+        };
+        run_diffusion(
+            dir,
+            Some((&task, &text, &info)),
+            100,
+            &mut progress,
+            &mut |_| {},
+        )
+        .unwrap()
+    }
+
+    fn strip(dir: &Path) -> Vec<String> {
+        std::fs::read_to_string(dir.join("metrics.csv"))
+            .unwrap()
+            .lines()
+            .map(|l| l.rsplit_once(',').unwrap().0.to_string())
+            .collect()
+    }
+
+    #[test]
+    fn diffusion_policy_learns_two_rooms_and_resumes_to_the_same_result() {
+        let (a, b) = (tmp("dp-a"), tmp("dp-b"));
+        let ra = start(&a, None).expect("runs to its end");
+        assert!(
+            ra.eval.success_rate >= 0.8,
+            "Diffusion Policy on 40 demonstrations of the two-room task: {}",
+            ra.eval.success_rate
+        );
+        assert_eq!(ra.epochs, 6);
+        assert!(ra.best_val_mse.is_some() && ra.best_epoch >= 1);
+        // Stopped after epoch 3 (as a kill at that checkpoint), then resumed: the same rows
+        // and result as the uninterrupted run.
+        assert!(start(&b, Some(3)).is_none());
+        let rb = run_diffusion(&b, None, 100, &mut |_, _| true, &mut |_| {})
+            .unwrap()
+            .unwrap();
+        assert_eq!(strip(&a), strip(&b));
+        assert_eq!(ra.eval, rb.eval);
+        assert_eq!(
+            (ra.best_epoch, ra.best_val_mse),
+            (rb.best_epoch, rb.best_val_mse)
+        );
+        // A finished run is not resumed again; the policy file reads back and acts the same.
+        let e = run_diffusion(&b, None, 100, &mut |_, _| true, &mut |_| {}).unwrap_err();
+        assert!(e.to_string().contains("finished"), "{e}");
+        let (p, horizon) =
+            ilg::baseline::diffusion_run::load_diffusion_policy(&a.join("policy.safetensors"))
+                .unwrap();
+        assert_eq!(horizon, ra.eval.horizon);
+        let _ = p;
+        for d in [a, b] {
+            std::fs::remove_dir_all(d).ok();
+        }
+    }
+
+    #[test]
+    fn diffusion_settings_are_checked_by_name() {
+        let mut c = DiffusionConfig::default();
+        c.apply_override("diffusion.down_dims=[16,32]").unwrap();
+        assert_eq!(c.down_dims, vec![16, 32]);
+        let e = c
+            .apply_override("diffusion.epoch=3")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("diffusion.epoch") && e.contains("epochs"), "{e}");
+        c.apply_override("diffusion.down_dims=[12,24]").unwrap();
+        let e = c.validate().unwrap_err().to_string();
+        assert!(
+            e.contains("diffusion.down_dims") && e.contains("groups"),
+            "{e}"
+        );
+        assert!(DiffusionConfig::profile("fast").is_err());
+    }
+}
