@@ -353,3 +353,40 @@ fn rce_critic_loss_equals_the_formula_by_hand() {
         "min: {got_min} vs {want_min}"
     );
 }
+
+/// A golden value of RCE's actor objective (`rce.md`: mean over replay s of 1e-4·log π(a|s) −
+/// max(C1(s, a), C2(s, a)), C the classifier probability): with both critics constant (all
+/// weights 0, output biases 0.2 and −0.4) the value term is −max(σ(0.2), σ(−0.4)) =
+/// −σ(0.2) = −0.549833997312478 for every row whatever the sampled action, so actor_loss −
+/// α·mean log π must equal it exactly (and −σ(−0.4) = −0.401312339887548 with the min
+/// combinator). A loss that used the logit, Q instead of C, or min for max would miss it.
+#[test]
+fn rce_actor_objective_equals_the_formula_by_hand() {
+    let (od, ad) = (2, 1);
+    let mut ac = small(od, ad, 9);
+    for (k, bias) in [0.2f32, -0.4].into_iter().enumerate() {
+        ac.critic[k].params.iter_mut().for_each(|p| *p = 0.0);
+        *ac.critic[k].params.last_mut().unwrap() = bias;
+    }
+    let mut r = Replay::new(od, ad, 100);
+    for s in 0..30 {
+        let x = s as f64 / 30.0;
+        r.push(&[x, 1.0 - x], &[0.1], 0.0, &[x + 0.01, 1.0 - x], false);
+    }
+    r.end_episode();
+    let idx: Vec<usize> = (0..16).collect();
+    let alpha = 1e-4;
+    for (combine, want) in [
+        (Combine::Max, -0.549833997312478),
+        (Combine::Min, -0.401312339887548),
+    ] {
+        let m = ac.actor_grads(&r, &idx, alpha, combine, true);
+        let get = |name: &str| m.iter().find(|(k, _)| *k == name).unwrap().1;
+        let mean_lp = -get("entropy");
+        let value_term = get("actor_loss") - alpha as f64 * mean_lp;
+        assert!(
+            (value_term - want).abs() < 1e-6,
+            "{combine:?}: value term {value_term} vs {want}"
+        );
+    }
+}
