@@ -246,11 +246,14 @@ impl World {
         }
         match &self.maze {
             Some(mt) => mt.teacher(task, seed).map(AnyTeacher::Maze),
-            None => Ok(AnyTeacher::Box(BoxTeacher::new(
-                task.ilg.vertices.iter().map(|v| v.name.clone()).collect(),
-                self.regions.clone(),
-                seed,
-            ))),
+            None => Ok(AnyTeacher::Box(
+                BoxTeacher::new(
+                    task.ilg.vertices.iter().map(|v| v.name.clone()).collect(),
+                    self.regions.clone(),
+                    seed,
+                )
+                .exploring(self.env.clone(), self.horizon),
+            )),
         }
     }
 

@@ -6,6 +6,8 @@ use rand_chacha::ChaCha8Rng;
 
 use super::maze::{MazeTeacher, judge, request_seed};
 use super::{Rollout, Teacher, TeacherError, Verdict};
+use crate::env::Env;
+use crate::env::any::AnyEnv;
 use crate::env::cubes::{GraspRule, Truth};
 use crate::env::maze::Disk;
 use crate::graph::{Landmark, VertexId};
@@ -60,13 +62,83 @@ impl Region {
     }
 }
 
-/// The simulated teacher of `box` landmarks: illustrations drawn uniformly in the box (the
-/// same request gets the same answer), success when the last observation is in the box.
-#[derive(Debug, Clone)]
+/// The simulated teacher of `box` landmarks: illustrations are observations the env really
+/// produced (with an env to explore, as every run gives it), else points drawn uniformly in the
+/// box; the same request gets the same answer; success when the last observation is in the box.
+#[derive(Clone)]
 pub struct BoxTeacher {
     names: Vec<String>,
     regions: Vec<Option<Region>>,
     seed: u64,
+    explore: Option<Explorer>,
+}
+
+impl std::fmt::Debug for BoxTeacher {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("BoxTeacher")
+            .field("names", &self.names)
+            .field("regions", &self.regions)
+            .field("seed", &self.seed)
+            .field("explores", &self.explore.is_some())
+            .finish()
+    }
+}
+
+/// Env steps of random-action exploration one illustration request may spend.
+pub const EXPLORE_BUDGET: u64 = 100_000;
+
+/// Where a box teacher finds real observations: rollouts of uniformly random actions in
+/// [−1, 1] from the env's own resets, each as long as the whole route.
+#[derive(Clone)]
+struct Explorer {
+    env: AnyEnv,
+    horizon: usize,
+    budget: u64,
+}
+
+impl Explorer {
+    /// Up to `want` observations inside `v`'s region from rollouts that first entered the
+    /// landmarks of `path` after its source, in order; and the env steps spent.
+    fn collect(
+        &mut self,
+        regions: &[Option<Region>],
+        v: VertexId,
+        path: &[VertexId],
+        want: usize,
+        rng: &mut ChaCha8Rng,
+    ) -> (Vec<Vec<f64>>, u64) {
+        let (od, ad) = (self.env.obs_dim(), self.env.act_dim());
+        let (mut obs, mut act) = (vec![0.0; od], vec![0.0; ad]);
+        let inside =
+            |u: VertexId, o: &[f64]| regions[u].as_ref().is_some_and(|r| r.contains(o, &[]));
+        let (mut found, mut steps) = (Vec::new(), 0u64);
+        while steps < self.budget && found.len() < want {
+            self.env.reset(rng.random(), &mut obs);
+            let mut passed = 1.min(path.len());
+            for t in 0..=self.horizon {
+                if t > 0 {
+                    for a in act.iter_mut() {
+                        *a = rng.random_range(-1.0..=1.0);
+                    }
+                    let out = self.env.step(&act, &mut obs);
+                    steps += 1;
+                    if out.terminated || out.truncated {
+                        break;
+                    }
+                }
+                while passed < path.len() && inside(path[passed], &obs) {
+                    passed += 1;
+                }
+                if passed == path.len() && inside(v, &obs) {
+                    found.push(obs.clone());
+                }
+                if steps >= self.budget || found.len() >= want {
+                    break;
+                }
+            }
+        }
+        (found, steps)
+    }
 }
 
 impl BoxTeacher {
@@ -77,7 +149,27 @@ impl BoxTeacher {
             names,
             regions,
             seed,
+            explore: None,
         }
+    }
+
+    /// The same teacher illustrating with real observations of `env`, found by rollouts of
+    /// random actions `horizon` steps long (at most [`EXPLORE_BUDGET`] env steps a request).
+    pub fn exploring(mut self, env: AnyEnv, horizon: usize) -> Self {
+        self.explore = Some(Explorer {
+            env,
+            horizon,
+            budget: EXPLORE_BUDGET,
+        });
+        self
+    }
+
+    /// Caps exploration at `steps` env steps per request (default [`EXPLORE_BUDGET`]).
+    pub fn explore_budget(mut self, steps: u64) -> Self {
+        if let Some(x) = &mut self.explore {
+            x.budget = steps;
+        }
+        self
     }
 
     fn region(&self, v: VertexId) -> Result<&Region, TeacherError> {
@@ -104,13 +196,39 @@ impl Teacher for BoxTeacher {
         path: &[VertexId],
         count: usize,
     ) -> Result<Vec<Vec<f64>>, TeacherError> {
-        let Region::Box { low, high } = self.region(v)? else {
+        let Region::Box { low, high } = region_of(&self.names, &self.regions, v)? else {
             return Err(TeacherError::Unknown {
                 vertex: self.names[v].clone(),
                 reason: "a box teacher illustrates only box landmarks".into(),
             });
         };
         let mut rng = ChaCha8Rng::seed_from_u64(request_seed(self.seed, v, path));
+        if let Some(x) = &mut self.explore {
+            // Many more than asked, so that the ones handed out are spread over many rollouts.
+            let want = count.saturating_mul(20).max(count);
+            let (mut found, steps) = x.collect(&self.regions, v, path, want, &mut rng);
+            if found.len() < count {
+                let route: Vec<&str> = path.iter().map(|&u| self.names[u].as_str()).collect();
+                return Err(TeacherError::Unknown {
+                    vertex: self.names[v].clone(),
+                    reason: format!(
+                        "{} env steps of random actions (after passing {}) found {} of the {count} \
+                         observations asked for inside its box; widen the box or give a landmark \
+                         that random exploration reaches",
+                        steps,
+                        route.join(" → "),
+                        found.len()
+                    ),
+                });
+            }
+            // `count` of them, uniformly without replacement.
+            for i in 0..count {
+                let j = rng.random_range(i..found.len());
+                found.swap(i, j);
+            }
+            found.truncate(count);
+            return Ok(found);
+        }
         Ok((0..count)
             .map(|_| {
                 low.iter()

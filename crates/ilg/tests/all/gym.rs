@@ -216,3 +216,49 @@ fn ilg_learn_runs_on_a_gymnasium_task_and_resumes_exactly() {
         std::fs::remove_dir_all(d).ok();
     }
 }
+
+/// The simulated teacher of a `box` landmark hands out observations Pendulum really produced
+/// (random-action rollouts from its resets), not points drawn in the box: cos² θ + sin² θ = 1
+/// (to float32 precision) and |θ̇| ≤ 8, all inside the box, the same ones for the same request;
+/// a box no rollout reaches is an error naming the landmark.
+#[test]
+fn box_illustrations_are_real_observations_inside_the_box() {
+    if !available() {
+        return;
+    }
+    use ilg::teacher::Teacher;
+    use ilg::teacher::region::{BoxTeacher, Region};
+    let env = ilg::env::any::AnyEnv::Gym(pendulum());
+    let upright = Region::Box {
+        low: vec![0.95, -0.32, -1.0],
+        high: vec![1.0, 0.32, 1.0],
+    };
+    let unreachable = Region::Box {
+        low: vec![-1.0, -1.0, 9.0],
+        high: vec![1.0, 1.0, 10.0],
+    };
+    let names = vec!["hanging".to_string(), "upright".into(), "spinning".into()];
+    let regions = vec![None, Some(upright.clone()), Some(unreachable)];
+    let mut t = BoxTeacher::new(names.clone(), regions.clone(), 4)
+        .exploring(env.clone(), 200)
+        .explore_budget(5_000);
+    let ill = t.request_illustration(1, &[0], 10).unwrap();
+    assert_eq!(ill.len(), 10);
+    for o in &ill {
+        let r = o[0] * o[0] + o[1] * o[1];
+        assert!((r - 1.0).abs() < 1e-6, "cos² + sin² = {r} in {o:?}");
+        assert!(upright.contains(o, &[]), "{o:?} outside the box");
+    }
+    let mut distinct = ill.clone();
+    distinct.dedup();
+    assert!(distinct.len() > 5, "{ill:?}");
+    let mut again = BoxTeacher::new(names, regions, 4)
+        .exploring(env, 200)
+        .explore_budget(5_000);
+    assert_eq!(again.request_illustration(1, &[0], 10).unwrap(), ill);
+    let e = t.request_illustration(2, &[0], 10).unwrap_err().to_string();
+    assert!(
+        e.contains("\"spinning\"") && e.contains("5000 env steps of random actions"),
+        "{e}"
+    );
+}
