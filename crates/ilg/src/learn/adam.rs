@@ -46,8 +46,22 @@ impl Adam {
             unsafe { step_avx512(self, params, grads, c) };
             return;
         }
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked at run time).
+            unsafe { step_avx2(self, params, grads, c) };
+            return;
+        }
         step_impl(self, params, grads, c);
     }
+}
+
+/// The same loop compiled for AVX2 (8 lanes; CPUs without AVX-512). No FMA contraction is
+/// allowed in Rust, so every path gives the same bits.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn step_avx2(a: &mut Adam, params: &mut [f32], grads: &[f32], c: (f32, f32)) {
+    step_impl(a, params, grads, c)
 }
 
 /// The same loop compiled for AVX-512 (16 lanes instead of SSE's 4).

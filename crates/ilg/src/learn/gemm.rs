@@ -415,32 +415,41 @@ pub fn f32_kernel() -> &'static str {
     if has_avx512() {
         "AVX-512 f32 (8×32 tiles)"
     } else if has_avx2_fma() {
-        "AVX2+FMA f32 (8×32 tiles as 4×16 blocks; no AVX-512 here)"
+        "AVX2+FMA f32 (8×32 tiles as 4×16 blocks)"
     } else {
-        "portable f32 (no AVX2/FMA or AVX-512 here)"
+        "portable f32"
     }
+}
+
+/// The f32 kernel this process uses, chosen once: the best the CPU has, or a lower one named
+/// by `ILG_F32_PATH=portable|avx2` (to compare them; a path the CPU lacks falls back down).
+fn f32_isa() -> u8 {
+    static ISA: std::sync::OnceLock<u8> = std::sync::OnceLock::new();
+    *ISA.get_or_init(|| {
+        #[cfg(target_arch = "x86_64")]
+        let best = if std::is_x86_feature_detected!("avx512f") {
+            AVX512
+        } else if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            AVX2
+        } else {
+            GENERIC
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        let best = GENERIC;
+        match std::env::var("ILG_F32_PATH").as_deref() {
+            Ok("portable") => GENERIC,
+            Ok("avx2") => best.min(AVX2),
+            _ => best,
+        }
+    })
 }
 
 fn has_avx2_fma() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
+    f32_isa() == AVX2
 }
 
 fn has_avx512() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::is_x86_feature_detected!("avx512f")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
+    f32_isa() == AVX512
 }
 
 /// Packs rows p·MR.. of A (zero-padded past m) as panel[kk·MR + r].

@@ -97,6 +97,10 @@ pub fn reported(task: &str, method: &str, config: &str) -> Option<f64> {
             .find(|(t, k, _)| *t == task && *k == n)
             .map(|e| e.2);
     }
+    // Diffusion Policy: the paper trained on 1000 demonstrations only.
+    if method == "BC (DiffP), 1000 demos" {
+        return t1(4);
+    }
     None
 }
 
@@ -106,6 +110,15 @@ mod tests {
 
     #[test]
     fn configurations_find_the_papers_numbers() {
+        assert_eq!(
+            reported("DiagonalMaze3x3", "BC (DiffP), 1000 demos", "profile cpu"),
+            Some(0.91)
+        );
+        assert_eq!(
+            reported("StackAB", "BC (DiffP), 1000 demos", ""),
+            Some(0.28)
+        );
+        assert_eq!(reported("StackAB", "BC (DiffP), 100 demos", ""), None);
         assert_eq!(
             reported("DiagonalMaze7x7", "ILG-Learn", "learner.hidden=64"),
             Some(0.995)

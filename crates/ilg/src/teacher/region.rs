@@ -97,8 +97,10 @@ struct Explorer {
 }
 
 impl Explorer {
-    /// Up to `want` observations inside `v`'s region from rollouts that first entered the
-    /// landmarks of `path` after its source, in order; and the env steps spent.
+    /// Up to `want` observations inside `v`'s region, one from each rollout that reached it
+    /// after first entering the landmarks of `path` after its source in order (a step chosen
+    /// uniformly among that rollout's steps inside, so that illustrations spread over many
+    /// rollouts rather than crowd one); and the env steps spent.
     fn collect(
         &mut self,
         regions: &[Option<Region>],
@@ -115,8 +117,13 @@ impl Explorer {
         while steps < self.budget && found.len() < want {
             self.env.reset(rng.random(), &mut obs);
             let mut passed = 1.min(path.len());
+            // Reservoir sampling of one step among this rollout's steps inside.
+            let (mut pick, mut seen): (Option<Vec<f64>>, u64) = (None, 0);
             for t in 0..=self.horizon {
                 if t > 0 {
+                    if steps >= self.budget {
+                        break;
+                    }
                     for a in act.iter_mut() {
                         *a = rng.random_range(-1.0..=1.0);
                     }
@@ -130,12 +137,13 @@ impl Explorer {
                     passed += 1;
                 }
                 if passed == path.len() && inside(v, &obs) {
-                    found.push(obs.clone());
-                }
-                if steps >= self.budget || found.len() >= want {
-                    break;
+                    seen += 1;
+                    if rng.random_range(0..seen) == 0 {
+                        pick = Some(obs.clone());
+                    }
                 }
             }
+            found.extend(pick);
         }
         (found, steps)
     }
@@ -204,8 +212,8 @@ impl Teacher for BoxTeacher {
         };
         let mut rng = ChaCha8Rng::seed_from_u64(request_seed(self.seed, v, path));
         if let Some(x) = &mut self.explore {
-            // Many more than asked, so that the ones handed out are spread over many rollouts.
-            let want = count.saturating_mul(20).max(count);
+            // Twice as many rollouts as asked, so that even the choice among them is random.
+            let want = count.saturating_mul(2);
             let (mut found, steps) = x.collect(&self.regions, v, path, want, &mut rng);
             if found.len() < count {
                 let route: Vec<&str> = path.iter().map(|&u| self.names[u].as_str()).collect();
