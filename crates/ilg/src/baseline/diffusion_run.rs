@@ -14,13 +14,12 @@ use std::path::Path;
 use std::time::Instant;
 
 use super::diffusion::{DiffusionConfig, DiffusionLearner, DiffusionPolicy};
-use super::{demos, write_rows};
+use super::{demos, evaluate_on_route, write_rows};
 use crate::env::Env;
-use crate::graph::VertexId;
 use crate::learn::checkpoint::{Loaded, TensorFile};
 use crate::planner::PathPolicy;
 use crate::run::dir::io;
-use crate::run::eval::{EvalResult, Trajectory, evaluate_path};
+use crate::run::eval::{EvalResult, Trajectory};
 use crate::run::world::World;
 use crate::run::{self, EVAL_SEED, RunError, RunHeader, RunKind, write_atomic};
 use crate::spec::Task;
@@ -165,20 +164,8 @@ pub fn run_diffusion(
         p.set_params(params);
         p
     };
-    let evaluate = |p: &DiffusionPolicy, episodes: usize| {
-        let policy = PathPolicy::default().then(p.clone(), world.horizon);
-        let inside = |v: VertexId, obs: &[f64], truth: &[f64]| world.inside(v, obs, truth);
-        let mut env = world.env.clone();
-        evaluate_path(
-            &mut env,
-            &policy,
-            &world.route,
-            &task.ilg.finals,
-            &inside,
-            episodes,
-            EVAL_SEED,
-        )
-    };
+    let evaluate =
+        |p: &DiffusionPolicy, episodes: usize| evaluate_on_route(&world, &task, p, episodes);
     while learner.epochs_done() < cfg.epochs {
         let train_loss = learner.train_epoch(&mut *steps)?;
         let epoch = learner.epochs_done();

@@ -213,20 +213,7 @@ fn train_bc(
     let failed = data.failed;
     let (od, ad) = (world.env.obs_dim(), world.env.act_dim());
     let mut learner = BcLearner::new(info.bc.clone(), data, od, ad, info.header.seed);
-    let evaluate = |p: &BcPolicy, episodes: usize| {
-        let policy = PathPolicy::default().then(p.clone(), world.horizon);
-        let inside = |v: VertexId, obs: &[f64], truth: &[f64]| world.inside(v, obs, truth);
-        let mut env = world.env.clone();
-        evaluate_path(
-            &mut env,
-            &policy,
-            &world.route,
-            &task.ilg.finals,
-            &inside,
-            episodes,
-            EVAL_SEED,
-        )
-    };
+    let evaluate = |p: &BcPolicy, episodes: usize| evaluate_on_route(world, task, p, episodes);
     let cfg = &info.bc;
     let mut rows: Vec<BcRow> = Vec::new();
     let (mut best, mut best_step, mut best_val, mut since) = (learner.policy(), 0, f64::MAX, 0);
@@ -272,6 +259,28 @@ fn train_bc(
     let json = serde_json::to_vec_pretty(&result).expect("invariant: plain data serialises");
     write_atomic(&dir.join("result.json"), &json)?;
     Ok(result)
+}
+
+/// Any-time whole-task success of `p` (a policy of the whole task) over `episodes` rollouts of
+/// the route's horizon from the evaluation starts, judged by the simulated teacher's landmarks.
+pub(crate) fn evaluate_on_route<P: crate::planner::Policy + Clone>(
+    world: &World,
+    task: &Task,
+    p: &P,
+    episodes: usize,
+) -> EvalResult {
+    let policy = PathPolicy::default().then(p.clone(), world.horizon);
+    let inside = |v: VertexId, obs: &[f64], truth: &[f64]| world.inside(v, obs, truth);
+    let mut env = world.env.clone();
+    evaluate_path(
+        &mut env,
+        &policy,
+        &world.route,
+        &task.ilg.finals,
+        &inside,
+        episodes,
+        EVAL_SEED,
+    )
 }
 
 /// The demonstrations of a BC or Diffusion Policy run on `world`: the maze demonstrator along

@@ -611,6 +611,24 @@ mod tests {
         }
     }
 
+    /// Checks the gradients of f(a₀, a₁, a₂) with respect to each argument by central
+    /// differences.
+    fn check_args(
+        f: impl Fn(&[f32], &[f32], &[f32]) -> f64,
+        args: [&[f32]; 3],
+        grads: [&[f32]; 3],
+        names: [&str; 3],
+    ) {
+        for k in 0..3 {
+            let loss = |i: usize, h: f32| {
+                let mut a = args.map(|v| v.to_vec());
+                a[k][i] += h;
+                f(&a[0], &a[1], &a[2])
+            };
+            check(grads[k], loss, names[k]);
+        }
+    }
+
     #[test]
     fn convolution_gradients_match_finite_differences() {
         let mut rng = ChaCha8Rng::seed_from_u64(2);
@@ -670,14 +688,7 @@ mod tests {
                 &mut Vec::new(),
                 &mut ws,
             );
-            let bump = |v: &[f32], i: usize, h: f32| {
-                let mut v = v.to_vec();
-                v[i] += h;
-                v
-            };
-            check(&dx, |i, h| f(&bump(&x, i, h), &w, &bias), "dx");
-            check(&dw, |i, h| f(&x, &bump(&w, i, h), &bias), "dw");
-            check(&db, |i, h| f(&x, &w, &bump(&bias, i, h)), "db");
+            check_args(f, [&x, &w, &bias], [&dx, &dw, &db], ["dx", "dw", "db"]);
         }
     }
 
@@ -726,14 +737,7 @@ mod tests {
             &mut Vec::new(),
             &mut ws,
         );
-        let bump = |v: &[f32], i: usize, h: f32| {
-            let mut v = v.to_vec();
-            v[i] += h;
-            v
-        };
-        check(&dx, |i, h| f(&bump(&x, i, h), &w, &bias), "dx");
-        check(&dw, |i, h| f(&x, &bump(&w, i, h), &bias), "dw");
-        check(&db, |i, h| f(&x, &w, &bump(&bias, i, h)), "db");
+        check_args(f, [&x, &w, &bias], [&dx, &dw, &db], ["dx", "dw", "db"]);
     }
 
     #[test]
@@ -769,13 +773,11 @@ mod tests {
         group_norm_backward(
             &r, &cache, b, t, c, groups, &gamma, &mut dg, &mut db, &mut dx,
         );
-        let bump = |v: &[f32], i: usize, h: f32| {
-            let mut v = v.to_vec();
-            v[i] += h;
-            v
-        };
-        check(&dx, |i, h| f(&bump(&x, i, h), &gamma, &beta), "dx");
-        check(&dg, |i, h| f(&x, &bump(&gamma, i, h), &beta), "dgamma");
-        check(&db, |i, h| f(&x, &gamma, &bump(&beta, i, h)), "dbeta");
+        check_args(
+            f,
+            [&x, &gamma, &beta],
+            [&dx, &dg, &db],
+            ["dx", "dgamma", "dbeta"],
+        );
     }
 }
