@@ -138,6 +138,7 @@ impl Default for DiffusionConfig {
 /// a typo should not start it.
 const MAX_WIDTH: usize = 8192;
 const MAX_HORIZON: usize = 1024;
+const MAX_PARAMS: usize = 400_000_000;
 
 impl DiffusionConfig {
     /// The paper's settings (Table 5; Chi et al. for what Table 5 leaves out): down dims 256,
@@ -235,9 +236,20 @@ impl DiffusionConfig {
                 ),
             ));
         }
-        self.shape(1, 1)
-            .check(self.horizon)
-            .map_err(|e| bad("down_dims", e))?;
+        let shape = self.shape(1, 1);
+        shape.check(self.horizon).map_err(|e| bad("down_dims", e))?;
+        // Weights, gradients, two Adam moments, the EMA and the best EMA: 6 copies in f32.
+        let n = Unet::param_count(&shape);
+        if n > MAX_PARAMS {
+            return Err(bad(
+                "down_dims",
+                format!(
+                    "a network of at most {MAX_PARAMS} parameters (6 f32 copies are kept), not \
+                     {n} (down_dims {:?}, step_embed {})",
+                    self.down_dims, self.step_embed
+                ),
+            ));
+        }
         for (key, v) in [
             ("lr", self.lr),
             ("ema_power", self.ema_power),
@@ -980,6 +992,12 @@ mod tests {
             ..DiffusionConfig::default()
         };
         assert!(c.validate().is_err());
+        c = DiffusionConfig {
+            down_dims: vec![4096, 8192, 8192],
+            ..DiffusionConfig::default()
+        };
+        let e = c.validate().unwrap_err().to_string();
+        assert!(e.contains("at most 400000000 parameters"), "{e}");
         c = DiffusionConfig {
             sampling_steps: 101,
             ..DiffusionConfig::default()

@@ -166,23 +166,30 @@ struct Layout {
 }
 
 /// Hands out parameter ranges, initialising them as PyTorch does.
+/// Without an RNG it only counts (to size a network before allocating it).
 struct Alloc<'a> {
     params: Vec<f32>,
-    rng: &'a mut ChaCha8Rng,
+    len: usize,
+    rng: Option<&'a mut ChaCha8Rng>,
 }
 
 impl Alloc<'_> {
     fn uniform(&mut self, n: usize, fan_in: usize) -> usize {
-        let at = self.params.len();
-        let bound = 1.0 / (fan_in.max(1) as f32).sqrt();
-        let rng = &mut *self.rng;
-        self.params
-            .extend((0..n).map(|_| rng.random_range(-bound..bound)));
+        let at = self.len;
+        self.len = self.len.saturating_add(n);
+        if let Some(rng) = self.rng.as_deref_mut() {
+            let bound = 1.0 / (fan_in.max(1) as f32).sqrt();
+            self.params
+                .extend((0..n).map(|_| rng.random_range(-bound..bound)));
+        }
         at
     }
     fn constant(&mut self, n: usize, v: f32) -> usize {
-        let at = self.params.len();
-        self.params.extend(std::iter::repeat_n(v, n));
+        let at = self.len;
+        self.len = self.len.saturating_add(n);
+        if self.rng.is_some() {
+            self.params.extend(std::iter::repeat_n(v, n));
+        }
         at
     }
     fn lin(&mut self, i: usize, o: usize) -> Lin {
@@ -500,10 +507,36 @@ impl Res {
 impl Unet {
     /// A network of `shape` with PyTorch's default initialisation drawn from `rng`.
     pub fn new(shape: &UnetShape, rng: &mut ChaCha8Rng) -> Self {
+        let (layout, params) = Self::build(shape, Some(rng));
+        Unet {
+            shape: shape.clone(),
+            params,
+            layout,
+        }
+    }
+
+    /// The number of parameters a network of `shape` has, without allocating it.
+    pub fn param_count(shape: &UnetShape) -> usize {
         let mut a = Alloc {
             params: Vec::new(),
+            len: 0,
+            rng: None,
+        };
+        Self::layout(shape, &mut a);
+        a.len
+    }
+
+    fn build(shape: &UnetShape, rng: Option<&mut ChaCha8Rng>) -> (Layout, Vec<f32>) {
+        let mut a = Alloc {
+            params: Vec::new(),
+            len: 0,
             rng,
         };
+        let layout = Self::layout(shape, &mut a);
+        (layout, a.params)
+    }
+
+    fn layout(shape: &UnetShape, a: &mut Alloc) -> Layout {
         let (k, gr, d) = (shape.kernel, shape.groups, shape.step_embed);
         let step1 = a.lin(d, 4 * d);
         let step2 = a.lin(4 * d, d);
@@ -523,8 +556,8 @@ impl Unet {
         let mut down = Vec::new();
         for i in 0..n {
             let cin = if i == 0 { shape.act_dim } else { dims[i - 1] };
-            let r1 = res(&mut a, cin, dims[i]);
-            let r2 = res(&mut a, dims[i], dims[i]);
+            let r1 = res(a, cin, dims[i]);
+            let r2 = res(a, dims[i], dims[i]);
             let resample = (i + 1 < n).then(|| {
                 a.conv(ConvShape {
                     cin: dims[i],
@@ -537,14 +570,14 @@ impl Unet {
             down.push(Level { r1, r2, resample });
         }
         let mid = vec![
-            res(&mut a, dims[n - 1], dims[n - 1]),
-            res(&mut a, dims[n - 1], dims[n - 1]),
+            res(a, dims[n - 1], dims[n - 1]),
+            res(a, dims[n - 1], dims[n - 1]),
         ];
         let mut up = Vec::new();
         for j in 0..n - 1 {
             let (d_in, d_out) = (dims[n - 2 - j], dims[n - 1 - j]);
-            let r1 = res(&mut a, 2 * d_out, d_in);
-            let r2 = res(&mut a, d_in, d_in);
+            let r1 = res(a, 2 * d_out, d_in);
+            let r2 = res(a, d_in, d_in);
             let resample = Some(a.conv_t(ConvShape {
                 cin: d_in,
                 cout: d_in,
@@ -557,19 +590,15 @@ impl Unet {
         let fin = a.block(dims[0], dims[0], k, gr);
         let out = a.conv(ConvShape::same(dims[0], shape.act_dim, 1));
         let film = a.lin(d + shape.cond_dim, film_cols);
-        Unet {
-            shape: shape.clone(),
-            params: a.params,
-            layout: Layout {
-                step1,
-                step2,
-                film,
-                down,
-                mid,
-                up,
-                fin,
-                out,
-            },
+        Layout {
+            step1,
+            step2,
+            film,
+            down,
+            mid,
+            up,
+            fin,
+            out,
         }
     }
 
@@ -1009,6 +1038,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(0);
         let net = Unet::new(&shape, &mut rng);
         assert_eq!(net.params.len(), want);
+        assert_eq!(Unet::param_count(&shape), want);
         assert!(want > 60_000_000, "{want}");
     }
 
