@@ -1726,3 +1726,102 @@ fn the_teacher_page_renders_requests_in_headless_chromium() {
     child.wait().ok();
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn baseline_diffusion_trains_resumes_and_tables() {
+    let dir = std::env::temp_dir().join(format!("ilg-cli-dp-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    let args = [
+        "baseline",
+        "diffusion",
+        "examples/two-rooms.toml",
+        "--demos",
+        "20",
+        "--set",
+        "diffusion.down_dims=[16,32]",
+        "--set",
+        "diffusion.step_embed=16",
+        "--set",
+        "diffusion.epochs=2",
+        "--set",
+        "diffusion.batch_size=32",
+        "--eval-episodes",
+        "0",
+        "--final-episodes",
+        "20",
+        "--quiet",
+        "--out",
+        dir.to_str().unwrap(),
+    ];
+    let o = ilg(&args);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let out = text(&o.stdout);
+    assert!(
+        out.contains("TwoRooms Diffusion Policy seed 0: whole-task success")
+            && out.contains("over 20 rollouts")
+            && out.contains("kept the EMA network of epoch"),
+        "{out}"
+    );
+    let metrics = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    assert_eq!(metrics.lines().count(), 3, "{metrics}");
+    let o = ilg(&["resume", dir.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stderr).contains("already finished"),
+        "{}",
+        text(&o.stderr)
+    );
+    let o = ilg(&["table", dir.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stdout).contains("BC (DiffP), 20 demos"),
+        "{}",
+        text(&o.stdout)
+    );
+    // The same directory again is refused; bad settings and envs without a demonstrator are
+    // errors that name the cause, with no directory left behind.
+    let o = ilg(&args);
+    assert_eq!(o.status.code(), Some(2));
+    let o = ilg(&[
+        "baseline",
+        "diffusion",
+        "diagonal-maze-3x3",
+        "--set",
+        "diffusion.epoch=3",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o.stderr).contains("unknown key diffusion.epoch"),
+        "{}",
+        text(&o.stderr)
+    );
+    let o = ilg(&[
+        "baseline",
+        "diffusion",
+        "diagonal-maze-3x3",
+        "--profile",
+        "fast",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o.stderr).contains("\"cpu\" or \"paper\""),
+        "{}",
+        text(&o.stderr)
+    );
+    let gym = dir.with_extension("gym");
+    let o = ilg(&[
+        "baseline",
+        "diffusion",
+        "examples/pendulum-upright.toml",
+        "--out",
+        gym.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o.stderr).contains("scripted demonstrator"),
+        "{}",
+        text(&o.stderr)
+    );
+    assert!(!gym.exists());
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -108,6 +108,9 @@ pub fn run_diffusion(
     let (task, info, _lock) = match start {
         Some((task, text, info)) => {
             info.diffusion.validate()?;
+            if let Some(crate::env::config::EnvSpec::Gymnasium(_)) = task.env {
+                return Err(RunError::Dir(super::NO_DEMONSTRATOR.into()));
+            }
             World::new(task).map_err(RunError::World)?;
             let lock = run::dir::create(dir, RunKind::Diffusion, text, info, &[])?;
             (task.clone(), info.clone(), lock)

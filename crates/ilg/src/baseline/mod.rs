@@ -301,8 +301,8 @@ pub(crate) fn demos(
     Err(RunError::Dir(NO_DEMONSTRATOR.into()))
 }
 
-const NO_DEMONSTRATOR: &str =
-    "BC needs a scripted demonstrator: point-maze and Stack tasks have one";
+pub(crate) const NO_DEMONSTRATOR: &str = "behaviour cloning (BC, Diffusion Policy) needs a scripted \
+     demonstrator: point-maze and Stack tasks have one";
 
 /// Saves a BC policy (network, standardisation, whole-task horizon) under `bc`.
 pub fn save_bc_policy(path: &Path, p: &BcPolicy, horizon: usize) -> Result<(), RunError> {
