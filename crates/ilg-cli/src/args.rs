@@ -235,9 +235,10 @@ pub struct BaselineRun {
     /// The run directory (default runs/<task>-<baseline>-seed<N>).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Rollouts of each evaluation during training (0: none, for BC).
-    #[arg(long, default_value_t = 100)]
-    pub eval_episodes: usize,
+    /// Rollouts of each evaluation during training (0: none) [default: 100; 0 for Diffusion
+    /// Policy, whose rollouts plan every 4 steps and cost minutes per evaluation].
+    #[arg(long)]
+    pub eval_episodes: Option<usize>,
     /// Rollouts of the final evaluation.
     #[arg(long, default_value_t = 1000)]
     pub final_episodes: usize,

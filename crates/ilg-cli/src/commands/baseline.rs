@@ -52,7 +52,7 @@ fn diffusion(run: BaselineRun, demos: Option<usize>, profile: &str) -> Result<Ex
     }
     set_threads(run.threads)?;
     let info = DiffusionInfo {
-        header: RunHeader::now(run.seed, &t.name, run.eval_episodes),
+        header: RunHeader::now(run.seed, &t.name, run.eval_episodes.unwrap_or(0)),
         diffusion: cfg,
     };
     baseline_diffusion(
@@ -160,7 +160,7 @@ fn hrm(run: BaselineRun) -> Result<ExitCode> {
     }
     set_threads(run.threads)?;
     let info = HrmInfo {
-        header: RunHeader::now(run.seed, &t.name, run.eval_episodes),
+        header: RunHeader::now(run.seed, &t.name, run.eval_episodes.unwrap_or(100)),
         hrm: cfg,
     };
     let start = Some((&t, text.as_str(), &info));
@@ -181,7 +181,7 @@ fn rce(run: BaselineRun, examples: usize, profile: &str) -> Result<ExitCode> {
         profile: profile_sets(profile, RCE_QUICK_PROFILE)?,
         out: Some(run.dir(&name)),
         overrides: run.overrides,
-        eval_episodes: run.eval_episodes,
+        eval_episodes: run.eval_episodes.unwrap_or(100),
         final_episodes: run.final_episodes,
         quiet: run.quiet,
         teacher: crate::commands::browser::TeacherChoice::Simulated,
@@ -207,7 +207,7 @@ fn bc(run: BaselineRun, demos: usize) -> Result<ExitCode> {
     }
     set_threads(run.threads)?;
     let info = BcInfo {
-        header: RunHeader::now(run.seed, &t.name, run.eval_episodes),
+        header: RunHeader::now(run.seed, &t.name, run.eval_episodes.unwrap_or(100)),
         bc: cfg,
     };
     baseline_bc(
