@@ -374,10 +374,7 @@ fn sample(
 ) -> Vec<f32> {
     let n = b * cfg.horizon * net.shape.act_dim;
     let mut x: Vec<f32> = (0..n).map(|_| rng.sample(StandardNormal)).collect();
-    let steps = match cfg.sampler {
-        Sampler::Ddpm => cfg.sampling_steps,
-        Sampler::Ddim => cfg.sampling_steps,
-    };
+    let steps = cfg.sampling_steps;
     let mut z = vec![0.0f32; n];
     let mut kv = vec![0.0f32; b];
     for k in sched.timesteps(steps) {
