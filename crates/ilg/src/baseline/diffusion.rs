@@ -446,7 +446,7 @@ impl DiffusionLearner {
         if windows.is_empty() {
             return Err(BaselineError::NoPairs);
         }
-        let all_val = windows_of(&data.val, ad, &cfg);
+        let all_val = self::windows(&data.val, ad, &cfg);
         let val_set = spread(&all_val, cfg.val_windows);
         let mut adam = Adam::new(net.params.len(), cfg.lr);
         (adam.beta1, adam.beta2) = (cfg.beta1, cfg.beta2);
@@ -715,11 +715,6 @@ impl DiffusionLearner {
         self.epochs_done = l.meta(&format!("{p}.epochs"))?;
         Ok(())
     }
-}
-
-/// Windows of the validation demonstrations (the same rule as for training).
-fn windows_of(eps: &[Pairs], ad: usize, cfg: &DiffusionConfig) -> Vec<Window> {
-    windows(eps, ad, cfg)
 }
 
 /// At most `n` of `all`, evenly spread.

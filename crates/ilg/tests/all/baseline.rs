@@ -293,14 +293,14 @@ mod diffusion {
             (ra.best_epoch, ra.best_val_mse),
             (rb.best_epoch, rb.best_val_mse)
         );
-        // A finished run is not resumed again; the policy file reads back and acts the same.
+        // A finished run is not resumed again; the policy file reads back with its horizon.
         let e = run_diffusion(&b, None, 100, &mut |_, _| true, &mut |_| {}).unwrap_err();
         assert!(e.to_string().contains("finished"), "{e}");
         let (p, horizon) =
             ilg::baseline::diffusion_run::load_diffusion_policy(&a.join("policy.safetensors"))
                 .unwrap();
         assert_eq!(horizon, ra.eval.horizon);
-        let _ = p;
+        drop(p);
         for d in [a, b] {
             std::fs::remove_dir_all(d).ok();
         }
