@@ -16,7 +16,20 @@ use commands::{baseline, env, inspect, sweep, train};
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    match run(cli) {
+    ilg::env::quiet_env_faults();
+    // An env that died mid-run (the Gymnasium bridge's Python killed or stuck) unwinds to here:
+    // an error that says how to go on, not a crash.
+    let outcome = ilg::env::catch_env_fault(|| run(cli)).unwrap_or_else(|fault| {
+        Err(match ilg::run::dir::last_locked() {
+            Some(dir) => anyhow::anyhow!(
+                "{fault}\nthe run directory {0} keeps everything up to its last checkpoint: \
+                 continue it with `ilg resume {0}`",
+                dir.display()
+            ),
+            None => anyhow::anyhow!("{fault}"),
+        })
+    });
+    match outcome {
         Ok(code) => code,
         Err(e) => {
             // A task file's diagnostics already name file, line and field: print them as is.

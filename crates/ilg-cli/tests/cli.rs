@@ -1325,6 +1325,135 @@ fn sequential_estimation_asks_fewer_questions_for_the_same_run() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// Whether `ILG_PYTHON` (or python3) has gymnasium; with ILG_REQUIRE_GYM set it must.
+fn gym_available() -> bool {
+    let python = std::env::var("ILG_PYTHON").unwrap_or_else(|_| "python3".into());
+    let ok = Command::new(&python)
+        .args(["-c", "import gymnasium, numpy"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    assert!(
+        ok || std::env::var_os("ILG_REQUIRE_GYM").is_none(),
+        "ILG_REQUIRE_GYM is set but `{python}` cannot import gymnasium and numpy"
+    );
+    ok
+}
+
+/// The processes whose parent is `pid` (from /proc).
+fn children_of(pid: u32) -> Vec<u32> {
+    std::fs::read_dir("/proc")
+        .unwrap()
+        .filter_map(|e| e.ok()?.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|p| {
+            std::fs::read_to_string(format!("/proc/{p}/stat")).is_ok_and(|s| {
+                // Fields after the command's closing parenthesis: state, then the parent's pid.
+                s.rsplit_once(')')
+                    .and_then(|(_, rest)| rest.split_whitespace().nth(1)?.parse::<u32>().ok())
+                    == Some(pid)
+            })
+        })
+        .collect()
+}
+
+/// The Gymnasium bridge's Python killed (-9) in the middle of a run: `ilg` ends with exit 2 and
+/// an error that names the run and says to resume it (no panic); `ilg resume` then finishes
+/// the run with the result of an uninterrupted one.
+#[test]
+fn a_bridge_killed_mid_run_is_an_error_and_the_run_resumes_to_the_same_result() {
+    if !gym_available() {
+        eprintln!("skipped: no gymnasium (set ILG_PYTHON)");
+        return;
+    }
+    let dir = std::env::temp_dir().join(format!("ilg-cli-bridge-kill-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    let args = |out: &PathBuf| -> Vec<String> {
+        [
+            "train",
+            "examples/pendulum-upright.toml",
+            "--set",
+            "planner.interval_length=600",
+            "--set",
+            "planner.budget_steps=6000",
+            "--set",
+            "planner.estimation_queries=2",
+            "--set",
+            "learner.hidden=16",
+            "--set",
+            "learner.random_steps=300",
+            "--set",
+            "planner.illustration_count=3",
+            "--final-episodes",
+            "4",
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect()
+    };
+    let whole = Command::new(env!("CARGO_BIN_EXE_ilg"))
+        .args(args(&a))
+        .current_dir(root())
+        .output()
+        .unwrap();
+    assert!(whole.status.success(), "{}", text(&whole.stderr));
+    let child = Command::new(env!("CARGO_BIN_EXE_ilg"))
+        .args(args(&b))
+        .current_dir(root())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let first = b.join("checkpoints/ckpt-000001");
+    let t0 = std::time::Instant::now();
+    while !first.exists() && t0.elapsed().as_secs() < 120 {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    assert!(first.exists(), "a first checkpoint");
+    let pythons = children_of(child.id());
+    assert!(!pythons.is_empty(), "the bridge is a child of ilg");
+    for p in pythons {
+        Command::new("kill")
+            .args(["-9", &p.to_string()])
+            .status()
+            .unwrap();
+    }
+    let o = child.wait_with_output().unwrap();
+    let err = text(&o.stderr);
+    if o.status.success() {
+        // The run ended between the checkpoint and the kill: nothing to check.
+        eprintln!("the run finished before its bridge was killed");
+    } else {
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(!err.contains("panicked"), "{err}");
+        assert!(err.contains("the Python process ended"), "{err}");
+        assert!(
+            err.contains(&format!("ilg resume {}", b.display())),
+            "it says to resume: {err}"
+        );
+        let resumed = ilg(&["resume", b.to_str().unwrap(), "--quiet"]);
+        assert!(resumed.status.success(), "{}", text(&resumed.stderr));
+    }
+    let strip = |d: &PathBuf| -> Vec<String> {
+        std::fs::read_to_string(d.join("metrics.csv"))
+            .unwrap()
+            .lines()
+            .map(|l| l.split(',').take(15).collect::<Vec<_>>().join(","))
+            .collect()
+    };
+    assert!(strip(&a).len() >= 3, "several intervals");
+    assert_eq!(strip(&a), strip(&b), "metrics other than wall time agree");
+    let result = |d: &PathBuf| -> serde_json::Value {
+        let mut v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(d.join("result.json")).unwrap()).unwrap();
+        v.as_object_mut().unwrap().remove("wall_s");
+        v
+    };
+    assert_eq!(result(&a), result(&b));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 #[test]
 fn a_stopped_or_dead_gymnasium_bridge_ends_the_run_with_an_error_not_a_hang() {
     use std::os::unix::fs::PermissionsExt;

@@ -14,7 +14,7 @@ use std::sync::mpsc::{Receiver, RecvTimeoutError, Sender, channel};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use super::{Env, Outcome};
+use super::{Env, EnvFault, Outcome};
 
 /// The bridge script, bundled so that `ilg` works from any directory.
 const SCRIPT: &str = include_str!("../../../../python/ilg_bridge.py");
@@ -47,7 +47,7 @@ pub enum GymError {
         cause: std::io::Error,
     },
     /// The bridge process ended or its pipe broke.
-    #[error("the Gymnasium bridge stopped answering ({0}); is gymnasium installed for ILG_PYTHON?")]
+    #[error("the Gymnasium bridge stopped answering ({0})")]
     Gone(String),
     /// The bridge answered with an error.
     #[error("Gymnasium ({env}): {message}")]
@@ -141,7 +141,8 @@ impl Bridge {
                 // Stopped or stuck: it will not answer; end it so nothing waits on it.
                 let _ = self.child.kill();
                 return Err(GymError::Gone(format!(
-                    "no answer within {:.0} s: the Python process is stopped or stuck                      (ILG_BRIDGE_TIMEOUT sets the limit, in seconds)",
+                    "no answer within {:.0} s: the Python process is stopped or stuck \
+                     (ILG_BRIDGE_TIMEOUT sets the limit, in seconds)",
                     self.timeout.as_secs_f64()
                 )));
             }
@@ -228,7 +229,13 @@ fn parse<T: for<'de> Deserialize<'de>>(env: &str, v: Value) -> Result<T, GymErro
 impl GymEnv {
     /// Starts a bridge process and makes the first instance of `spec` in it.
     pub fn new(spec: GymSpec) -> Result<Self, GymError> {
-        Self::make(Arc::new(Mutex::new(Bridge::spawn()?)), spec)
+        Self::make(Arc::new(Mutex::new(Bridge::spawn()?)), spec).map_err(|e| match e {
+            // A bridge that dies on its first request most likely lacks its packages.
+            GymError::Gone(m) => {
+                GymError::Gone(format!("{m}; is gymnasium installed for ILG_PYTHON?"))
+            }
+            e => e,
+        })
     }
 
     fn make(bridge: Arc<Mutex<Bridge>>, spec: GymSpec) -> Result<Self, GymError> {
@@ -276,7 +283,22 @@ impl GymEnv {
     pub fn try_reset(&mut self, seed: u64, obs: &mut [f64]) -> Result<(), GymError> {
         let rep = self.call(json!({"op": "reset", "id": self.id, "seed": seed}))?;
         let o: Observed = parse(&self.spec.id, rep)?;
-        obs.copy_from_slice(&o.obs);
+        self.write_obs(&o.obs, obs)
+    }
+
+    /// Copies an answer's observation into `obs`, or says that its length is wrong.
+    fn write_obs(&self, got: &[f64], obs: &mut [f64]) -> Result<(), GymError> {
+        if got.len() != obs.len() {
+            return Err(GymError::Env {
+                env: self.spec.id.clone(),
+                message: format!(
+                    "an observation of {} values where the env said {}",
+                    got.len(),
+                    obs.len()
+                ),
+            });
+        }
+        obs.copy_from_slice(got);
         Ok(())
     }
 
@@ -293,7 +315,7 @@ impl GymEnv {
         };
         let rep = self.call(json!({"op": "step", "id": self.id, "action": a}))?;
         let s: Stepped = parse(&self.spec.id, rep)?;
-        obs.copy_from_slice(&s.obs);
+        self.write_obs(&s.obs, obs)?;
         Ok(Outcome {
             reward: s.reward,
             terminated: s.terminated,
@@ -311,8 +333,7 @@ impl GymEnv {
     ) -> Result<(), GymError> {
         let rep = self.call(json!({"op": "set", "id": self.id, "attr": attr, "value": value}))?;
         let o: Observed = parse(&self.spec.id, rep)?;
-        obs.copy_from_slice(&o.obs);
-        Ok(())
+        self.write_obs(&o.obs, obs)
     }
 }
 
@@ -325,11 +346,11 @@ impl Drop for GymEnv {
 }
 
 impl Clone for GymEnv {
-    /// A new instance of the same spec; panics if the bridge cannot make one (it made this
-    /// one already, so that means the process died).
+    /// A new instance of the same spec; raises an [`EnvFault`] if the bridge cannot make one
+    /// (it made this one already, so that means the process died).
     fn clone(&self) -> Self {
         self.try_clone()
-            .unwrap_or_else(|e| panic!("cloning Gymnasium env {}: {e}", self.spec.id))
+            .unwrap_or_else(|e| EnvFault::raise(format!("making another {}: {e}", self.spec.id)))
     }
 }
 
@@ -340,14 +361,16 @@ impl Env for GymEnv {
     fn act_dim(&self) -> usize {
         self.act_dim
     }
-    /// Panics with the bridge's message if it fails (use [`GymEnv::try_reset`] to handle it).
+    /// Raises an [`EnvFault`] with the bridge's message if it fails (use
+    /// [`GymEnv::try_reset`] to handle it in place).
     fn reset(&mut self, seed: u64, obs: &mut [f64]) {
         self.try_reset(seed, obs)
-            .unwrap_or_else(|e| panic!("resetting {}: {e}", self.spec.id))
+            .unwrap_or_else(|e| EnvFault::raise(format!("resetting {}: {e}", self.spec.id)))
     }
-    /// Panics with the bridge's message if it fails (use [`GymEnv::try_step`] to handle it).
+    /// Raises an [`EnvFault`] with the bridge's message if it fails (use
+    /// [`GymEnv::try_step`] to handle it in place).
     fn step(&mut self, action: &[f64], obs: &mut [f64]) -> Outcome {
         self.try_step(action, obs)
-            .unwrap_or_else(|e| panic!("stepping {}: {e}", self.spec.id))
+            .unwrap_or_else(|e| EnvFault::raise(format!("stepping {}: {e}", self.spec.id)))
     }
 }

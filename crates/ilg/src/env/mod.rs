@@ -24,6 +24,45 @@ pub fn read_maybe_gzip(path: &std::path::Path) -> std::io::Result<Vec<u8>> {
     Ok(out)
 }
 
+/// An env that can no longer answer: the Gymnasium bridge's Python died, was stopped past its
+/// timeout, or answered nonsense. [`Env`]'s methods are infallible (they run in the hot loops),
+/// so such an env raises this as a panic payload ([`EnvFault::raise`]); a caller turns it back
+/// into an error with [`catch_env_fault`], and [`quiet_env_faults`] keeps the panic hook from
+/// printing it as a crash. Nothing of a run's directory is half-written when it unwinds
+/// (checkpoints are written whole and renamed), so the run resumes from its last checkpoint.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{0}")]
+pub struct EnvFault(pub String);
+
+impl EnvFault {
+    /// Unwinds with this fault as the payload.
+    pub fn raise(message: String) -> ! {
+        std::panic::panic_any(EnvFault(message))
+    }
+}
+
+/// Runs `f`; an [`EnvFault`] raised inside it (on this thread or a rayon worker it waits on)
+/// comes back as `Err`, any other panic goes on unwinding.
+pub fn catch_env_fault<T>(f: impl FnOnce() -> T) -> Result<T, EnvFault> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).map_err(|payload| {
+        match payload.downcast::<EnvFault>() {
+            Ok(fault) => *fault,
+            Err(other) => std::panic::resume_unwind(other),
+        }
+    })
+}
+
+/// Installs a panic hook that stays silent for an [`EnvFault`] (it is reported as an error by
+/// whoever catches it) and prints every other panic as the previous hook did.
+pub fn quiet_env_faults() {
+    let previous = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        if info.payload().downcast_ref::<EnvFault>().is_none() {
+            previous(info);
+        }
+    }));
+}
+
 /// What a step reports besides the observation (Gymnasium's reward, `terminated`,
 /// `truncated`). ILG tasks have no reward (0); it serves the SAC validation envs.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

@@ -137,6 +137,15 @@ pub struct RunLock {
     _file: std::fs::File,
 }
 
+/// The run directory this process locked last (for an error raised far from it, such as an
+/// env that died, to say which run to resume).
+static LAST_LOCKED: std::sync::Mutex<Option<std::path::PathBuf>> = std::sync::Mutex::new(None);
+
+/// The run directory this process locked last, if any.
+pub fn last_locked() -> Option<std::path::PathBuf> {
+    LAST_LOCKED.lock().ok().and_then(|d| d.clone())
+}
+
 /// Takes the run directory `dir` for writing, or says which process has it.
 pub fn lock(dir: &Path) -> Result<RunLock, RunError> {
     use std::io::{Read, Seek, Write};
@@ -151,8 +160,17 @@ pub fn lock(dir: &Path) -> Result<RunLock, RunError> {
     match file.try_lock() {
         Ok(()) => {}
         Err(std::fs::TryLockError::WouldBlock) => {
+            // The holder writes its pid just after it locks: give it a moment to.
             let mut pid = String::new();
-            file.read_to_string(&mut pid).ok();
+            for _ in 0..20 {
+                pid.clear();
+                file.rewind().ok();
+                file.read_to_string(&mut pid).ok();
+                if !pid.trim().is_empty() {
+                    break;
+                }
+                std::thread::sleep(std::time::Duration::from_millis(10));
+            }
             let who = match pid.trim() {
                 "" => "another ilg process".to_string(),
                 p => format!("another ilg process (pid {p})"),
@@ -168,6 +186,9 @@ pub fn lock(dir: &Path) -> Result<RunLock, RunError> {
     file.set_len(0).map_err(io(&path))?;
     file.rewind().map_err(io(&path))?;
     write!(file, "{}", std::process::id()).map_err(io(&path))?;
+    if let Ok(mut last) = LAST_LOCKED.lock() {
+        *last = Some(dir.to_path_buf());
+    }
     Ok(RunLock { _file: file })
 }
 
