@@ -42,14 +42,15 @@ maze() { # maze NAME LAYOUT: a one-edge maze task with the given layout table
 name = "Hostile"
 [env.point-maze]
 layout = $2
+start = { room = [0, 0] }
 [ilg]
 source = "A"
 [[ilg.vertex]]
 name = "A"
-landmark = { cell = [1, 1] }
+landmark = { room = [0, 0] }
 [[ilg.vertex]]
 name = "B"
-landmark = { cell = [1, 2] }
+landmark = { room = [0, 1] }
 [[ilg.edge]]
 from = "A"
 to = "B"
@@ -57,6 +58,8 @@ T
 }
 small=(--set planner.interval_length=1000 --set planner.budget_steps=2000
        --set learner.hidden=8 --set learner.random_steps=200 --final-episodes 4 --quiet)
+# Settings with which the two-room task reaches its final landmark in seconds (for the damage).
+learns=(--set planner.interval_length=5000 --set planner.budget_steps=150000 --final-episodes 20 --quiet)
 cp "$here/examples/two-rooms.toml" two-rooms.toml
 
 echo "## 1. sizes"
@@ -87,6 +90,7 @@ for n in 3000 10000 20000; do
         echo 'name = "Chain"'
         echo '[env.point-maze]'
         echo 'layout = { diagonal = 3 }'
+        echo 'start = { room = [1, 1] }'
         echo '[ilg]'
         echo 'source = "v0"'
         for ((i = 0; i < n; i++)); do printf '[[ilg.vertex]]\nname = "v%d"\nlandmark = { room = [1, 1] }\n' $i; done
@@ -104,7 +108,8 @@ run 20 "train with interval_length = u64::MAX" -- train huge-interval.toml --qui
 run 20 "--set above i64::MAX" -- train two-rooms.toml --set planner.budget_steps=18446744073709551615 --quiet --out above-i64
 
 echo "## 4. silent wrong answers"
-run 300 "a small finished run (the source of the damage below)" -- train two-rooms.toml "${small[@]}" --out base
+run 600 "a finished run that reached its final landmark (the source of the damage below)" -- train two-rooms.toml "${learns[@]}" --out base
+[ -e base/policy.safetensors ] || { echo "    FAIL: the base run reached no final landmark"; fails=$((fails + 1)); }
 damaged() { rm -rf "$1"; cp -r base "$1"; }
 damaged nockpt; rm -rf nockpt/checkpoints
 run 60 "eval with checkpoints/ deleted" -- eval nockpt --episodes 4
@@ -154,7 +159,8 @@ mkdir -p halfmade/checkpoints
 run 20 "resume of a directory with only checkpoints/" -- resume halfmade --quiet
 run 60 "train --out a directory with only checkpoints/" -- train two-rooms.toml "${small[@]}" --out halfmade
 run 20 "a missing file (error: error:?)" -- check missing.toml
-run 20 "--set with spaces around the dots" -- check two-rooms.toml --set " planner . budget_steps=1000"
+run 20 "--set with spaces around the dots" -- train two-rooms.toml "${small[@]}" --set " planner . budget_steps = 1000" --out spaces
+[ -e spaces/run.json ] && grep -o '"budget_steps": [0-9]*' spaces/run.json | sed 's/^/    run.json: /'
 
 echo "## 5, 6. concurrency and the bridge"
 if [ -n "${ILG_PYTHON:-}" ]; then

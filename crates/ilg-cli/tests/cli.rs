@@ -966,6 +966,134 @@ fn a_second_process_on_a_training_run_is_refused() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// Two trains started together into one directory, then two resumes of it started together:
+/// each time one proceeds and the other is refused (the directory is taken, or in use by the
+/// other's pid); the run left is intact, equal to the same train and resume of the winner's seed
+/// done one process at a time.
+#[test]
+fn concurrent_trains_and_resumes_of_one_run_leave_one_intact_run() {
+    let dir = std::env::temp_dir().join(format!("ilg-cli-race-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    std::fs::create_dir_all(&dir).unwrap();
+    let (run, alone) = (dir.join("run"), dir.join("alone"));
+    let small = [
+        "--set",
+        "planner.interval_length=1500",
+        "--set",
+        "learner.hidden=16",
+        "--set",
+        "learner.random_steps=500",
+        "--final-episodes",
+        "20",
+        "--quiet",
+    ];
+    let together = |argss: [Vec<String>; 2]| -> Vec<Output> {
+        let children: Vec<_> = argss
+            .iter()
+            .map(|a| {
+                Command::new(env!("CARGO_BIN_EXE_ilg"))
+                    .args(a)
+                    .current_dir(root())
+                    .stdout(std::process::Stdio::piped())
+                    .stderr(std::process::Stdio::piped())
+                    .spawn()
+                    .unwrap()
+            })
+            .collect();
+        children
+            .into_iter()
+            .map(|c| c.wait_with_output().unwrap())
+            .collect()
+    };
+    let train = |seed: &str, out: &PathBuf, budget: &str| -> Vec<String> {
+        let mut a: Vec<String> = ["train", "examples/two-rooms.toml", "--seed", seed]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        a.extend(small.iter().map(|s| s.to_string()));
+        a.extend(["--set".into(), format!("planner.budget_steps={budget}")]);
+        a.extend(["--out".into(), out.to_str().unwrap().into()]);
+        a
+    };
+    let outs = together([train("0", &run, "4500"), train("1", &run, "4500")]);
+    let codes: Vec<_> = outs.iter().map(|o| o.status.code()).collect();
+    assert!(
+        codes.contains(&Some(0)) && codes.contains(&Some(2)),
+        "one train proceeds, one is refused: {codes:?}"
+    );
+    let loser = outs.iter().find(|o| o.status.code() == Some(2)).unwrap();
+    let err = text(&loser.stderr);
+    assert!(
+        err.contains("not empty") || err.contains("is writing the run directory"),
+        "{err}"
+    );
+    let json = |f: &str| -> serde_json::Value {
+        serde_json::from_str(&std::fs::read_to_string(run.join(f)).unwrap()).unwrap()
+    };
+    let seed = json("run.json")["seed"].as_u64().unwrap().to_string();
+    let winner = outs.iter().find(|o| o.status.success()).unwrap();
+    assert!(
+        text(&winner.stdout).contains(&format!("seed {seed}:")),
+        "run.json is the winner's"
+    );
+    let resume = || -> Vec<String> {
+        [
+            "resume",
+            run.to_str().unwrap(),
+            "--budget-steps",
+            "9000",
+            "--final-episodes",
+            "20",
+            "--quiet",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect()
+    };
+    let outs = together([resume(), resume()]);
+    let codes: Vec<_> = outs.iter().map(|o| o.status.code()).collect();
+    assert!(
+        codes.contains(&Some(0)) && codes.contains(&Some(2)),
+        "one resume proceeds, one is refused: {codes:?}"
+    );
+    let loser = outs.iter().find(|o| o.status.code() == Some(2)).unwrap();
+    let err = text(&loser.stderr);
+    assert!(
+        err.contains("is writing the run directory") && err.contains("pid "),
+        "{err}"
+    );
+    // The same two steps, one process at a time.
+    let o = ilg(&train(&seed, &alone, "4500")
+        .iter()
+        .map(String::as_str)
+        .collect::<Vec<_>>());
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let o = ilg(&[
+        "resume",
+        alone.to_str().unwrap(),
+        "--budget-steps",
+        "9000",
+        "--final-episodes",
+        "20",
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let strip = |d: &PathBuf| -> Vec<String> {
+        std::fs::read_to_string(d.join("metrics.csv"))
+            .unwrap()
+            .lines()
+            .map(|l| l.split(',').take(15).collect::<Vec<_>>().join(","))
+            .collect()
+    };
+    assert!(strip(&run).len() >= 4, "{:?}", strip(&run));
+    assert_eq!(
+        strip(&run),
+        strip(&alone),
+        "the raced run equals the unraced one"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 /// BC on StackAB: demonstrations of the pick-and-place, a few gradient steps, evaluation on
 /// the true state; the run directory holds the result.
 #[cfg(feature = "stack")]
@@ -1071,6 +1199,98 @@ fn damaged_run_files_give_clear_errors() {
             }
         }
     }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Two landmarks two cells apart: a run reaches its final in about a second.
+const NEAR_TASK: &str = "
+name = \"Near\"
+[env.point-maze]
+layout = { map = [\"######\", \"#....#\", \"######\"] }
+maze_size_scaling = 0.6
+start = { cell = [1, 1] }
+[ilg]
+source = \"A\"
+[[ilg.vertex]]
+name = \"A\"
+landmark = { cell = [1, 1] }
+[[ilg.vertex]]
+name = \"B\"
+landmark = { cell = [1, 3] }
+[[ilg.edge]]
+from = \"A\"
+to = \"B\"
+[planner]
+episode_length = 60
+interval_length = 1500
+budget_steps = 12000
+[learner]
+hidden = 16
+random_steps = 500
+";
+
+/// A finished run whose checkpoints/ was deleted: `eval` evaluates its saved final policy
+/// (policy.safetensors) to the success result.json records; `resume` and `graph` refuse with
+/// the reason instead of training again from zero or drawing an empty graph. A flipped bit
+/// in policy.safetensors is an error naming it (its CRC-32 is in result.json).
+#[test]
+fn a_finished_run_is_evaluated_from_its_saved_policy_and_never_retrained_over() {
+    let dir = std::env::temp_dir().join(format!("ilg-cli-saved-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    std::fs::create_dir_all(&dir).unwrap();
+    let task = dir.join("near.toml");
+    std::fs::write(&task, NEAR_TASK).unwrap();
+    let run = dir.join("run");
+    let r = run.to_str().unwrap();
+    let o = ilg(&[
+        "train",
+        task.to_str().unwrap(),
+        "--profile",
+        "paper",
+        "--final-episodes",
+        "20",
+        "--quiet",
+        "--out",
+        r,
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let result: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("result.json")).unwrap()).unwrap();
+    assert!(result["path"].is_array(), "the final is reached: {result}");
+    let success = result["eval"]["success_rate"].as_f64().unwrap();
+    std::fs::remove_dir_all(run.join("checkpoints")).unwrap();
+    let metrics = std::fs::read(run.join("metrics.csv")).unwrap();
+    let o = ilg(&["eval", r, "--episodes", "20"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stdout).contains(&format!("success {success:.3} over 20 rollouts")),
+        "the saved policy's success is result.json's ({success}): {}",
+        text(&o.stdout)
+    );
+    for args in [
+        vec!["resume", r, "--quiet"],
+        vec!["graph", r, "-o", dir.join("g.svg").to_str().unwrap()],
+    ] {
+        let o = ilg(&args);
+        let err = text(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains("holds no checkpoint"), "{args:?}: {err}");
+    }
+    assert_eq!(std::fs::read(run.join("metrics.csv")).unwrap(), metrics);
+    let policy = run.join("policy.safetensors");
+    let mut bytes = std::fs::read(&policy).unwrap();
+    let n = bytes.len();
+    bytes[n - 9] ^= 0x10;
+    std::fs::write(&policy, &bytes).unwrap();
+    let o = ilg(&["eval", r, "--episodes", "20"]);
+    let err = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("policy.safetensors is damaged"), "{err}");
+    std::fs::remove_file(&policy).unwrap();
+    let o = ilg(&["eval", r, "--episodes", "20"]);
+    let err = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("policy.safetensors is missing"), "{err}");
     std::fs::remove_dir_all(&dir).ok();
 }
 

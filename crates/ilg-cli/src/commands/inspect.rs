@@ -76,15 +76,21 @@ pub fn graph(run: &Path, output: Option<PathBuf>) -> Result<ExitCode> {
 /// `ilg eval`: the final path policy's whole-task success and per-landmark reach rates.
 pub(crate) fn eval(dir: &Path, episodes: usize) -> Result<ExitCode> {
     anyhow::ensure!(episodes >= 1, "--episodes must be at least 1, got 0");
-    let run = Run::open(dir)?;
-    let Some(result) = run.evaluate(episodes) else {
+    // A finished run: its saved final policy (policy.safetensors); else the latest checkpoint's.
+    let evaluated = match ilg::run::evaluate_saved(dir, episodes)? {
+        Some(done) => Some(done),
+        None => {
+            let run = Run::open(dir)?;
+            run.evaluate(episodes).map(|r| (run.task.ilg.clone(), r))
+        }
+    };
+    let Some((g, result)) = evaluated else {
         println!(
             "{}: no final landmark has been reached yet: success 0",
             dir.display()
         );
         return Ok(ExitCode::SUCCESS);
     };
-    let g = &run.task.ilg;
     println!(
         "{}: whole-task any-time success {:.3} over {} rollouts of {} steps",
         dir.display(),

@@ -91,6 +91,19 @@ impl RunKind {
     /// The kind of the run in `dir`, and its run.json text.
     pub fn read(dir: &Path) -> Result<(RunKind, String), RunError> {
         let path = dir.join("run.json");
+        if !dir.is_dir() {
+            return Err(RunError::Dir(format!(
+                "{} is not a run directory (no such directory)",
+                dir.display()
+            )));
+        }
+        if !path.exists() {
+            return Err(RunError::Dir(format!(
+                "{} is not a run directory: it has no run.json (ilg writes a run directory whole, \
+                 so this one was not made by a run; start one with `ilg train TASK --out DIR`)",
+                dir.display()
+            )));
+        }
         let text = std::fs::read_to_string(&path).map_err(io(&path))?;
         let kind = RunKind::of(&text)
             .map_err(|e| RunError::Dir(format!("{}: not a run.json: {e}", path.display())))?;
@@ -210,8 +223,10 @@ pub fn ensure_new(dir: &Path) -> Result<(), RunError> {
 }
 
 /// Makes the run directory `dir` (and its `subdirs`), locked for this process: task.toml holds
-/// `task_text`, run.json the kind tag followed by `info`. Two processes creating the same
-/// directory at once: one gets it, the other a clear error.
+/// `task_text`, run.json the kind tag followed by `info`. The directory is made whole under a
+/// temporary name next to it and renamed into place, so a process killed while making it leaves
+/// no half-made run (only a hidden `.NAME.making-PID` that the next creation clears). Two
+/// processes creating the same directory at once: one gets it, the other a clear error.
 pub fn create(
     dir: &Path,
     kind: RunKind,
@@ -220,13 +235,25 @@ pub fn create(
     subdirs: &[&str],
 ) -> Result<RunLock, RunError> {
     ensure_new(dir)?;
-    std::fs::create_dir_all(dir).map_err(io(dir))?;
-    let lock = lock(dir)?;
-    ensure_new(dir)?;
+    let name = dir
+        .file_name()
+        .ok_or_else(|| RunError::Dir(format!("{} cannot be a run directory", dir.display())))?
+        .to_string_lossy()
+        .into_owned();
+    let parent = match dir.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => std::path::PathBuf::from("."),
+    };
+    std::fs::create_dir_all(&parent).map_err(io(&parent))?;
+    clear_abandoned(&parent, &name);
+    let making = parent.join(format!(".{name}.making-{}", std::process::id()));
+    std::fs::remove_dir_all(&making).ok();
+    std::fs::create_dir(&making).map_err(io(&making))?;
+    let held = lock(&making)?;
     for s in subdirs {
-        std::fs::create_dir_all(dir.join(s)).map_err(io(dir))?;
+        std::fs::create_dir_all(making.join(s)).map_err(io(&making))?;
     }
-    write_atomic(&dir.join("task.toml"), task_text.as_bytes())?;
+    write_atomic(&making.join("task.toml"), task_text.as_bytes())?;
     #[derive(Serialize)]
     struct Tagged<'a, T> {
         kind: RunKind,
@@ -235,8 +262,44 @@ pub fn create(
     }
     let json = serde_json::to_vec_pretty(&Tagged { kind, info })
         .expect("invariant: plain data serialises");
-    write_atomic(&dir.join("run.json"), &json)?;
-    Ok(lock)
+    write_atomic(&making.join("run.json"), &json)?;
+    // An empty directory (or one holding only a lock nobody holds, left by an older ilg) is
+    // replaced; a directory another process filled meanwhile makes the rename fail.
+    if dir.join(LOCK_FILE).exists() {
+        let _stale = lock(dir)?;
+        std::fs::remove_file(dir.join(LOCK_FILE)).ok();
+    }
+    if let Err(e) = std::fs::rename(&making, dir) {
+        std::fs::remove_dir_all(&making).ok();
+        return Err(match e.kind() {
+            std::io::ErrorKind::DirectoryNotEmpty | std::io::ErrorKind::AlreadyExists => {
+                ensure_new(dir).err().unwrap_or_else(|| io(dir)(e))
+            }
+            _ => io(dir)(e),
+        });
+    }
+    if let Ok(mut last) = LAST_LOCKED.lock() {
+        *last = Some(dir.to_path_buf());
+    }
+    Ok(held)
+}
+
+/// Removes `.NAME.making-*` directories in `parent` that no live process holds (left by a
+/// creation that was killed).
+fn clear_abandoned(parent: &Path, name: &str) {
+    let prefix = format!(".{name}.making-");
+    let Ok(entries) = std::fs::read_dir(parent) else {
+        return;
+    };
+    for e in entries.flatten() {
+        if e.file_name().to_string_lossy().starts_with(&prefix) {
+            let path = e.path();
+            if let Ok(held) = lock(&path) {
+                drop(held);
+                std::fs::remove_dir_all(&path).ok();
+            }
+        }
+    }
 }
 
 #[cfg(test)]

@@ -29,7 +29,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use crate::env::any::AnyEnv;
-use crate::graph::VertexId;
+use crate::graph::{Ilg, VertexId};
 use crate::learn::checkpoint::{CheckpointError, Loaded, TensorFile};
 use crate::learn::config::RceConfig;
 use crate::learn::edge::{RceEdgeLearner, RcePolicy};
@@ -178,6 +178,9 @@ pub struct RunResult {
     pub teacher: TeacherCounts,
     /// Wall-clock seconds of training.
     pub wall_s: f64,
+    /// Size and CRC-32 of policy.safetensors (the final path policy), checked when it is read.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub policy_file: Option<FileSum>,
 }
 
 /// The checkpointed state besides the learner and the policies' weights.
@@ -360,44 +363,21 @@ impl Run {
         }
     }
 
-    /// Opens the run in `dir` at its latest checkpoint (or at the start, if it has none).
+    /// Opens the run in `dir` at its latest checkpoint (or at the start, if it has none and
+    /// has not trained yet).
     pub fn open(dir: &Path) -> Result<Self, RunError> {
-        let read =
-            |name: &str| std::fs::read_to_string(dir.join(name)).map_err(io(&dir.join(name)));
-        let (kind, info_text) = RunKind::read(dir)?;
-        if let Some(note) = baseline_run_note(dir, kind) {
-            return Err(RunError::Dir(note));
-        }
-        let info: RunInfo = serde_json::from_str(&info_text)
-            .map_err(|e| RunError::Dir(format!("{}: {e}", dir.join("run.json").display())))?;
-        let text = read("task.toml")?;
-        let mut task = Task::parse(&dir.join("task.toml"), &text)?;
-        task.planner = info.planner.clone();
-        task.learner = info.learner.clone();
-        // run.json is a file a user can edit: its settings pass the task file's checks again.
-        let bad: Vec<String> = (task
-            .planner
-            .check()
-            .into_iter()
-            .map(|(k, m)| format!("planner.{k}: {m}")))
-        .chain(
-            task.learner
-                .check()
-                .into_iter()
-                .map(|(k, m)| format!("learner.{k}: {m}")),
-        )
-        .collect();
-        if !bad.is_empty() {
-            return Err(RunError::Dir(format!(
-                "{}: settings out of range (edited or damaged?): {}",
-                dir.join("run.json").display(),
-                bad.join("; ")
-            )));
-        }
+        let (task, info) = open_settings(dir)?;
         let Some(ckpt) = latest_checkpoint(dir)? else {
+            if let Some(trained) = trained_without_checkpoint(dir) {
+                return Err(RunError::Dir(trained));
+            }
             return Self::fresh(task, info, dir);
         };
-        verify_checkpoint(&ckpt)?;
+        Self::open_at(task, info, dir, &ckpt)
+    }
+
+    fn open_at(task: Task, info: RunInfo, dir: &Path, ckpt: &Path) -> Result<Self, RunError> {
+        verify_checkpoint(ckpt)?;
         let world = world(&task)?;
         let teacher = world
             .teacher(&task, info.header.seed)
@@ -588,10 +568,13 @@ impl Run {
         let horizons = self
             .final_policy()
             .map(|(_, p)| p.segments.iter().map(|s| s.1).collect());
+        let mut policy_file = None;
         if let Some((_, p)) = self.final_policy() {
             let mut tf = TensorFile::default();
             save_path_policy(&mut tf, "policy", p);
-            tf.write(&self.dir.join("policy.safetensors"))?;
+            let path = self.dir.join(POLICY_FILE);
+            tf.write(&path)?;
+            policy_file = Some(file_sum(&path)?);
         }
         let result = RunResult {
             task: self.task.name.clone(),
@@ -602,6 +585,7 @@ impl Run {
             eval: self.last_eval.clone(),
             teacher: self.runner.teacher.counts(),
             wall_s: self.elapsed(),
+            policy_file,
         };
         let json = serde_json::to_vec_pretty(&result).expect("invariant: plain data serialises");
         write_atomic(&self.dir.join("result.json"), &json)?;
@@ -687,6 +671,118 @@ impl Run {
         }
         Ok(())
     }
+}
+
+/// The task and settings of the ILG-Learn run in `dir` (task.toml with run.json's settings,
+/// which pass the task file's checks again: run.json is a file a user can edit).
+fn open_settings(dir: &Path) -> Result<(Task, RunInfo), RunError> {
+    let read = |name: &str| std::fs::read_to_string(dir.join(name)).map_err(io(&dir.join(name)));
+    let (kind, info_text) = RunKind::read(dir)?;
+    if let Some(note) = baseline_run_note(dir, kind) {
+        return Err(RunError::Dir(note));
+    }
+    let info: RunInfo = serde_json::from_str(&info_text)
+        .map_err(|e| RunError::Dir(format!("{}: {e}", dir.join("run.json").display())))?;
+    let text = read("task.toml")?;
+    let mut task = Task::parse(&dir.join("task.toml"), &text)?;
+    task.planner = info.planner.clone();
+    task.learner = info.learner.clone();
+    // run.json is a file a user can edit: its settings pass the task file's checks again.
+    let bad: Vec<String> = (task
+        .planner
+        .check()
+        .into_iter()
+        .map(|(k, m)| format!("planner.{k}: {m}")))
+    .chain(
+        task.learner
+            .check()
+            .into_iter()
+            .map(|(k, m)| format!("learner.{k}: {m}")),
+    )
+    .collect();
+    if !bad.is_empty() {
+        return Err(RunError::Dir(format!(
+            "{}: settings out of range (edited or damaged?): {}",
+            dir.join("run.json").display(),
+            bad.join("; ")
+        )));
+    }
+    Ok((task, info))
+}
+
+/// The file a finished run keeps its final path policy in.
+pub const POLICY_FILE: &str = "policy.safetensors";
+
+/// Any-time whole-task success over `episodes` rollouts of the final path policy a finished
+/// run saved (policy.safetensors, checked against the size and CRC-32 in result.json; the path
+/// from result.json), with the task's graph. `Ok(None)` if the run has not finished (no
+/// result.json) or finished without reaching a final landmark.
+pub fn evaluate_saved(dir: &Path, episodes: usize) -> Result<Option<(Ilg, EvalResult)>, RunError> {
+    let (task, _) = open_settings(dir)?;
+    let result_path = dir.join("result.json");
+    if !result_path.exists() {
+        return Ok(None);
+    }
+    let result: RunResult =
+        serde_json::from_str(&std::fs::read_to_string(&result_path).map_err(io(&result_path))?)
+            .map_err(|e| RunError::Dir(format!("{}: {e}", result_path.display())))?;
+    let Some(names) = result.path else {
+        return Ok(None);
+    };
+    let g = &task.ilg;
+    let path: Vec<VertexId> = names
+        .iter()
+        .map(|n| {
+            g.vertex_id(n).ok_or_else(|| {
+                RunError::Dir(format!(
+                    "{}: its path names `{n}`, which task.toml has no vertex of",
+                    result_path.display()
+                ))
+            })
+        })
+        .collect::<Result<_, _>>()?;
+    let policy_path = dir.join(POLICY_FILE);
+    if !policy_path.is_file() {
+        return Err(RunError::Dir(format!(
+            "{} is missing: result.json says the run reached {}, whose policy it holds",
+            policy_path.display(),
+            names.last().map_or("a final", String::as_str)
+        )));
+    }
+    if let Some(want) = &result.policy_file {
+        check_sum(&policy_path, want, "result.json")?;
+    }
+    let policy = load_path_policy(&policy_path, "policy")?;
+    let world = world(&task)?;
+    let inside = |v: VertexId, obs: &[f64], truth: &[f64]| world.inside(v, obs, truth);
+    let mut env = world.env.clone();
+    let eval = evaluate_path(
+        &mut env, &policy, &path, &g.finals, &inside, episodes, EVAL_SEED,
+    );
+    Ok(Some((task.ilg, eval)))
+}
+
+/// If the run in `dir` has trained (metrics.csv has rows, or result.json exists) yet holds no
+/// checkpoint, why it can be neither continued nor started again in place.
+fn trained_without_checkpoint(dir: &Path) -> Option<String> {
+    let rows = std::fs::read_to_string(dir.join("metrics.csv"))
+        .map_or(0, |t| t.lines().count().saturating_sub(1));
+    let finished = dir.join("result.json").exists();
+    let saved = dir.join(POLICY_FILE).exists();
+    (rows > 0 || finished).then(|| {
+        format!(
+            "{} has trained ({rows} intervals in metrics.csv{}) but {} holds no checkpoint \
+             (deleted or moved?): it cannot continue, nor start again over its own files{}",
+            dir.display(),
+            if finished { ", result.json" } else { "" },
+            dir.join("checkpoints").display(),
+            if saved {
+                "; `ilg eval` still evaluates its saved final policy (policy.safetensors)"
+            } else {
+                ""
+            }
+        )
+    })
 }
 
 /// Saves a path policy's segment actors as `{p}.s{i}` with their sizes.
@@ -784,11 +880,30 @@ pub fn latest_checkpoint(dir: &Path) -> Result<Option<PathBuf>, RunError> {
 /// checkpoints have none and are read unchecked).
 const MANIFEST: &str = "manifest.json";
 
-/// The size and CRC-32 of a file, as a checkpoint's manifest records them.
+/// The size and CRC-32 of a file, as a checkpoint's manifest (and result.json, for
+/// policy.safetensors) records them.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-struct FileSum {
-    bytes: u64,
-    crc32: String,
+pub struct FileSum {
+    /// Size in bytes.
+    pub bytes: u64,
+    /// CRC-32 (IEEE), 8 hex digits.
+    pub crc32: String,
+}
+
+/// Checks `path` against `want`, or says it is damaged.
+fn check_sum(path: &Path, want: &FileSum, whose: &str) -> Result<(), RunError> {
+    let got = file_sum(path)?;
+    if got == *want {
+        return Ok(());
+    }
+    Err(RunError::Dir(format!(
+        "{} is damaged: {} bytes with CRC-32 {}, where {whose} says {} bytes with CRC-32 {}",
+        path.display(),
+        got.bytes,
+        got.crc32,
+        want.bytes,
+        want.crc32
+    )))
 }
 
 fn file_sum(path: &Path) -> Result<FileSum, RunError> {
@@ -809,19 +924,12 @@ fn verify_checkpoint(ckpt: &Path) -> Result<(), RunError> {
     let manifest: std::collections::BTreeMap<String, FileSum> = serde_json::from_str(&text)
         .map_err(|e| RunError::Dir(format!("{}: damaged manifest: {e}", path.display())))?;
     for (name, want) in &manifest {
-        let got = file_sum(&ckpt.join(name))?;
-        if got != *want {
-            return Err(RunError::Dir(format!(
-                "{} is damaged: {} bytes with CRC-32 {}, where the checkpoint's manifest says \
-                 {} bytes with CRC-32 {}; the run cannot continue from it (a copy of the run \
-                 directory from before the damage can)",
-                ckpt.join(name).display(),
-                got.bytes,
-                got.crc32,
-                want.bytes,
-                want.crc32
-            )));
-        }
+        check_sum(&ckpt.join(name), want, "the checkpoint's manifest").map_err(|e| {
+            RunError::Dir(format!(
+                "{e}; the run cannot continue from it (a copy of the run directory from before \
+                 the damage can)"
+            ))
+        })?;
     }
     Ok(())
 }

@@ -66,20 +66,33 @@ impl Override {
         };
         let (lhs, value) = text.split_once('=').ok_or_else(syntax)?;
         let (section, key) = lhs.trim().split_once('.').ok_or_else(syntax)?;
+        let (section, key) = (section.trim(), key.trim());
         if section.is_empty() || key.is_empty() {
             return Err(syntax());
         }
         let value = value.trim();
-        let value = match toml::from_str::<toml::Table>(&format!("v = {value}")) {
+        let parsed = match toml::from_str::<toml::Table>(&format!("v = {value}")) {
             Ok(mut t) => t.remove("v").expect("invariant: the key was just written"),
             Err(_) => toml::Value::String(value.to_string()),
         };
-        Ok(Override {
+        let o = Override {
             text: text.to_string(),
             section: section.to_string(),
             key: key.to_string(),
-            value,
-        })
+            value: parsed,
+        };
+        // A whole number TOML cannot hold: the same limit a task file has, said the same way.
+        let digits = value.trim_start_matches(['+', '-']).replace('_', "");
+        if matches!(o.value, toml::Value::String(_))
+            && !digits.is_empty()
+            && digits.bytes().all(|b| b.is_ascii_digit())
+        {
+            return Err(o.invalid(format!(
+                "`{key}` must be at most {} in absolute value, got {value}",
+                i64::MAX
+            )));
+        }
+        Ok(o)
     }
 
     /// Sets this override's key in `cfg`, the settings of its section.
