@@ -8,6 +8,7 @@
 pub mod baseline;
 pub mod diag;
 pub mod env;
+pub mod fuzz;
 pub mod graph;
 pub mod learn;
 pub mod planner;

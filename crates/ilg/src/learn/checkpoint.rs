@@ -35,6 +35,10 @@ pub enum CheckpointError {
     },
 }
 
+/// The widest layer a saved network may have (the settings allow 4,096 hidden units; an
+/// observation of a Gymnasium env may be wider).
+const MAX_WIDTH: usize = 1 << 20;
+
 /// Tensors and metadata being assembled for one file.
 #[derive(Default)]
 pub struct TensorFile {
@@ -177,6 +181,33 @@ impl Loaded {
         serde_json::from_str(v).map_err(|e| self.invalid(format!("metadata {key}: {e}")))
     }
     /// An f32 tensor of exactly `len` values.
+    /// The network saved as tensor `name` with its layer widths in meta `{name}.sizes`,
+    /// checked to take `input` values and give `output` and to hold exactly the parameters
+    /// its widths need (a damaged file is an error here, not an out-of-bounds panic later).
+    pub fn mlp(
+        &self,
+        name: &str,
+        input: usize,
+        output: usize,
+    ) -> Result<super::mlp::Mlp, CheckpointError> {
+        let sizes: Vec<usize> = self.meta(&format!("{name}.sizes"))?;
+        let wrong = |what: String| self.invalid(format!("network {name}: {what}"));
+        if sizes.len() < 2 || sizes.iter().any(|&w| w == 0 || w > MAX_WIDTH) {
+            return Err(wrong(format!(
+                "layer widths {sizes:?} (at least two, each 1 to {MAX_WIDTH})"
+            )));
+        }
+        if sizes[0] != input || sizes[sizes.len() - 1] != output {
+            return Err(wrong(format!(
+                "layer widths {sizes:?}, where this run's env needs {input} inputs and {output} \
+                 outputs"
+            )));
+        }
+        let count: usize = sizes.windows(2).map(|w| w[0] * w[1] + w[1]).sum();
+        let params = self.f32_len(name, count)?;
+        Ok(super::mlp::Mlp { sizes, params })
+    }
+
     fn f32_len(&self, name: &str, len: usize) -> Result<Vec<f32>, CheckpointError> {
         let v = self.f32(name)?;
         if v.len() != len {

@@ -28,12 +28,12 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use crate::env::Env;
 use crate::env::any::AnyEnv;
 use crate::graph::{Ilg, VertexId};
-use crate::learn::checkpoint::{CheckpointError, Loaded, TensorFile};
+use crate::learn::checkpoint::{Loaded, TensorFile};
 use crate::learn::config::RceConfig;
 use crate::learn::edge::{RceEdgeLearner, RcePolicy};
-use crate::learn::mlp::Mlp;
 use crate::planner::{
     EnvRunner, PathPolicy, PlanOutcome, Planner, PlannerConfig, ProgressFn, path_vertices,
 };
@@ -389,6 +389,7 @@ impl Run {
         let learner =
             RceEdgeLearner::load(&ckpt.join("learner.safetensors"), info.learner.clone())?;
         let pol = Loaded::read(&ckpt.join("policies.safetensors"))?;
+        let (od, ad) = (world.env.obs_dim(), world.env.act_dim());
         let mut policies = Vec::with_capacity(state.policy_horizons.len());
         for (v, h) in state.policy_horizons.iter().enumerate() {
             policies.push(match h {
@@ -396,9 +397,9 @@ impl Run {
                 Some(hs) => {
                     let mut p = PathPolicy::default();
                     for (i, &horizon) in hs.iter().enumerate() {
-                        let sizes: Vec<usize> = pol.meta(&format!("v{v}.s{i}.sizes"))?;
-                        let params = pol.f32(&format!("v{v}.s{i}"))?;
-                        p = p.then(RcePolicy::new(Mlp { sizes, params }), horizon);
+                        check_horizon(horizon, &task.planner, &state_path)?;
+                        let net = pol.mlp(&format!("v{v}.s{i}"), od, 2 * ad)?;
+                        p = p.then(RcePolicy::new(net), horizon);
                     }
                     Some(p)
                 }
@@ -752,8 +753,14 @@ pub fn evaluate_saved(dir: &Path, episodes: usize) -> Result<Option<(Ilg, EvalRe
     if let Some(want) = &result.policy_file {
         check_sum(&policy_path, want, "result.json")?;
     }
-    let policy = load_path_policy(&policy_path, "policy")?;
     let world = world(&task)?;
+    let policy = load_path_policy(
+        &policy_path,
+        "policy",
+        world.env.obs_dim(),
+        world.env.act_dim(),
+        &task.planner,
+    )?;
     let inside = |v: VertexId, obs: &[f64], truth: &[f64]| world.inside(v, obs, truth);
     let mut env = world.env.clone();
     let eval = evaluate_path(
@@ -796,17 +803,39 @@ fn save_path_policy(tf: &mut TensorFile, p: &str, policy: &PathPolicy<RcePolicy>
 }
 
 /// Reads a path policy saved under `p` (e.g. `policy` in policy.safetensors).
-pub fn load_path_policy(path: &Path, p: &str) -> Result<PathPolicy<RcePolicy>, CheckpointError> {
+/// Its networks must take `obs_dim` values and give the mean and log-std of `act_dim` actions,
+/// its horizons be ones `planner` can give.
+pub fn load_path_policy(
+    path: &Path,
+    p: &str,
+    obs_dim: usize,
+    act_dim: usize,
+    planner: &PlannerConfig,
+) -> Result<PathPolicy<RcePolicy>, RunError> {
     let l = Loaded::read(path)?;
     let n: usize = l.meta(&format!("{p}.segments"))?;
     let mut policy = PathPolicy::default();
     for i in 0..n {
-        let sizes: Vec<usize> = l.meta(&format!("{p}.s{i}.sizes"))?;
         let horizon: usize = l.meta(&format!("{p}.s{i}.horizon"))?;
-        let params = l.f32(&format!("{p}.s{i}"))?;
-        policy = policy.then(RcePolicy::new(Mlp { sizes, params }), horizon);
+        check_horizon(horizon, planner, path)?;
+        let net = l.mlp(&format!("{p}.s{i}"), obs_dim, 2 * act_dim)?;
+        policy = policy.then(RcePolicy::new(net), horizon);
     }
     Ok(policy)
+}
+
+/// A segment horizon is a successful entry step plus `horizon_slack`, or `episode_length`: one
+/// above that is damage (and a huge one would make every rollout endless).
+fn check_horizon(horizon: usize, planner: &PlannerConfig, file: &Path) -> Result<(), RunError> {
+    let most = planner.episode_length.saturating_add(planner.horizon_slack);
+    if horizon == 0 || horizon > most {
+        return Err(RunError::Dir(format!(
+            "{}: a policy segment's horizon of {horizon} steps, where this run's settings allow \
+             1 to {most} (episode_length + horizon_slack): the file is damaged",
+            file.display()
+        )));
+    }
+    Ok(())
 }
 
 /// If `dir` holds a BC or HRM baseline run, what can be done with it instead of what

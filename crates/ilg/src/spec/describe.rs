@@ -51,9 +51,9 @@ impl Task {
                 n
             })
             .collect();
-        s += &format!("  vertices  {}: {}\n", g.len(), names.join(", "));
+        s += &format!("  vertices  {}: {}\n", g.len(), listed(&names));
         let edges: Vec<String> = (0..g.edges.len()).map(|e| g.edge_label(e)).collect();
-        s += &format!("  edges     {}: {}\n", g.edges.len(), edges.join(", "));
+        s += &format!("  edges     {}: {}\n", g.edges.len(), listed(&edges));
         let (paths, more) = g.source_final_paths(COUNTED_PATHS);
         let count = if more {
             format!("more than {COUNTED_PATHS}")
@@ -110,5 +110,17 @@ impl Task {
             );
         }
         s
+    }
+}
+
+/// How many vertex or edge names a summary lists before counting the rest.
+const LISTED_NAMES: usize = 40;
+
+/// `items` joined with commas, the ones past [`LISTED_NAMES`] counted instead of listed.
+fn listed(items: &[String]) -> String {
+    let shown = items[..items.len().min(LISTED_NAMES)].join(", ");
+    match items.len().checked_sub(LISTED_NAMES) {
+        Some(rest) if rest > 0 => format!("{shown}, … and {rest} more"),
+        _ => shown,
     }
 }

@@ -46,7 +46,13 @@ fn tmp(name: &str) -> PathBuf {
 
 fn start(dir: &Path) -> Run {
     let task = Task::parse(Path::new("tiny.toml"), TINY).unwrap();
-    let info = RunInfo {
+    let info = start_info(&task);
+    Run::create(task, TINY, info, dir).unwrap()
+}
+
+/// The run.json settings of a test run of `task`, seed 11.
+fn start_info(task: &Task) -> RunInfo {
+    RunInfo {
         header: ilg::run::RunHeader {
             version: "test".into(),
             command: vec!["test".into()],
@@ -59,8 +65,7 @@ fn start(dir: &Path) -> Run {
         learner: task.learner.clone(),
         kernels: String::new(),
         teacher: "simulated".into(),
-    };
-    Run::create(task, TINY, info, dir).unwrap()
+    }
 }
 
 #[test]
@@ -192,4 +197,104 @@ fn a_tiny_two_room_task_trains_to_90_percent_success_within_its_budget() {
     );
     assert!(eval.success_rate >= 0.9, "success {}", eval.success_rate);
     std::fs::remove_dir_all(&d).ok();
+}
+
+/// Two landmarks two cells apart: a run reaches its final in about a second.
+const NEAR: &str = "name = \"Near\"
+[env.point-maze]
+layout = { map = [\"######\", \"#....#\", \"######\"] }
+maze_size_scaling = 0.6
+start = { cell = [1, 1] }
+[ilg]
+source = \"A\"
+[[ilg.vertex]]
+name = \"A\"
+landmark = { cell = [1, 1] }
+[[ilg.vertex]]
+name = \"B\"
+landmark = { cell = [1, 3] }
+[[ilg.edge]]
+from = \"A\"
+to = \"B\"
+[planner]
+episode_length = 60
+interval_length = 1500
+budget_steps = 12000
+[learner]
+hidden = 16
+random_steps = 500
+";
+
+/// Fuzzing the run loaders: hundreds of damaged copies of a finished run's files (a
+/// checkpoint's state.json and safetensors, policy.safetensors, result.json, run.json), each with
+/// its checksum rewritten to match so the damage reaches the loaders, are opened, evaluated and
+/// evaluated from the saved policy: every case ends in a value or an error, never a panic. The
+/// seed changes per run unless ILG_FUZZ_SEED fixes it (`bench/fuzz/run.sh` runs many more).
+#[test]
+fn damaged_run_files_with_matching_checksums_never_panic_the_loaders() {
+    use rand::SeedableRng;
+    let seed = std::env::var("ILG_FUZZ_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| {
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_nanos() as u64)
+        });
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let base = tmp("fuzz-base");
+    let task = Task::parse(Path::new("near.toml"), NEAR).unwrap();
+    let mut info = start_info(&task);
+    info.header.eval_episodes = 0;
+    let done = Run::create(task, NEAR, info, &base)
+        .unwrap()
+        .run(5, |_| {})
+        .unwrap();
+    assert!(done.path.is_some(), "the run reaches its final");
+    let ckpt = ilg::run::latest_checkpoint(&base).unwrap().unwrap();
+    let ckpt = ckpt.file_name().unwrap().to_string_lossy().into_owned();
+    let files = [
+        format!("checkpoints/{ckpt}/state.json"),
+        format!("checkpoints/{ckpt}/learner.safetensors"),
+        format!("checkpoints/{ckpt}/policies.safetensors"),
+        "policy.safetensors".into(),
+        "result.json".into(),
+        "run.json".into(),
+    ];
+    let copy = tmp("fuzz-copy");
+    for k in 0..600 {
+        let f = &files[k % files.len()];
+        std::fs::remove_dir_all(&copy).ok();
+        copy_tree(&base, &copy);
+        let original = std::fs::read(base.join(f)).unwrap();
+        let damaged = if f.ends_with(".safetensors") {
+            ilg::fuzz::mutate_safetensors(&original, &mut rng)
+        } else {
+            ilg::fuzz::mutate_text(&original, &mut rng)
+        };
+        std::fs::write(copy.join(f), &damaged).unwrap();
+        ilg::fuzz::match_checksums(&copy, f, &damaged).unwrap();
+        let r = std::panic::catch_unwind(|| {
+            if let Ok(run) = Run::open(&copy) {
+                let _ = run.evaluate(2);
+            }
+            let _ = ilg::run::evaluate_saved(&copy, 2);
+        });
+        assert!(r.is_ok(), "seed {seed}, case {k}: damage to {f} panicked");
+    }
+    for d in [base, copy] {
+        std::fs::remove_dir_all(d).ok();
+    }
+}
+
+fn copy_tree(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        if e.file_type().unwrap().is_dir() {
+            copy_tree(&e.path(), &to.join(e.file_name()));
+        } else {
+            std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+        }
+    }
 }

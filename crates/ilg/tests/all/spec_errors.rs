@@ -353,7 +353,7 @@ fn sizes_that_allocate_have_limits() {
 /// a line. The seed changes per run unless ILG_FUZZ_SEED fixes it, so each run tries new inputs.
 #[test]
 fn mutated_task_files_never_panic_the_parser() {
-    use rand::{RngExt, SeedableRng};
+    use rand::SeedableRng;
     let seed = std::env::var("ILG_FUZZ_SEED")
         .ok()
         .and_then(|s| s.parse().ok())
@@ -368,66 +368,8 @@ fn mutated_task_files_never_panic_the_parser() {
         .unwrap()
         .map(|e| std::fs::read_to_string(e.unwrap().path()).unwrap())
         .collect();
-    let pieces = [
-        "=",
-        "[",
-        "]",
-        "{",
-        "}",
-        "\"",
-        ",",
-        ".",
-        "\n",
-        "#",
-        "-",
-        "0",
-        "1e999",
-        "-1",
-        "nan",
-        "inf",
-        "99999999999999999999",
-        "[[ilg.edge]]",
-        "from = \"start\"",
-        "landmark = {}",
-        "é",
-        "\0",
-    ];
     for k in 0..20_000 {
-        let mut s = sources[k % sources.len()].clone().into_bytes();
-        for _ in 0..rng.random_range(1..6) {
-            if s.is_empty() {
-                break;
-            }
-            let at = rng.random_range(0..s.len());
-            match rng.random_range(0..5) {
-                0 => {
-                    let end = (at + rng.random_range(1..40)).min(s.len());
-                    s.drain(at..end);
-                }
-                1 => {
-                    let p = pieces[rng.random_range(0..pieces.len())].as_bytes();
-                    s.splice(at..at, p.iter().copied());
-                }
-                2 => {
-                    let set = b"=[]{}\",.#-0123456789 \n";
-                    s[at] = set[rng.random_range(0..set.len())];
-                }
-                3 => {
-                    let end = (at + rng.random_range(1..60)).min(s.len());
-                    let chunk = s[at..end].to_vec();
-                    s.splice(at..at, chunk);
-                }
-                _ => {
-                    // A number made extreme.
-                    if let Some(d) = s[at..].iter().position(u8::is_ascii_digit) {
-                        let i = at + d;
-                        let p = ["1e308", "-5", "0", "18446744073709551616", "nan"]
-                            [rng.random_range(0..5)];
-                        s.splice(i..i + 1, p.bytes());
-                    }
-                }
-            }
-        }
+        let s = ilg::fuzz::mutate_text(sources[k % sources.len()].as_bytes(), &mut rng);
         let text = String::from_utf8_lossy(&s).into_owned();
         let out =
             std::panic::catch_unwind(|| Task::parse(std::path::Path::new("fuzz.toml"), &text));
