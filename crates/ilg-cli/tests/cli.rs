@@ -1545,6 +1545,67 @@ fn sequential_estimation_asks_fewer_questions_for_the_same_run() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// An HRM run's run.json edited out of range (a huge network, a discount of 7): resume refuses
+/// naming run.json and the key, as for ILG-Learn runs; the same values as `--set` are refused
+/// before any directory is made.
+#[test]
+fn hrm_resume_rechecks_the_settings_in_run_json() {
+    let dir = std::env::temp_dir().join(format!("ilg-cli-hrm-json-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    let out = dir.join("run");
+    let o = ilg(&[
+        "baseline",
+        "hrm",
+        "examples/two-rooms.toml",
+        "--set",
+        "hrm.budget_steps=600",
+        "--set",
+        "hrm.random_steps=100",
+        "--set",
+        "hrm.hidden=16",
+        "--final-episodes",
+        "2",
+        "--eval-episodes",
+        "1",
+        "--quiet",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let path = out.join("run.json");
+    let original = std::fs::read_to_string(&path).unwrap();
+    for (key, value) in [
+        ("hidden", "9223372036854775807"),
+        ("gamma", "7.0"),
+        ("batch_size", "0"),
+    ] {
+        let mut v: serde_json::Value = serde_json::from_str(&original).unwrap();
+        v["hrm"][key] = serde_json::from_str(value).unwrap();
+        v["hrm"]["budget_steps"] = 1200.into();
+        std::fs::write(&path, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+        let o = ilg(&["resume", out.to_str().unwrap(), "--quiet"]);
+        let err = text(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{key}: {err}");
+        assert!(
+            err.contains("run.json") && err.contains(&format!("hrm.{key}")),
+            "{key}: {err}"
+        );
+        let fresh = dir.join(format!("fresh-{key}"));
+        let o = ilg(&[
+            "baseline",
+            "hrm",
+            "examples/two-rooms.toml",
+            "--set",
+            &format!("hrm.{key}={value}"),
+            "--out",
+            fresh.to_str().unwrap(),
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{key}: {}", text(&o.stderr));
+        assert!(!fresh.exists(), "{key}: no directory is made");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 /// Whether `ILG_PYTHON` (or python3) has gymnasium; with ILG_REQUIRE_GYM set it must.
 fn gym_available() -> bool {
     let python = std::env::var("ILG_PYTHON").unwrap_or_else(|_| "python3".into());

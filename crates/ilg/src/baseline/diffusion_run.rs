@@ -129,7 +129,9 @@ pub fn run_diffusion(
                     dir.join("run.json").display()
                 ))
             })?;
-            info.diffusion.validate()?;
+            info.diffusion
+                .validate()
+                .map_err(|e| run::dir::edited_run_json(dir, &e))?;
             let task = Task::parse(&dir.join("task.toml"), &read("task.toml")?)?;
             (task, info, lock)
         }

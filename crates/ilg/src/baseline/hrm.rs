@@ -93,6 +93,82 @@ impl Default for HrmConfig {
     }
 }
 
+impl HrmConfig {
+    /// Checks the settings, naming the first bad one (sizes that allocate are bounded, rates
+    /// finite and in range).
+    pub fn validate(&self) -> Result<(), super::BaselineError> {
+        let bad = |key: &'static str, requirement: String| super::BaselineError::Setting {
+            section: "hrm",
+            key,
+            requirement,
+        };
+        let sizes = [
+            ("hidden", self.hidden, 4096),
+            ("meta_hidden", self.meta_hidden, 4096),
+            ("batch_size", self.batch_size, 65_536),
+            ("meta_batch_size", self.meta_batch_size, 65_536),
+            ("replay_capacity", self.replay_capacity, 10_000_000),
+        ];
+        for (key, v, most) in sizes {
+            if v == 0 || v > most {
+                return Err(bad(key, format!("from 1 to {most}, got {v}")));
+            }
+        }
+        let steps = [
+            ("budget_steps", self.budget_steps, 1),
+            ("eval_every", self.eval_every, 1),
+            ("random_steps", self.random_steps, 0),
+        ];
+        for (key, v, least) in steps {
+            if v < least || v > i64::MAX as u64 {
+                return Err(bad(key, format!("from {least} to {}, got {v}", i64::MAX)));
+            }
+        }
+        let rates = [
+            ("actor_lr", self.actor_lr),
+            ("critic_lr", self.critic_lr),
+            ("meta_lr", self.meta_lr),
+        ];
+        for (key, v) in rates {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(bad(key, format!("a positive number, got {v}")));
+            }
+        }
+        // (key, value, lowest allowed, highest allowed, the bounds as said)
+        let unit = [
+            ("tau", self.tau, f32::MIN_POSITIVE, 1.0, "in (0, 1]"),
+            (
+                "gamma",
+                self.gamma,
+                f32::MIN_POSITIVE,
+                1.0 - f32::EPSILON,
+                "in (0, 1)",
+            ),
+            ("epsilon", self.epsilon, 0.0, 1.0, "in [0, 1]"),
+        ];
+        for (key, v, lo, hi, said) in unit {
+            if !(v.is_finite() && (lo..=hi).contains(&v)) {
+                return Err(bad(key, format!("{said}, got {v}")));
+            }
+        }
+        for (key, v) in [
+            ("final_reward", self.final_reward),
+            ("option_bonus", self.option_bonus),
+        ] {
+            if !v.is_finite() {
+                return Err(bad(key, format!("a finite number, got {v}")));
+            }
+        }
+        if !(self.action_noise.is_finite() && self.action_noise >= 0.0) {
+            return Err(bad(
+                "action_noise",
+                format!("a number ≥ 0, got {}", self.action_noise),
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// The ILG as a reward machine over a maze: landmark disks per vertex.
 #[derive(Debug, Clone)]
 pub struct RewardMachine {

@@ -192,7 +192,9 @@ pub fn rerun_bc(
             dir.join("run.json").display()
         ))
     })?;
-    info.bc.validate()?;
+    info.bc
+        .validate()
+        .map_err(|e| run::dir::edited_run_json(dir, &e))?;
     let task_path = dir.join("task.toml");
     let task = Task::from_file(&task_path).map_err(|e| RunError::Dir(e.to_string()))?;
     let world = World::new(&task).map_err(RunError::World)?;
@@ -409,6 +411,7 @@ pub fn run_hrm(
 ) -> Result<Option<HrmResult>, RunError> {
     let (task, info, _lock) = match start {
         Some((task, text, info)) => {
+            info.hrm.validate()?;
             MazeTask::new(task).map_err(RunError::World)?;
             let lock = run::dir::create(dir, RunKind::Hrm, text, info, &[])?;
             (task.clone(), info.clone(), lock)
@@ -418,6 +421,10 @@ pub fn run_hrm(
                 |name: &str| std::fs::read_to_string(dir.join(name)).map_err(io(&dir.join(name)));
             let info: HrmInfo = serde_json::from_str(&read("run.json")?)
                 .map_err(|e| RunError::Dir(format!("{}: {e}", dir.join("run.json").display())))?;
+            // run.json is a file a user can edit: its settings pass the same checks again.
+            info.hrm
+                .validate()
+                .map_err(|e| run::dir::edited_run_json(dir, &e))?;
             let task = Task::parse(&dir.join("task.toml"), &read("task.toml")?)?;
             (task, info, run::dir::lock(dir)?)
         }

@@ -140,6 +140,14 @@ impl RunHeader {
     }
 }
 
+/// The error of a run.json whose settings fail their checks (a file a user can edit).
+pub fn edited_run_json(dir: &Path, why: &impl std::fmt::Display) -> RunError {
+    RunError::Dir(format!(
+        "{}: settings out of range (edited or damaged?): {why}",
+        dir.join("run.json").display()
+    ))
+}
+
 /// The name of a run directory's lock file.
 pub const LOCK_FILE: &str = ".lock";
 

@@ -702,11 +702,7 @@ fn open_settings(dir: &Path) -> Result<(Task, RunInfo), RunError> {
     )
     .collect();
     if !bad.is_empty() {
-        return Err(RunError::Dir(format!(
-            "{}: settings out of range (edited or damaged?): {}",
-            dir.join("run.json").display(),
-            bad.join("; ")
-        )));
+        return Err(dir::edited_run_json(dir, &bad.join("; ")));
     }
     Ok((task, info))
 }
