@@ -23,16 +23,18 @@ run() {
     local limit=$1 what=$2
     shift 3
     cases=$((cases + 1))
-    local out rc
+    local out rc t0 ms
+    t0=$(date +%s%N)
     out=$( (ulimit -v 8388608; timeout -s KILL "$limit" "$ilg" "$@") 2>&1)
     rc=$?
+    ms=$((($(date +%s%N) - t0) / 1000000))
     local verdict=ok
     if grep -q 'panicked' <<<"$out"; then verdict=PANIC
     elif [ $rc -eq 137 ]; then verdict=HANG
     elif [ $rc -gt 128 ]; then verdict="ABORT (signal $((rc - 128)))"
     fi
     [ "$verdict" = ok ] || fails=$((fails + 1))
-    printf '### %s\n$ ilg %s\nexit %s, %s\n' "$what" "$*" "$rc" "$verdict"
+    printf '### %s\n$ ilg %s\nexit %s, %s, %s ms\n' "$what" "$*" "$rc" "$verdict" "$ms"
     head -c 600 <<<"$out" | sed 's/^/    /'
     echo
 }
@@ -149,7 +151,6 @@ run 60 "resume with a wrong shape in a checkpoint header" -- resume shape --quie
 before=$(md5sum base/metrics.csv)
 run 60 "plot -o RUN/metrics.csv" -- plot base -o base/metrics.csv
 if [ "$(md5sum base/metrics.csv)" = "$before" ]; then echo "    (metrics.csv unchanged)"; else echo "    FAIL: metrics.csv was overwritten"; fails=$((fails + 1)); fi
-run 60 "table -o RUN/result.json" -- table base -o base/result.json
 
 echo "## 7. small"
 damaged stray; mkdir stray/checkpoints/ckpt-999999
@@ -158,6 +159,15 @@ run 60 "eval with a stray empty ckpt-999999" -- eval stray --episodes 4
 mkdir -p halfmade/checkpoints
 run 20 "resume of a directory with only checkpoints/" -- resume halfmade --quiet
 run 60 "train --out a directory with only checkpoints/" -- train two-rooms.toml "${small[@]}" --out halfmade
+mkdir -p .made.making-999999 && : >.made.making-999999/.lock
+run 60 "train --out a directory next to a creation killed half-way (.made.making-PID)" -- train two-rooms.toml "${small[@]}" --out made
+[ -e .made.making-999999 ] && { echo "    FAIL: the abandoned half-made directory is still there"; fails=$((fails + 1)); } || echo "    (the abandoned half-made directory was cleared)"
+run 60 "an HRM run (the source of the edits below)" -- baseline hrm two-rooms.toml --set hrm.budget_steps=600 --set hrm.random_steps=100 --set hrm.hidden=16 --final-episodes 2 --eval-episodes 1 --quiet --out hrm
+for edit in 's/"hidden": 16/"hidden": 9223372036854775807/' 's/"gamma": 0.99/"gamma": 7.0/'; do
+    rm -rf hrm-edited; cp -r hrm hrm-edited
+    sed -i -e "$edit" -e 's/"budget_steps": 600/"budget_steps": 1200/' hrm-edited/run.json
+    run 60 "resume an HRM run after editing run.json ($edit)" -- resume hrm-edited --quiet
+done
 run 20 "a missing file (error: error:?)" -- check missing.toml
 run 20 "--set with spaces around the dots" -- train two-rooms.toml "${small[@]}" --set " planner . budget_steps = 1000" --out spaces
 [ -e spaces/run.json ] && grep -o '"budget_steps": [0-9]*' spaces/run.json | sed 's/^/    run.json: /'

@@ -204,6 +204,61 @@ impl Planner {
         }
     }
 
+    /// Checks a planner read back from a file against `ilg`: one entry per vertex and edge,
+    /// ids in range, every path a chain of edges from the source, estimates in [0, 1]. A
+    /// damaged checkpoint is an error here rather than an index panic later.
+    pub fn check(&self, ilg: &Ilg) -> Result<(), String> {
+        let (n, m) = (ilg.len(), ilg.edges.len());
+        let s = &self.state;
+        let lens = [
+            ("reach", s.reach.len(), n),
+            ("path", s.path.len(), n),
+            ("explored", s.explored.len(), n),
+            ("intervals", s.intervals.len(), m),
+            ("best_p", s.best_p.len(), m),
+            ("learned", s.learned.len(), m),
+            ("abandoned", s.abandoned.len(), m),
+        ];
+        for (what, got, want) in lens {
+            if got != want {
+                return Err(format!(
+                    "planner.{what} has {got} entries for a graph of {want}"
+                ));
+            }
+        }
+        let unit = |x: f64| (0.0..=1.0).contains(&x);
+        if let Some(x) = s.reach.iter().chain(&s.best_p).find(|&&x| !unit(x)) {
+            return Err(format!("an estimate of {x}, outside [0, 1]"));
+        }
+        for (v, p) in s.path.iter().enumerate() {
+            let Some(p) = p else { continue };
+            let mut at = ilg.source;
+            for &e in p {
+                if e >= m || ilg.edges[e].from != at {
+                    return Err(format!("the path to vertex {v} is not a chain of edges"));
+                }
+                at = ilg.edges[e].to;
+            }
+            if at != v {
+                return Err(format!("the path to vertex {v} ends at vertex {at}"));
+            }
+        }
+        for r in &self.trace {
+            let edges = std::iter::once(r.edge)
+                .chain(r.scores.iter().map(|s| s.0))
+                .chain(r.sets.learned.iter().copied())
+                .chain(r.sets.abandoned.iter().copied());
+            let bad_vertex = r.sets.explored.iter().any(|&v| v >= n) || r.reach.len() != n;
+            if edges.into_iter().any(|e| e >= m) || bad_vertex {
+                return Err(format!(
+                    "the record of interval {} names edges or vertices the graph lacks",
+                    r.interval
+                ));
+            }
+        }
+        Ok(())
+    }
+
     /// Runs one learning interval; returns its record, or `None` once the run has stopped
     /// (see [`Planner::stop`]).
     pub fn step<R: IntervalRunner>(

@@ -386,6 +386,20 @@ impl Run {
         let state: RunState =
             serde_json::from_str(&std::fs::read_to_string(&state_path).map_err(io(&state_path))?)
                 .map_err(|e| RunError::Dir(format!("{}: {e}", state_path.display())))?;
+        let damaged = |why: String| {
+            RunError::Dir(format!(
+                "{}: {why}: the checkpoint is damaged",
+                state_path.display()
+            ))
+        };
+        state.planner.check(&task.ilg).map_err(damaged)?;
+        if state.policy_horizons.len() != task.ilg.len() {
+            return Err(damaged(format!(
+                "{} policies for a graph of {} vertices",
+                state.policy_horizons.len(),
+                task.ilg.len()
+            )));
+        }
         let learner =
             RceEdgeLearner::load(&ckpt.join("learner.safetensors"), info.learner.clone())?;
         let pol = Loaded::read(&ckpt.join("policies.safetensors"))?;

@@ -7,7 +7,7 @@ use std::path::Path;
 /// The layers, bottom first (as in `docs/architecture.md`).
 const LAYERS: &[&str] = &[
     "diag", "graph", "env", "teacher", "planner", "learn", "spec", "run", "baseline", "report",
-    "sweep",
+    "sweep", "fuzz",
 ];
 
 /// The top-level modules `lib.rs` declares.

@@ -360,3 +360,51 @@ fn planner_state_round_trips_through_json() {
     let back: Planner = serde_json::from_str(&json).unwrap();
     assert_eq!(back, planner);
 }
+
+/// A planner read back from a checkpoint is checked against the graph: the Figure 4 run's
+/// planner passes; with a path naming a missing edge, a path that is no chain from the source,
+/// an estimate above 1, a wrong-length vector or a trace record naming a missing edge, it is an
+/// error (not an index panic when the run goes on).
+#[test]
+fn a_damaged_planner_state_is_refused_against_the_graph() {
+    let task = Task::resolve("stack-choice-outwardview").expect("built-in");
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../examples/stack-choice-figure4.script.toml"
+    );
+    let text = std::fs::read_to_string(path).expect("script");
+    let script = Script::parse(Path::new(path), &text, &task.ilg).expect("valid script");
+    let mut runner = ScriptRunner::new(&task.ilg, script);
+    let mut planner = Planner::new(&task.ilg, &task.planner);
+    planner
+        .run(&task.ilg, &task.planner, &mut runner)
+        .expect("runs");
+    let g = &task.ilg;
+    planner.check(g).unwrap();
+    let stack = g.vertex_id("stack").unwrap();
+    let damage: [(&str, Box<dyn Fn(&mut Planner)>); 5] = [
+        (
+            "not a chain",
+            Box::new(move |p| p.state.path[stack] = Some(vec![usize::MAX])),
+        ),
+        (
+            "ends at vertex",
+            Box::new(move |p| p.state.path[stack] = Some(vec![])),
+        ),
+        ("outside [0, 1]", Box::new(|p| p.state.reach[0] = 7.0)),
+        (
+            "entries for a graph",
+            Box::new(|p| p.state.learned.pop().map(|_| ()).unwrap()),
+        ),
+        (
+            "names edges or vertices",
+            Box::new(|p| p.trace[0].edge = 1 << 40),
+        ),
+    ];
+    for (want, hurt) in damage {
+        let mut p = planner.clone();
+        hurt(&mut p);
+        let e = p.check(g).unwrap_err();
+        assert!(e.contains(want), "{want}: {e}");
+    }
+}
