@@ -382,7 +382,8 @@ fn a_damaged_planner_state_is_refused_against_the_graph() {
     let g = &task.ilg;
     planner.check(g).unwrap();
     let stack = g.vertex_id("stack").unwrap();
-    let damage: [(&str, Box<dyn Fn(&mut Planner)>); 5] = [
+    type Damage = Box<dyn Fn(&mut Planner)>;
+    let damage: [(&str, Damage); 5] = [
         (
             "not a chain",
             Box::new(move |p| p.state.path[stack] = Some(vec![usize::MAX])),
