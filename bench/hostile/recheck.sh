@@ -168,6 +168,13 @@ for edit in 's/"hidden": 16/"hidden": 9223372036854775807/' 's/"gamma": 0.99/"ga
     sed -i -e "$edit" -e 's/"budget_steps": 600/"budget_steps": 1200/' hrm-edited/run.json
     run 60 "resume an HRM run after editing run.json ($edit)" -- resume hrm-edited --quiet
 done
+rm -rf hrm-flipped; cp -r hrm hrm-flipped
+sed -i 's/"budget_steps": 600/"budget_steps": 1200/' hrm-flipped/run.json
+python3 - hrm-flipped/checkpoint.safetensors <<'P'
+import sys
+p = sys.argv[1]; b = bytearray(open(p, 'rb').read()); b[-9] ^= 0x10; open(p, 'wb').write(b)
+P
+run 60 "resume an HRM run with a flipped bit in its checkpoint" -- resume hrm-flipped --quiet
 run 20 "a missing file (error: error:?)" -- check missing.toml
 run 20 "--set with spaces around the dots" -- train two-rooms.toml "${small[@]}" --set " planner . budget_steps = 1000" --out spaces
 [ -e spaces/run.json ] && grep -o '"budget_steps": [0-9]*' spaces/run.json | sed 's/^/    run.json: /'

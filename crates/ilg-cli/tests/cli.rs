@@ -19,6 +19,23 @@ fn text(o: &[u8]) -> String {
     String::from_utf8_lossy(o).into_owned()
 }
 
+/// A run's metrics.csv rows without the wall-time column (the 15 columns before it).
+fn metrics_but_time(dir: &std::path::Path) -> Vec<String> {
+    std::fs::read_to_string(dir.join("metrics.csv"))
+        .unwrap()
+        .lines()
+        .map(|l| l.split(',').take(15).collect::<Vec<_>>().join(","))
+        .collect()
+}
+
+/// A run's result.json without `wall_s`.
+fn result_but_wall(dir: &std::path::Path) -> serde_json::Value {
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("result.json")).unwrap()).unwrap();
+    v.as_object_mut().unwrap().remove("wall_s");
+    v
+}
+
 #[test]
 fn check_passes_on_all_nine_task_files() {
     let mut n = 0;
@@ -302,21 +319,12 @@ fn a_killed_train_process_resumes_to_the_same_result() {
         "1",
     ]);
     assert!(resumed.status.success(), "{}", text(&resumed.stderr));
-    let strip = |d: &PathBuf| -> Vec<String> {
-        std::fs::read_to_string(d.join("metrics.csv"))
-            .unwrap()
-            .lines()
-            .map(|l| l.split(',').take(15).collect::<Vec<_>>().join(","))
-            .collect()
-    };
-    assert_eq!(strip(&a), strip(&b), "metrics other than wall time agree");
-    let result = |d: &PathBuf| -> serde_json::Value {
-        let mut v: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(d.join("result.json")).unwrap()).unwrap();
-        v.as_object_mut().unwrap().remove("wall_s");
-        v
-    };
-    assert_eq!(result(&a), result(&b));
+    assert_eq!(
+        metrics_but_time(&a),
+        metrics_but_time(&b),
+        "metrics other than wall time agree"
+    );
+    assert_eq!(result_but_wall(&a), result_but_wall(&b));
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -1078,17 +1086,14 @@ fn concurrent_trains_and_resumes_of_one_run_leave_one_intact_run() {
         "--quiet",
     ]);
     assert!(o.status.success(), "{}", text(&o.stderr));
-    let strip = |d: &PathBuf| -> Vec<String> {
-        std::fs::read_to_string(d.join("metrics.csv"))
-            .unwrap()
-            .lines()
-            .map(|l| l.split(',').take(15).collect::<Vec<_>>().join(","))
-            .collect()
-    };
-    assert!(strip(&run).len() >= 4, "{:?}", strip(&run));
+    assert!(
+        metrics_but_time(&run).len() >= 4,
+        "{:?}",
+        metrics_but_time(&run)
+    );
     assert_eq!(
-        strip(&run),
-        strip(&alone),
+        metrics_but_time(&run),
+        metrics_but_time(&alone),
         "the raced run equals the unraced one"
     );
     std::fs::remove_dir_all(&dir).ok();
@@ -1202,33 +1207,6 @@ fn damaged_run_files_give_clear_errors() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
-/// Two landmarks two cells apart: a run reaches its final in about a second.
-const NEAR_TASK: &str = "
-name = \"Near\"
-[env.point-maze]
-layout = { map = [\"######\", \"#....#\", \"######\"] }
-maze_size_scaling = 0.6
-start = { cell = [1, 1] }
-[ilg]
-source = \"A\"
-[[ilg.vertex]]
-name = \"A\"
-landmark = { cell = [1, 1] }
-[[ilg.vertex]]
-name = \"B\"
-landmark = { cell = [1, 3] }
-[[ilg.edge]]
-from = \"A\"
-to = \"B\"
-[planner]
-episode_length = 60
-interval_length = 1500
-budget_steps = 12000
-[learner]
-hidden = 16
-random_steps = 500
-";
-
 /// A finished run whose checkpoints/ was deleted: `eval` evaluates its saved final policy
 /// (policy.safetensors) to the success result.json records; `resume` and `graph` refuse with
 /// the reason instead of training again from zero or drawing an empty graph. A flipped bit
@@ -1238,8 +1216,7 @@ fn a_finished_run_is_evaluated_from_its_saved_policy_and_never_retrained_over() 
     let dir = std::env::temp_dir().join(format!("ilg-cli-saved-{}", std::process::id()));
     std::fs::remove_dir_all(&dir).ok();
     std::fs::create_dir_all(&dir).unwrap();
-    let task = dir.join("near.toml");
-    std::fs::write(&task, NEAR_TASK).unwrap();
+    let task = root().join("examples/near.toml");
     let run = dir.join("run");
     let r = run.to_str().unwrap();
     let o = ilg(&[
@@ -1547,7 +1524,7 @@ fn sequential_estimation_asks_fewer_questions_for_the_same_run() {
 
 /// An HRM run's run.json edited out of range (a huge network, a discount of 7): resume refuses
 /// naming run.json and the key, as for ILG-Learn runs; the same values as `--set` are refused
-/// before any directory is made.
+/// before any directory is made; a flipped bit in its checkpoint is an error naming the file.
 #[test]
 fn hrm_resume_rechecks_the_settings_in_run_json() {
     let dir = std::env::temp_dir().join(format!("ilg-cli-hrm-json-{}", std::process::id()));
@@ -1603,6 +1580,23 @@ fn hrm_resume_rechecks_the_settings_in_run_json() {
         assert_eq!(o.status.code(), Some(2), "{key}: {}", text(&o.stderr));
         assert!(!fresh.exists(), "{key}: no directory is made");
     }
+    // One flipped bit in the agent's checkpoint (which still parses): checksums.json catches
+    // it and names the file.
+    let mut v: serde_json::Value = serde_json::from_str(&original).unwrap();
+    v["hrm"]["budget_steps"] = 1200.into();
+    std::fs::write(&path, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+    let ckpt = out.join("checkpoint.safetensors");
+    let mut bytes = std::fs::read(&ckpt).unwrap();
+    let k = bytes.len() - 9;
+    bytes[k] ^= 0x10;
+    std::fs::write(&ckpt, &bytes).unwrap();
+    let o = ilg(&["resume", out.to_str().unwrap(), "--quiet"]);
+    let err = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("checkpoint.safetensors") && err.contains("damaged"),
+        "{err}"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -1716,22 +1710,13 @@ fn a_bridge_killed_mid_run_is_an_error_and_the_run_resumes_to_the_same_result() 
         let resumed = ilg(&["resume", b.to_str().unwrap(), "--quiet"]);
         assert!(resumed.status.success(), "{}", text(&resumed.stderr));
     }
-    let strip = |d: &PathBuf| -> Vec<String> {
-        std::fs::read_to_string(d.join("metrics.csv"))
-            .unwrap()
-            .lines()
-            .map(|l| l.split(',').take(15).collect::<Vec<_>>().join(","))
-            .collect()
-    };
-    assert!(strip(&a).len() >= 3, "several intervals");
-    assert_eq!(strip(&a), strip(&b), "metrics other than wall time agree");
-    let result = |d: &PathBuf| -> serde_json::Value {
-        let mut v: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(d.join("result.json")).unwrap()).unwrap();
-        v.as_object_mut().unwrap().remove("wall_s");
-        v
-    };
-    assert_eq!(result(&a), result(&b));
+    assert!(metrics_but_time(&a).len() >= 3, "several intervals");
+    assert_eq!(
+        metrics_but_time(&a),
+        metrics_but_time(&b),
+        "metrics other than wall time agree"
+    );
+    assert_eq!(result_but_wall(&a), result_but_wall(&b));
     std::fs::remove_dir_all(&dir).ok();
 }
 

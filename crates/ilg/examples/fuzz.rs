@@ -23,30 +23,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 /// Two landmarks two cells apart: the run this fuzzer damages reaches its final in a second.
-const NEAR: &str = "name = \"Near\"
-[env.point-maze]
-layout = { map = [\"######\", \"#....#\", \"######\"] }
-maze_size_scaling = 0.6
-start = { cell = [1, 1] }
-[ilg]
-source = \"A\"
-[[ilg.vertex]]
-name = \"A\"
-landmark = { cell = [1, 1] }
-[[ilg.vertex]]
-name = \"B\"
-landmark = { cell = [1, 3] }
-[[ilg.edge]]
-from = \"A\"
-to = \"B\"
-[planner]
-episode_length = 60
-interval_length = 1500
-budget_steps = 12000
-[learner]
-hidden = 16
-random_steps = 500
-";
+const NEAR: &str = include_str!("../../../examples/near.toml");
 
 struct Args {
     seconds: f64,

@@ -175,8 +175,8 @@ pub fn mutate_safetensors(src: &[u8], rng: &mut impl Rng) -> Vec<u8> {
 }
 
 /// After `file` (a path relative to the run directory `run`) was given the bytes `damaged`,
-/// rewrites the checksum that covers it (its checkpoint's manifest.json, or result.json's
-/// `policy_file` for policy.safetensors) to match, so opening the run reaches the damaged
+/// rewrites the checksums that cover it (checksums.json beside a safetensors file, and its
+/// checkpoint's manifest.json, or result.json's `policy_file` for policy.safetensors) to match, so opening the run reaches the damaged
 /// bytes instead of stopping at the checksum. Returns the files it rewrote.
 pub fn match_checksums(
     run: &std::path::Path,
@@ -188,6 +188,22 @@ pub fn match_checksums(
         "crc32": format!("{:08x}", crc32fast::hash(damaged)),
     });
     let path = std::path::Path::new(file);
+    let mut rewrote = Vec::new();
+    // Every safetensors file ilg writes has its size and CRC-32 in checksums.json beside it.
+    let sums = run
+        .join(path.parent().unwrap_or(std::path::Path::new("")))
+        .join(crate::learn::checkpoint::CHECKSUMS);
+    if file.ends_with(".safetensors") && sums.exists() {
+        let mut json: serde_json::Value = serde_json::from_slice(&std::fs::read(&sums)?)
+            .map_err(|e| std::io::Error::other(e.to_string()))?;
+        let name = path
+            .file_name()
+            .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+        json[name] =
+            serde_json::json!([[damaged.len(), format!("{:08x}", crc32fast::hash(damaged))]]);
+        std::fs::write(&sums, serde_json::to_vec(&json)?)?;
+        rewrote.push(sums);
+    }
     let (covering, key) = if file.starts_with("checkpoints/") {
         let dir = path.parent().unwrap_or(path);
         let name = path.file_name().map(|n| n.to_string_lossy().into_owned());
@@ -195,7 +211,7 @@ pub fn match_checksums(
     } else if file == crate::run::POLICY_FILE {
         (run.join("result.json"), None)
     } else {
-        return Ok(Vec::new());
+        return Ok(rewrote);
     };
     let mut json: serde_json::Value = serde_json::from_slice(&std::fs::read(&covering)?)
         .map_err(|e| std::io::Error::other(e.to_string()))?;
@@ -204,7 +220,8 @@ pub fn match_checksums(
         None => json["policy_file"] = sum,
     }
     std::fs::write(&covering, serde_json::to_vec(&json)?)?;
-    Ok(vec![covering])
+    rewrote.push(covering);
+    Ok(rewrote)
 }
 
 /// A safetensors file's header (as JSON) and the bytes after it.

@@ -26,7 +26,6 @@ use std::time::Instant;
 use crate::env::Env;
 use crate::graph::VertexId;
 use crate::learn::checkpoint::{Loaded, TensorFile};
-use crate::learn::mlp::Mlp;
 use crate::planner::PathPolicy;
 use crate::run::dir::io;
 use crate::run::eval::{EvalResult, Trajectory, evaluate_path};
@@ -320,11 +319,19 @@ pub fn save_bc_policy(path: &Path, p: &BcPolicy, horizon: usize) -> Result<(), R
 /// Reads a BC policy saved by [`save_bc_policy`], with its horizon.
 pub fn load_bc_policy(path: &Path) -> Result<(BcPolicy, usize), RunError> {
     let l = Loaded::read(path)?;
-    let net = Mlp {
-        sizes: l.meta("bc.sizes")?,
-        params: l.f32("bc.net")?,
-    };
-    let p = BcPolicy::new(net, l.f32("bc.obs_mean")?, l.f32("bc.obs_std")?);
+    let net = l.mlp_of("bc.net", "bc.sizes", None)?;
+    let (mean, std) = (l.f32("bc.obs_mean")?, l.f32("bc.obs_std")?);
+    if mean.len() != net.input() || std.len() != net.input() {
+        return Err(RunError::Dir(format!(
+            "{}: the observation standardisation has {} and {} values for a network of {} \
+             inputs: the file is damaged",
+            path.display(),
+            mean.len(),
+            std.len(),
+            net.input()
+        )));
+    }
+    let p = BcPolicy::new(net, mean, std);
     Ok((p, l.meta("bc.horizon")?))
 }
 

@@ -94,10 +94,87 @@ impl TensorFile {
                 path: path.to_path_buf(),
                 what: e.to_string(),
             })?;
+        record_sum(path, &bytes)?;
         let tmp = path.with_extension("tmp");
         std::fs::write(&tmp, bytes).map_err(io)?;
         std::fs::rename(&tmp, path).map_err(io)
     }
+}
+
+/// The file next to every safetensors file ilg writes that holds their sizes and CRC-32s, so
+/// that a damaged file (which may still parse) is an error naming it when it is read.
+pub const CHECKSUMS: &str = "checksums.json";
+
+/// Sizes and CRC-32s per file name; each file keeps its newest and the one before, because a
+/// kill may fall between writing checksums.json and renaming the file into place.
+type Sums = BTreeMap<String, Vec<(u64, String)>>;
+
+fn sum_of(bytes: &[u8]) -> (u64, String) {
+    (
+        bytes.len() as u64,
+        format!("{:08x}", crc32fast::hash(bytes)),
+    )
+}
+
+fn sums_path(path: &Path) -> (PathBuf, String) {
+    let dir = path.parent().map_or_else(PathBuf::new, Path::to_path_buf);
+    let name = path
+        .file_name()
+        .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+    (dir.join(CHECKSUMS), name)
+}
+
+/// Records `bytes` as the newest content of `path` in its directory's checksums.json (before
+/// the file itself is written; the previous content stays accepted until the next write).
+fn record_sum(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
+    let (sums_file, name) = sums_path(path);
+    let io = |cause| CheckpointError::Io {
+        path: sums_file.clone(),
+        cause,
+    };
+    let mut sums: Sums = match std::fs::read(&sums_file) {
+        Ok(b) => serde_json::from_slice(&b).unwrap_or_default(),
+        Err(_) => Sums::new(),
+    };
+    let entry = sums.entry(name).or_default();
+    entry.insert(0, sum_of(bytes));
+    entry.truncate(2);
+    let text = serde_json::to_vec_pretty(&sums).expect("invariant: plain data serialises");
+    let tmp = sums_file.with_extension("json.tmp");
+    std::fs::write(&tmp, text).map_err(io)?;
+    std::fs::rename(&tmp, &sums_file).map_err(io)
+}
+
+/// Checks `bytes`, read from `path`, against its directory's checksums.json (files written
+/// before checksums existed, or not by ilg, have no entry and pass).
+fn verify_sum(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
+    let (sums_file, name) = sums_path(path);
+    let Ok(text) = std::fs::read(&sums_file) else {
+        return Ok(());
+    };
+    let sums: Sums = serde_json::from_slice(&text).map_err(|e| CheckpointError::Invalid {
+        path: sums_file.clone(),
+        what: format!("damaged checksums: {e}"),
+    })?;
+    let Some(known) = sums.get(&name) else {
+        return Ok(());
+    };
+    let got = sum_of(bytes);
+    if known.contains(&got) {
+        return Ok(());
+    }
+    let want = known.first().cloned().unwrap_or_default();
+    Err(CheckpointError::Invalid {
+        path: path.to_path_buf(),
+        what: format!(
+            "damaged: {} bytes with CRC-32 {}, where {} says {} bytes with CRC-32 {}",
+            got.0,
+            got.1,
+            sums_file.display(),
+            want.0,
+            want.1
+        ),
+    })
 }
 
 /// A checkpoint file read back.
@@ -114,6 +191,7 @@ impl Loaded {
             path: path.to_path_buf(),
             cause,
         })?;
+        verify_sum(path, &bytes)?;
         let (_, m) = SafeTensors::read_metadata(&bytes).map_err(|e| CheckpointError::Invalid {
             path: path.to_path_buf(),
             what: e.to_string(),
@@ -190,14 +268,28 @@ impl Loaded {
         input: usize,
         output: usize,
     ) -> Result<super::mlp::Mlp, CheckpointError> {
-        let sizes: Vec<usize> = self.meta(&format!("{name}.sizes"))?;
+        self.mlp_of(name, &format!("{name}.sizes"), Some((input, output)))
+    }
+
+    /// The network saved as tensor `name` with its layer widths in meta `sizes_key`, checked to
+    /// hold exactly the parameters its widths need and, if `dims` is given, to take and give
+    /// that many values.
+    pub fn mlp_of(
+        &self,
+        name: &str,
+        sizes_key: &str,
+        dims: Option<(usize, usize)>,
+    ) -> Result<super::mlp::Mlp, CheckpointError> {
+        let sizes: Vec<usize> = self.meta(sizes_key)?;
         let wrong = |what: String| self.invalid(format!("network {name}: {what}"));
         if sizes.len() < 2 || sizes.iter().any(|&w| w == 0 || w > MAX_WIDTH) {
             return Err(wrong(format!(
                 "layer widths {sizes:?} (at least two, each 1 to {MAX_WIDTH})"
             )));
         }
-        if sizes[0] != input || sizes[sizes.len() - 1] != output {
+        if let Some((input, output)) = dims
+            && (sizes[0] != input || sizes[sizes.len() - 1] != output)
+        {
             return Err(wrong(format!(
                 "layer widths {sizes:?}, where this run's env needs {input} inputs and {output} \
                  outputs"

@@ -11,3 +11,16 @@ mod run;
 mod spec_errors;
 #[cfg(feature = "stack")]
 mod stack;
+
+/// The seed of a fuzz test: `ILG_FUZZ_SEED` if set, else a new one each run (so each run tries
+/// new inputs; a failure prints the seed that reproduces it).
+pub fn fuzz_seed() -> u64 {
+    std::env::var("ILG_FUZZ_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| {
+            std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_nanos() as u64)
+        })
+}

@@ -75,9 +75,8 @@ fn names(task: &Task, path: &[EdgeId]) -> Vec<String> {
         .collect()
 }
 
-#[test]
-fn figure4_stack_choice_trace() {
-    // planner.md §3: the StackChoice-Outwardview run of the paper's Figure 4.
+/// The StackChoice-Outwardview task, the scripted runner of the paper's Figure 4, a fresh planner.
+fn figure4() -> (Task, ScriptRunner, Planner) {
     let task = Task::resolve("stack-choice-outwardview").expect("built-in");
     let path = concat!(
         env!("CARGO_MANIFEST_DIR"),
@@ -85,8 +84,15 @@ fn figure4_stack_choice_trace() {
     );
     let text = std::fs::read_to_string(path).expect("script");
     let script = Script::parse(Path::new(path), &text, &task.ilg).expect("valid script");
-    let mut runner = ScriptRunner::new(&task.ilg, script);
-    let mut planner = Planner::new(&task.ilg, &task.planner);
+    let runner = ScriptRunner::new(&task.ilg, script);
+    let planner = Planner::new(&task.ilg, &task.planner);
+    (task, runner, planner)
+}
+
+#[test]
+fn figure4_stack_choice_trace() {
+    // planner.md §3: the StackChoice-Outwardview run of the paper's Figure 4.
+    let (task, mut runner, mut planner) = figure4();
     let out = planner
         .run(&task.ilg, &task.planner, &mut runner)
         .expect("runs");
@@ -367,15 +373,7 @@ fn planner_state_round_trips_through_json() {
 /// error (not an index panic when the run goes on).
 #[test]
 fn a_damaged_planner_state_is_refused_against_the_graph() {
-    let task = Task::resolve("stack-choice-outwardview").expect("built-in");
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../examples/stack-choice-figure4.script.toml"
-    );
-    let text = std::fs::read_to_string(path).expect("script");
-    let script = Script::parse(Path::new(path), &text, &task.ilg).expect("valid script");
-    let mut runner = ScriptRunner::new(&task.ilg, script);
-    let mut planner = Planner::new(&task.ilg, &task.planner);
+    let (task, mut runner, mut planner) = figure4();
     planner
         .run(&task.ilg, &task.planner, &mut runner)
         .expect("runs");

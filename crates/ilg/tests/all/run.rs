@@ -200,30 +200,7 @@ fn a_tiny_two_room_task_trains_to_90_percent_success_within_its_budget() {
 }
 
 /// Two landmarks two cells apart: a run reaches its final in about a second.
-const NEAR: &str = "name = \"Near\"
-[env.point-maze]
-layout = { map = [\"######\", \"#....#\", \"######\"] }
-maze_size_scaling = 0.6
-start = { cell = [1, 1] }
-[ilg]
-source = \"A\"
-[[ilg.vertex]]
-name = \"A\"
-landmark = { cell = [1, 1] }
-[[ilg.vertex]]
-name = \"B\"
-landmark = { cell = [1, 3] }
-[[ilg.edge]]
-from = \"A\"
-to = \"B\"
-[planner]
-episode_length = 60
-interval_length = 1500
-budget_steps = 12000
-[learner]
-hidden = 16
-random_steps = 500
-";
+const NEAR: &str = include_str!("../../../../examples/near.toml");
 
 /// Fuzzing the run loaders: hundreds of damaged copies of a finished run's files (a
 /// checkpoint's state.json and safetensors, policy.safetensors, result.json, run.json), each with
@@ -233,14 +210,7 @@ random_steps = 500
 #[test]
 fn damaged_run_files_with_matching_checksums_never_panic_the_loaders() {
     use rand::SeedableRng;
-    let seed = std::env::var("ILG_FUZZ_SEED")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or_else(|| {
-            std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map_or(0, |d| d.as_nanos() as u64)
-        });
+    let seed = crate::fuzz_seed();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let base = tmp("fuzz-base");
     let task = Task::parse(Path::new("near.toml"), NEAR).unwrap();

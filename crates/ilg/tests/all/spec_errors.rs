@@ -354,14 +354,7 @@ fn sizes_that_allocate_have_limits() {
 #[test]
 fn mutated_task_files_never_panic_the_parser() {
     use rand::SeedableRng;
-    let seed = std::env::var("ILG_FUZZ_SEED")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or_else(|| {
-            std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map_or(0, |d| d.as_nanos() as u64)
-        });
+    let seed = crate::fuzz_seed();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let tasks = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tasks");
     let sources: Vec<String> = std::fs::read_dir(&tasks)
