@@ -1210,7 +1210,8 @@ fn damaged_run_files_give_clear_errors() {
 /// A finished run whose checkpoints/ was deleted: `eval` evaluates its saved final policy
 /// (policy.safetensors) to the success result.json records; `resume` and `graph` refuse with
 /// the reason instead of training again from zero or drawing an empty graph. A flipped bit
-/// in policy.safetensors is an error naming it (its CRC-32 is in result.json).
+/// in policy.safetensors is an error naming it (its CRC-32 is in result.json). A result older
+/// than the latest checkpoint is not used: eval evaluates the checkpoint.
 #[test]
 fn a_finished_run_is_evaluated_from_its_saved_policy_and_never_retrained_over() {
     let dir = std::env::temp_dir().join(format!("ilg-cli-saved-{}", std::process::id()));
@@ -1235,6 +1236,21 @@ fn a_finished_run_is_evaluated_from_its_saved_policy_and_never_retrained_over() 
         serde_json::from_str(&std::fs::read_to_string(run.join("result.json")).unwrap()).unwrap();
     assert!(result["path"].is_array(), "the final is reached: {result}");
     let success = result["eval"]["success_rate"].as_f64().unwrap();
+    // A result older than the latest checkpoint (the run was resumed to train on since): eval
+    // evaluates the checkpoint, not the saved policy (removed here to show it).
+    let resumed = dir.join("resumed");
+    copy_dir(&run, &resumed);
+    let mut stale = result.clone();
+    stale["checkpoint"] = 0.into();
+    std::fs::write(resumed.join("result.json"), stale.to_string()).unwrap();
+    std::fs::remove_file(resumed.join("policy.safetensors")).unwrap();
+    let o = ilg(&["eval", resumed.to_str().unwrap(), "--episodes", "20"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stdout).contains("over 20 rollouts"),
+        "{}",
+        text(&o.stdout)
+    );
     std::fs::remove_dir_all(run.join("checkpoints")).unwrap();
     let metrics = std::fs::read(run.join("metrics.csv")).unwrap();
     let o = ilg(&["eval", r, "--episodes", "20"]);

@@ -181,6 +181,10 @@ pub struct RunResult {
     /// Size and CRC-32 of policy.safetensors (the final path policy), checked when it is read.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub policy_file: Option<FileSum>,
+    /// The checkpoint this result was made at (its interval count): a later checkpoint means
+    /// the run was resumed to train on, and this result is no longer its latest state.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub checkpoint: Option<usize>,
 }
 
 /// The checkpointed state besides the learner and the policies' weights.
@@ -601,6 +605,7 @@ impl Run {
             teacher: self.runner.teacher.counts(),
             wall_s: self.elapsed(),
             policy_file,
+            checkpoint: Some(self.planner.trace.len()),
         };
         let json = serde_json::to_vec_pretty(&result).expect("invariant: plain data serialises");
         write_atomic(&self.dir.join("result.json"), &json)?;
@@ -727,7 +732,8 @@ pub const POLICY_FILE: &str = "policy.safetensors";
 /// Any-time whole-task success over `episodes` rollouts of the final path policy a finished
 /// run saved (policy.safetensors, checked against the size and CRC-32 in result.json; the path
 /// from result.json), with the task's graph. `Ok(None)` if the run has not finished (no
-/// result.json) or finished without reaching a final landmark.
+/// result.json), finished without reaching a final landmark, or was resumed to train on since
+/// (a checkpoint newer than the result: evaluate that instead).
 pub fn evaluate_saved(dir: &Path, episodes: usize) -> Result<Option<(Ilg, EvalResult)>, RunError> {
     let (task, _) = open_settings(dir)?;
     let result_path = dir.join("result.json");
@@ -737,6 +743,16 @@ pub fn evaluate_saved(dir: &Path, episodes: usize) -> Result<Option<(Ilg, EvalRe
     let result: RunResult =
         serde_json::from_str(&std::fs::read_to_string(&result_path).map_err(io(&result_path))?)
             .map_err(|e| RunError::Dir(format!("{}: {e}", result_path.display())))?;
+    // Resumed to train on since this result: the latest checkpoint is the run's state.
+    let latest = latest_checkpoint(dir)?.and_then(|c| {
+        let name = c.file_name()?.to_string_lossy().into_owned();
+        name.strip_prefix("ckpt-")?.parse::<usize>().ok()
+    });
+    if let (Some(at), Some(made)) = (latest, result.checkpoint)
+        && at > made
+    {
+        return Ok(None);
+    }
     let Some(names) = result.path else {
         return Ok(None);
     };
@@ -752,6 +768,17 @@ pub fn evaluate_saved(dir: &Path, episodes: usize) -> Result<Option<(Ilg, EvalRe
             })
         })
         .collect::<Result<_, _>>()?;
+    let chain = path.first() == Some(&g.source)
+        && path
+            .windows(2)
+            .all(|w| g.edges.iter().any(|e| e.from == w[0] && e.to == w[1]));
+    if !chain {
+        return Err(RunError::Dir(format!(
+            "{}: its path {} is not a path of the task's graph from its source",
+            result_path.display(),
+            names.join(" -> ")
+        )));
+    }
     let policy_path = dir.join(POLICY_FILE);
     if !policy_path.is_file() {
         return Err(RunError::Dir(format!(
@@ -771,6 +798,14 @@ pub fn evaluate_saved(dir: &Path, episodes: usize) -> Result<Option<(Ilg, EvalRe
         world.env.act_dim(),
         &task.planner,
     )?;
+    if policy.segments.len() + 1 != path.len() {
+        return Err(RunError::Dir(format!(
+            "{}: {} policy segments for the {} edges of result.json's path: the files disagree",
+            policy_path.display(),
+            policy.segments.len(),
+            path.len() - 1
+        )));
+    }
     let inside = |v: VertexId, obs: &[f64], truth: &[f64]| world.inside(v, obs, truth);
     let mut env = world.env.clone();
     let eval = evaluate_path(
