@@ -16,7 +16,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-use ilg::fuzz::{match_checksums, mutate_safetensors, mutate_text};
+use ilg::fuzz::{copy_dir, match_checksums, mutate_safetensors, mutate_text};
 use ilg::run::{Run, RunInfo};
 use ilg::spec::Task;
 use rand::{RngExt, SeedableRng};
@@ -107,7 +107,8 @@ fn sources() -> Vec<(String, String)> {
     out
 }
 
-fn fuzz_tasks(a: &Args, until: Instant, guard: &Guard) -> Tally {
+fn fuzz_tasks(a: &Args, budget: Duration, guard: &Guard) -> Tally {
+    let until = Instant::now() + budget;
     let mut rng = ChaCha8Rng::seed_from_u64(a.seed);
     let srcs = sources();
     let mut t = Tally::default();
@@ -213,20 +214,7 @@ fn make_run(dir: &Path) {
     assert!(r.path.is_some(), "the fuzzer's run reaches its final");
 }
 
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).expect("writable");
-    for e in std::fs::read_dir(from).expect("readable") {
-        let e = e.expect("an entry");
-        let target = to.join(e.file_name());
-        if e.file_type().expect("a type").is_dir() {
-            copy_dir(&e.path(), &target);
-        } else {
-            std::fs::copy(e.path(), target).expect("copied");
-        }
-    }
-}
-
-fn fuzz_runs(a: &Args, until: Instant, guard: &Guard) -> Tally {
+fn fuzz_runs(a: &Args, budget: Duration, guard: &Guard) -> Tally {
     let mut rng = ChaCha8Rng::seed_from_u64(a.seed ^ 0x5eed);
     let base = a.out.join("base");
     make_run(&base);
@@ -248,7 +236,9 @@ fn fuzz_runs(a: &Args, until: Instant, guard: &Guard) -> Tally {
     ];
     let copy = a.out.join("case");
     std::fs::remove_dir_all(&copy).ok();
-    copy_dir(&base, &copy);
+    copy_dir(&base, &copy).expect("the fuzzer's directory is writable");
+    // The time is the cases', not the making of the run they damage.
+    let until = Instant::now() + budget;
     let mut t = Tally::default();
     while Instant::now() < until {
         let f = &files[rng.random_range(0..files.len())];
@@ -293,7 +283,7 @@ fn fuzz_runs(a: &Args, until: Instant, guard: &Guard) -> Tally {
         // Back to the intact run for the next case.
         if train {
             std::fs::remove_dir_all(&copy).ok();
-            copy_dir(&base, &copy);
+            copy_dir(&base, &copy).expect("the fuzzer's directory is writable");
         } else {
             std::fs::write(copy.join(f), &original).expect("writable");
             for p in fixed {
@@ -332,11 +322,11 @@ fn main() {
         if a.target != "all" && a.target != target {
             continue;
         }
-        let until = Instant::now() + Duration::from_secs_f64(a.seconds);
+        let budget = Duration::from_secs_f64(a.seconds);
         let t = if target == "tasks" {
-            fuzz_tasks(&a, until, &guard)
+            fuzz_tasks(&a, budget, &guard)
         } else {
-            fuzz_runs(&a, until, &guard)
+            fuzz_runs(&a, budget, &guard)
         };
         panics += t.panics;
         println!(

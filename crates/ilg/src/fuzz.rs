@@ -224,6 +224,21 @@ pub fn match_checksums(
     Ok(rewrote)
 }
 
+/// Copies the directory tree `from` to `to` (a fresh copy of a run to damage).
+pub fn copy_dir(from: &std::path::Path, to: &std::path::Path) -> std::io::Result<()> {
+    std::fs::create_dir_all(to)?;
+    for e in std::fs::read_dir(from)? {
+        let e = e?;
+        let target = to.join(e.file_name());
+        if e.file_type()?.is_dir() {
+            copy_dir(&e.path(), &target)?;
+        } else {
+            std::fs::copy(e.path(), target)?;
+        }
+    }
+    Ok(())
+}
+
 /// A safetensors file's header (as JSON) and the bytes after it.
 fn header_of(s: &[u8]) -> Option<(serde_json::Map<String, serde_json::Value>, Vec<u8>)> {
     let n = u64::from_le_bytes(s.get(..8)?.try_into().ok()?) as usize;

@@ -235,7 +235,7 @@ fn damaged_run_files_with_matching_checksums_never_panic_the_loaders() {
     for k in 0..600 {
         let f = &files[k % files.len()];
         std::fs::remove_dir_all(&copy).ok();
-        copy_tree(&base, &copy);
+        ilg::fuzz::copy_dir(&base, &copy).unwrap();
         let original = std::fs::read(base.join(f)).unwrap();
         let damaged = if f.ends_with(".safetensors") {
             ilg::fuzz::mutate_safetensors(&original, &mut rng)
@@ -254,17 +254,5 @@ fn damaged_run_files_with_matching_checksums_never_panic_the_loaders() {
     }
     for d in [base, copy] {
         std::fs::remove_dir_all(d).ok();
-    }
-}
-
-fn copy_tree(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for e in std::fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        if e.file_type().unwrap().is_dir() {
-            copy_tree(&e.path(), &to.join(e.file_name()));
-        } else {
-            std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
-        }
     }
 }
