@@ -52,7 +52,9 @@ pub enum Command {
     },
     /// Continue a killed or stopped run from its last checkpoint.
     Resume(ResumeArgs),
-    /// Evaluate a run's final path policy: any-time whole-task success and per-landmark reach.
+    /// Evaluate a run's final policy (ILG-Learn, RCE, BC, Diffusion Policy, HRM) under the one
+    /// protocol of every method: any-time whole-task success over the task's evaluation
+    /// horizon from the fixed evaluation starts, and per-landmark reach; writes RUN/eval.json.
     Eval {
         /// The run directory.
         run: PathBuf,
@@ -279,18 +281,25 @@ pub enum BaselineCommand {
         #[command(flatten)]
         run: BaselineRun,
     },
-    /// RCE end to end: the same RCE learner from the source straight to the final landmark,
-    /// with --examples examples of it and an episode as long as the whole route; run as
-    /// ILG-Learn on that one-edge ILG (resumable with `ilg resume`, plotted with `ilg plot`).
-    /// Settings: --set planner.key=value / learner.key=value, as for `ilg train`.
+    /// RCE end to end, the paper's baseline: the same RCE learner from the source straight to
+    /// the final landmark, with --examples examples of it and an episode as long as the whole
+    /// route, no teacher queries, no early stop: it spends the whole budget and its final
+    /// policy is evaluated. Run as ILG-Learn on that one-edge ILG with `estimation = "none"`
+    /// (resumable with `ilg resume`, plotted with `ilg plot`). Settings: --set
+    /// planner.key=value / learner.key=value, as for `ilg train`.
     Rce {
         #[command(flatten)]
         run: BaselineRun,
         /// Examples of the final landmark (the paper: 100 and 1000).
         #[arg(long, default_value_t = 100)]
         examples: usize,
-        /// `quick` (64 hidden units; the paper's 100k-step intervals are kept, as one
-        /// estimate costs 30 whole-route episodes) or `paper` (the task file's settings).
+        /// The variant with a teacher: estimate the edge with success queries after every
+        /// interval, keep the best-estimated policy and stop early once it passes the success
+        /// threshold (run directory `…-rceN-estimated-seedS`).
+        #[arg(long)]
+        estimated: bool,
+        /// `quick` (64 hidden units; the intervals stay the task file's, 100k for the paper's
+        /// tasks) or `paper` (the task file's settings).
         #[arg(long, default_value = "quick")]
         profile: String,
     },

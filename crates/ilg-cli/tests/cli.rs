@@ -682,29 +682,37 @@ fn baseline_bc_trains_and_rejects_bad_input() {
 #[test]
 fn baseline_rce_runs_the_one_edge_task_as_a_resumable_run() {
     let dir = std::env::temp_dir().join(format!("ilg-cli-rce-{}", std::process::id()));
-    std::fs::remove_dir_all(&dir).ok();
-    let o = ilg(&[
-        "baseline",
-        "rce",
-        "diagonal-maze-3x3",
-        "--examples",
-        "50",
-        "--set",
-        "planner.interval_length=1000",
-        "--set",
-        "planner.budget_steps=3000",
-        "--set",
-        "planner.estimation_queries=2",
-        "--set",
-        "learner.hidden=16",
-        "--set",
-        "learner.random_steps=200",
-        "--final-episodes",
-        "10",
-        "--quiet",
-        "--out",
-        dir.to_str().unwrap(),
-    ]);
+    let est = dir.with_extension("estimated");
+    for d in [&dir, &est] {
+        std::fs::remove_dir_all(d).ok();
+    }
+    let rce = |out: &std::path::Path, extra: &[&str]| {
+        let mut args = vec![
+            "baseline",
+            "rce",
+            "diagonal-maze-3x3",
+            "--examples",
+            "50",
+            "--set",
+            "planner.interval_length=1000",
+            "--set",
+            "planner.budget_steps=3000",
+            "--set",
+            "planner.estimation_queries=2",
+            "--set",
+            "learner.hidden=16",
+            "--set",
+            "learner.random_steps=200",
+            "--final-episodes",
+            "10",
+            "--quiet",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend_from_slice(extra);
+        ilg(&args)
+    };
+    let o = rce(&dir, &[]);
     assert!(o.status.success(), "{}", text(&o.stderr));
     assert!(
         text(&o.stdout).contains("DiagonalMaze3x3-RCE50 seed 0"),
@@ -714,6 +722,7 @@ fn baseline_rce_runs_the_one_edge_task_as_a_resumable_run() {
     let task = std::fs::read_to_string(dir.join("task.toml")).unwrap();
     assert!(task.contains("illustration_count = 50"), "{task}");
     assert!(task.contains("episode_length = 800"), "{task}");
+    assert!(task.contains("estimation = \"none\""), "{task}");
     let run: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap();
     assert_eq!(run["learner"]["hidden"], 16);
@@ -721,10 +730,34 @@ fn baseline_rce_runs_the_one_edge_task_as_a_resumable_run() {
         run["overrides"][0], "learner.hidden=64",
         "the quick profile comes first"
     );
+    // The paper's baseline: no success query, the whole budget spent interval after interval,
+    // the final policy evaluated over the task's evaluation horizon (2 edges x (400 + 15)).
+    let log = std::fs::read_to_string(dir.join("teacher.jsonl")).unwrap();
+    assert!(!log.contains("\"query\""), "{log}");
+    let metrics = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
+    let steps: Vec<&str> = metrics
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap())
+        .collect();
+    assert_eq!(steps, ["1000", "2000", "3000"], "{metrics}");
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("result.json")).unwrap()).unwrap();
+    assert_eq!(r["outcome"]["stop"]["reason"], "budget_exhausted");
+    assert_eq!(r["teacher"]["queries"], 0);
+    assert_eq!(
+        (
+            r["eval"]["episodes"].as_u64(),
+            r["eval"]["horizon"].as_u64()
+        ),
+        (Some(10), Some(830))
+    );
+    assert_eq!(r["horizons"][0], 800);
+    assert!(dir.join("policy.safetensors").exists());
     let o = ilg(&["table", dir.to_str().unwrap()]);
     let t = text(&o.stdout);
     assert!(
-        t.contains("| DiagonalMaze3x3 | RCE end to end, 50 examples | learner.hidden=64 "),
+        t.contains("| DiagonalMaze3x3 | RCE, 50 examples | learner.hidden=64 "),
         "{t}"
     );
     // A finished baseline run opens like any run.
@@ -736,9 +769,40 @@ fn baseline_rce_runs_the_one_edge_task_as_a_resumable_run() {
         "--quiet",
     ]);
     assert!(o.status.success(), "{}", text(&o.stderr));
+    // The variant with a teacher asks after every interval.
+    let o = rce(&est, &["--estimated"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(est.join("result.json")).unwrap()).unwrap();
+    assert!(r["teacher"]["queries"].as_u64().unwrap() >= 2, "{r}");
+    let o = ilg(&["table", est.to_str().unwrap()]);
+    assert!(
+        text(&o.stdout).contains("RCE end to end, 50 examples, estimated with queries"),
+        "{}",
+        text(&o.stdout)
+    );
     let o = ilg(&["baseline", "rce", "diagonal-maze-3x3", "--examples", "0"]);
     assert_eq!(o.status.code(), Some(2));
-    std::fs::remove_dir_all(&dir).ok();
+    // No queries is only for one edge: the planner cannot choose between edges unestimated.
+    let o = ilg(&[
+        "train",
+        "diagonal-maze-3x3",
+        "--set",
+        "planner.estimation=none",
+        "--quiet",
+        "--out",
+        est.with_extension("none").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stderr).contains("needs an ILG of one edge"),
+        "{}",
+        text(&o.stderr)
+    );
+    assert!(!est.with_extension("none").exists());
+    for d in [&dir, &est] {
+        std::fs::remove_dir_all(d).ok();
+    }
 }
 
 #[test]
@@ -1129,7 +1193,8 @@ fn stack_ab_bc_trains_and_evaluates() {
         serde_json::from_str(&std::fs::read_to_string(dir.join("result.json")).unwrap()).unwrap();
     assert_eq!(r["demos"], 3);
     assert_eq!(r["eval"]["episodes"], 5);
-    assert_eq!(r["eval"]["horizon"], 160);
+    // The evaluation horizon of every method on StackAB: 2 route edges × (80 + 15).
+    assert_eq!(r["eval"]["horizon"], 190);
     assert!(r["train_pairs"].as_u64().unwrap() >= 3 * 200);
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -31,7 +31,7 @@ use toml::Spanned;
 use crate::baseline::bc::BcConfig;
 use crate::baseline::diffusion::DiffusionConfig;
 use crate::baseline::hrm::HrmConfig;
-use crate::baseline::rce::{RCE_QUICK_PROFILE, end_to_end_task};
+use crate::baseline::rce::{RCE_QUICK_PROFILE, RceVariant, end_to_end_task};
 use crate::diag::{Diagnostic, SpecErrors};
 use crate::run::QUICK_PROFILE;
 use crate::spec::{Task, builtin, overrides};
@@ -449,8 +449,9 @@ fn check_settings(
             let (mut t, sets) = if method == Method::Ilg {
                 (r.task.clone(), quick(QUICK_PROFILE))
             } else {
-                let derived = end_to_end_task(&r.task, &r.text, examples as usize)
-                    .map_err(|e| task_err(format!("task `{}`: {e}", r.task.name)))?;
+                let derived =
+                    end_to_end_task(&r.task, &r.text, examples as usize, RceVariant::Plain)
+                        .map_err(|e| task_err(format!("task `{}`: {e}", r.task.name)))?;
                 let t = Task::parse(Path::new("<RCE end to end>"), &derived)
                     .map_err(|e| task_err(format!("task `{}`: {e}", r.task.name)))?;
                 (t, quick(RCE_QUICK_PROFILE))

@@ -8,7 +8,7 @@ use ilg::baseline::bc::BcConfig;
 use ilg::baseline::diffusion::DiffusionConfig;
 use ilg::baseline::diffusion_run::{DiffusionInfo, DiffusionRow, run_diffusion};
 use ilg::baseline::hrm::HrmConfig;
-use ilg::baseline::rce::{RCE_QUICK_PROFILE, end_to_end_task};
+use ilg::baseline::rce::{RCE_QUICK_PROFILE, RceVariant, end_to_end_task};
 use ilg::baseline::{BcInfo, HrmInfo, rerun_bc, run_bc, run_hrm};
 use ilg::run::{RunHeader, RunKind};
 use ilg::spec::{LoadError, Task};
@@ -24,8 +24,16 @@ pub fn baseline(command: BaselineCommand) -> Result<ExitCode> {
         BaselineCommand::Rce {
             run,
             examples,
+            estimated,
             profile,
-        } => rce(run, examples, &profile),
+        } => {
+            let variant = if estimated {
+                RceVariant::Estimated
+            } else {
+                RceVariant::Plain
+            };
+            rce(run, examples, variant, &profile)
+        }
         BaselineCommand::Bc { run, demos } => bc(run, demos),
         BaselineCommand::Diffusion {
             run,
@@ -167,11 +175,14 @@ fn hrm(run: BaselineRun) -> Result<ExitCode> {
     baseline_hrm(&run.dir(&name), start, run.final_episodes, run.quiet)
 }
 
-fn rce(run: BaselineRun, examples: usize, profile: &str) -> Result<ExitCode> {
+fn rce(run: BaselineRun, examples: usize, variant: RceVariant, profile: &str) -> Result<ExitCode> {
     let (path, text) = Task::resolve_text(&run.task)?;
     let t = Task::parse(&path, &text).map_err(LoadError::Invalid)?;
-    let derived = end_to_end_task(&t, &text, examples)?;
-    let name = format!("{}-rce{examples}", t.name.to_lowercase());
+    let derived = end_to_end_task(&t, &text, examples, variant)?;
+    let name = match variant {
+        RceVariant::Plain => format!("{}-rce{examples}", t.name.to_lowercase()),
+        RceVariant::Estimated => format!("{}-rce{examples}-estimated", t.name.to_lowercase()),
+    };
     if let Some(done) = run.seeds(&name) {
         return done;
     }

@@ -76,6 +76,21 @@ pub fn graph(run: &Path, output: Option<PathBuf>) -> Result<ExitCode> {
 /// `ilg eval`: the final path policy's whole-task success and per-landmark reach rates.
 pub(crate) fn eval(dir: &Path, episodes: usize) -> Result<ExitCode> {
     anyhow::ensure!(episodes >= 1, "--episodes must be at least 1, got 0");
+    // A baseline run (BC, Diffusion Policy, HRM): its saved policy.
+    if let Some((task, r)) = ilg::baseline::evaluate_saved_baseline(dir, episodes)? {
+        println!(
+            "{}: whole-task any-time success {:.3} over {} rollouts of {} steps",
+            dir.display(),
+            r.success_rate,
+            r.episodes,
+            r.horizon
+        );
+        for (v, x) in &r.reach {
+            println!("  reach {:>10} {x:.3}", task.ilg.name(*v));
+        }
+        ilg::run::write_atomic(&dir.join("eval.json"), &serde_json::to_vec_pretty(&r)?)?;
+        return Ok(ExitCode::SUCCESS);
+    }
     // A finished run: its saved final policy (policy.safetensors); else the latest checkpoint's.
     let evaluated = match ilg::run::evaluate_saved(dir, episodes)? {
         Some(done) => Some(done),

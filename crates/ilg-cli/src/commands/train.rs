@@ -283,6 +283,7 @@ pub(crate) fn drive(
         ilg::planner::Estimation::Sequential => {
             format!("at most {} questions", cfg.estimation_queries)
         }
+        ilg::planner::Estimation::NoQueries => "no questions".into(),
     };
     let (d, last) = (desk.clone(), Arc::new(std::sync::Mutex::new(String::new())));
     let l = last.clone();

@@ -214,7 +214,7 @@ pub fn run_diffusion(
     let eval = evaluate(&kept, final_episodes.max(1));
     let mut tf = TensorFile::default();
     kept.save(&mut tf);
-    tf.meta("dp.horizon".into(), &world.horizon);
+    tf.meta("dp.horizon".into(), &world.eval_horizon);
     tf.write(&dir.join("policy.safetensors"))?;
     let result = DiffusionResult {
         task: task.name.clone(),

@@ -243,7 +243,7 @@ fn train_bc(
         write_rows(dir, &rows)?;
     }
     let eval = evaluate(&best, final_episodes.max(1));
-    save_bc_policy(&dir.join("policy.safetensors"), &best, world.horizon)?;
+    save_bc_policy(&dir.join("policy.safetensors"), &best, world.eval_horizon)?;
     let result = BcResult {
         task: task.name.clone(),
         seed: info.header.seed,
@@ -263,14 +263,15 @@ fn train_bc(
 }
 
 /// Any-time whole-task success of `p` (a policy of the whole task) over `episodes` rollouts of
-/// the route's horizon from the evaluation starts, judged by the simulated teacher's landmarks.
+/// the task's evaluation horizon from the evaluation starts, judged by the simulated teacher's
+/// landmarks: the protocol of every method.
 pub(crate) fn evaluate_on_route<P: crate::planner::Policy + Clone>(
     world: &World,
     task: &Task,
     p: &P,
     episodes: usize,
 ) -> EvalResult {
-    let policy = PathPolicy::default().then(p.clone(), world.horizon);
+    let policy = PathPolicy::default().then(p.clone(), world.eval_horizon);
     let inside = |v: VertexId, obs: &[f64], truth: &[f64]| world.inside(v, obs, truth);
     let mut env = world.env.clone();
     evaluate_path(
@@ -279,8 +280,7 @@ pub(crate) fn evaluate_on_route<P: crate::planner::Policy + Clone>(
         &world.route,
         &task.ilg.finals,
         &inside,
-        episodes,
-        EVAL_SEED,
+        world.eval_plan(episodes),
     )
 }
 
@@ -438,6 +438,9 @@ pub fn run_hrm(
     };
     let cfg = &info.hrm;
     let mt = MazeTask::new(&task).map_err(RunError::World)?;
+    // Episodes train over the whole route (route edges × episode_length, the paper's); every
+    // evaluation runs over the task's evaluation horizon, as every method's does.
+    let eval_horizon = task.planner.eval_horizon_for(mt.route.len() - 1);
     let rm = maze_reward_machine(&task, &mt)?;
     let mut agent = HrmAgent::new(cfg.clone(), rm, 4, 2, info.header.seed);
     let mut rows: Vec<HrmRow> = Vec::new();
@@ -476,7 +479,7 @@ pub fn run_hrm(
                 agent.steps
             )));
         }
-        let success = agent.evaluate(&mt.env, mt.horizon, info.header.eval_episodes, EVAL_SEED);
+        let success = agent.evaluate(&mt.env, eval_horizon, info.header.eval_episodes, EVAL_SEED);
         if success > best.1 {
             best = (agent.snapshot(), success, agent.steps);
         }
@@ -505,7 +508,7 @@ pub fn run_hrm(
     // evaluation during training is kept only as a diagnostic (best_step, best_success), since
     // choosing by evaluations would leak the selection into the number.
     let episodes = final_episodes.max(1);
-    let success_rate = agent.evaluate(&mt.env, mt.horizon, episodes, EVAL_SEED);
+    let success_rate = agent.evaluate(&mt.env, eval_horizon, episodes, EVAL_SEED);
     let (actors, meta) = agent.snapshot();
     let mut tf = TensorFile::default();
     for (e, a) in actors.iter().enumerate() {
@@ -523,7 +526,7 @@ pub fn run_hrm(
         best_success: best.1,
         success_rate,
         episodes,
-        horizon: mt.horizon,
+        horizon: eval_horizon,
         wall_s: wall(&started),
     };
     let json = serde_json::to_vec_pretty(&result).expect("invariant: plain data serialises");
@@ -565,4 +568,89 @@ pub fn hrm_curve(dir: &Path) -> Result<LabelledCurve, RunError> {
         label,
         curve,
     })
+}
+
+// ---------------------------------------------------------------------------------------
+// Evaluating a finished baseline run again.
+
+/// `ilg eval` of a finished BC, Diffusion Policy or HRM run: `episodes` rollouts of its saved
+/// policy (policy.safetensors) under today's protocol (the task's evaluation horizon from the
+/// evaluation starts), so numbers measured under an older protocol can be measured again.
+/// `None` for an ILG-Learn or RCE run (`run::evaluate_saved`).
+pub fn evaluate_saved_baseline(
+    dir: &Path,
+    episodes: usize,
+) -> Result<Option<(Task, EvalResult)>, RunError> {
+    let (kind, info_text) = RunKind::read(dir)?;
+    if kind == RunKind::Ilg {
+        return Ok(None);
+    }
+    let read = |name: &str| std::fs::read_to_string(dir.join(name)).map_err(io(&dir.join(name)));
+    let task = Task::parse(&dir.join("task.toml"), &read("task.toml")?)?;
+    let policy_path = dir.join("policy.safetensors");
+    if !policy_path.exists() {
+        return Err(RunError::Dir(format!(
+            "{} has no policy.safetensors: the run has not finished (continue it with `ilg \
+             resume`, or for BC start it again)",
+            dir.display()
+        )));
+    }
+    let world = World::new(&task).map_err(RunError::World)?;
+    let eval = match kind {
+        RunKind::Bc => {
+            let (p, _) = load_bc_policy(&policy_path)?;
+            check_dims(&policy_path, p.net.input(), p.net.output(), &world)?;
+            evaluate_on_route(&world, &task, &p, episodes)
+        }
+        RunKind::Diffusion => {
+            let (p, _) = diffusion_run::load_diffusion_policy(&policy_path)?;
+            evaluate_on_route(&world, &task, &p, episodes)
+        }
+        RunKind::Hrm => {
+            let info: HrmInfo = serde_json::from_str(&info_text)
+                .map_err(|e| RunError::Dir(format!("{}: {e}", dir.join("run.json").display())))?;
+            let mt = MazeTask::new(&task).map_err(RunError::World)?;
+            let rm = maze_reward_machine(&task, &mt)?;
+            let (od, ad) = (mt.env.obs_dim(), mt.env.act_dim());
+            let mut agent = HrmAgent::new(info.hrm.clone(), rm, od, ad, info.header.seed);
+            let l = Loaded::read(&policy_path)?;
+            let mut actors = Vec::with_capacity(agent.options.len());
+            for e in 0..agent.options.len() {
+                let (name, sizes) = (format!("hrm.option{e}"), format!("hrm.option{e}.sizes"));
+                actors.push(l.mlp_of(&name, &sizes, Some((od, ad)))?);
+            }
+            let meta = l.mlp_of("hrm.meta", "hrm.meta.sizes", None)?;
+            if meta.sizes != agent.meta.net.sizes {
+                return Err(RunError::Dir(format!(
+                    "{}: a meta-controller of sizes {:?} for run.json's {:?}: the files disagree",
+                    policy_path.display(),
+                    meta.sizes,
+                    agent.meta.net.sizes
+                )));
+            }
+            agent.set_acting(&actors, &meta);
+            let horizon = world.eval_horizon;
+            EvalResult {
+                episodes,
+                horizon,
+                success_rate: agent.evaluate(&mt.env, horizon, episodes, EVAL_SEED),
+                reach: Vec::new(),
+            }
+        }
+        RunKind::Ilg => unreachable!("invariant: handled above"),
+    };
+    Ok(Some((task, eval)))
+}
+
+/// A saved network of `input` inputs and `output` outputs must fit the task's env.
+fn check_dims(path: &Path, input: usize, output: usize, world: &World) -> Result<(), RunError> {
+    let (od, ad) = (world.env.obs_dim(), world.env.act_dim());
+    if (input, output) != (od, ad) {
+        return Err(RunError::Dir(format!(
+            "{}: a network of {input} inputs and {output} outputs for an env of {od}-D \
+             observations and {ad}-D actions: the file does not belong to this task",
+            path.display()
+        )));
+    }
+    Ok(())
 }

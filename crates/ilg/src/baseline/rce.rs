@@ -5,24 +5,46 @@
 //!
 //! It is run as ILG-Learn on the one-edge ILG source → final, which the task file of the
 //! baseline spells out ([`end_to_end_task`]): the learner, the run directory, checkpoints,
-//! resume, evaluation and plots are those of `ilg train`. With one edge, the planner only
-//! trains that edge interval after interval, estimates it with its success queries, and stops
-//! once the estimate passes the success threshold; the estimation rollouts are counted in the
-//! env steps, as ILG-Learn's are (`docs/baselines.md`).
+//! resume, evaluation and plots are those of `ilg train`. Two variants:
+//! - [`RceVariant::Plain`], the paper's baseline: `estimation = "none"`, so no teacher is
+//!   asked anything, there is no early stop, the whole budget is spent and the final policy is
+//!   evaluated;
+//! - [`RceVariant::Estimated`]: the planner estimates the edge with its success queries after
+//!   every interval, keeps the best-estimated snapshot and stops once the estimate passes the
+//!   success threshold (estimation rollouts count as env steps, as ILG-Learn's do).
+//!
+//! Both are evaluated over the original task's evaluation horizon (written into the derived
+//! task as `eval_horizon`), the protocol of every method (`docs/baselines.md`).
 
 use super::BaselineError;
 use crate::spec::Task;
 
 /// `ilg baseline rce --profile quick`: 64 hidden units, as `ilg train`'s quick profile; the
-/// intervals stay the task file's (the paper's 100k), since one estimate costs
-/// `estimation_queries` whole-route episodes (30 × 800 steps on DiagonalMaze3x3).
+/// intervals stay the task file's (the paper's 100k): the plain baseline evaluates after each,
+/// and an estimate of the estimated variant costs `estimation_queries` whole-route episodes
+/// (30 × 800 steps on DiagonalMaze3x3).
 pub const RCE_QUICK_PROFILE: &[&str] = &["learner.hidden=64"];
+
+/// Which RCE end to end to run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RceVariant {
+    /// The paper's baseline: no teacher queries, the whole budget, the final policy.
+    Plain,
+    /// Estimated after every interval with success queries, early stop, best estimate kept.
+    Estimated,
+}
 
 /// The task file of RCE end to end on `task` (whose file text is `text`): the same env,
 /// planner and learner sections, an ILG of the source and the final landmark of the task's
-/// shortest source→final route joined by one edge, `illustration_count = examples` and
-/// `episode_length` = route edges × the task's episode_length.
-pub fn end_to_end_task(task: &Task, text: &str, examples: usize) -> Result<String, BaselineError> {
+/// shortest source→final route joined by one edge, `illustration_count = examples`,
+/// `episode_length` = route edges × the task's episode_length, `eval_horizon` = the task's
+/// evaluation horizon, and for [`RceVariant::Plain`] `estimation = "none"`.
+pub fn end_to_end_task(
+    task: &Task,
+    text: &str,
+    examples: usize,
+    variant: RceVariant,
+) -> Result<String, BaselineError> {
     let err = |m: String| BaselineError::EndToEnd(m);
     if examples == 0 {
         return Err(err("it needs at least 1 example".into()));
@@ -70,13 +92,28 @@ pub fn end_to_end_task(task: &Task, text: &str, examples: usize) -> Result<Strin
         "episode_length".into(),
         ((edges * task.planner.episode_length) as i64).into(),
     );
+    planner.insert(
+        "eval_horizon".into(),
+        (task.planner.eval_horizon_for(edges) as i64).into(),
+    );
+    match variant {
+        RceVariant::Plain => drop(planner.insert("estimation".into(), "none".into())),
+        RceVariant::Estimated if !task.planner.estimation.asks() => {
+            drop(planner.insert("estimation".into(), "fixed".into()));
+        }
+        RceVariant::Estimated => {}
+    }
     doc.insert("name".into(), end_to_end_name(&task.name, examples).into());
     doc.insert(
         "description".into(),
         format!(
-            "RCE end to end on {}: one edge {} -> {} with {examples} examples, episodes of {} \
+            "RCE end to end on {}{}: one edge {} -> {} with {examples} examples, episodes of {} \
              route edges",
             task.name,
+            match variant {
+                RceVariant::Plain => "",
+                RceVariant::Estimated => " (estimated with success queries)",
+            },
             task.ilg.name(s),
             task.ilg.name(g),
             edges

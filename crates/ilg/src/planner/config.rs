@@ -33,12 +33,18 @@ pub struct PlannerConfig {
     /// Steps added to the latest successful entry step to give an edge's horizon (App. D).
     pub horizon_slack: usize,
     /// How many of the `estimation_queries` rollouts the teacher is asked about: all of them
-    /// (`fixed`, the paper's), or one at a time until a sequential test decides (`sequential`).
+    /// (`fixed`, the paper's), one at a time until a sequential test decides (`sequential`), or
+    /// none at all (`none`: the plain RCE baseline, one-edge ILGs only).
     pub estimation: Estimation,
     /// `sequential`: the test tells p ≤ threshold − this from p ≥ threshold + this.
     pub sequential_margin: f64,
     /// `sequential`: the test's error rate at those two points (each way).
     pub sequential_error: f64,
+    /// Steps of every evaluation rollout, the one whole-task horizon every method is judged
+    /// over (`docs/baselines.md`); unset: the edges of the ILG's shortest source→final route ×
+    /// (`episode_length` + `horizon_slack`). `ilg baseline rce` writes its task's value here.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub eval_horizon: Option<usize>,
 }
 
 /// How an estimate asks its queries.
@@ -51,6 +57,18 @@ pub enum Estimation {
     /// rollouts (already run) are asked about one at a time, and the questions stop as soon as
     /// the test decides "below" or "above" the success threshold (`Sprt`).
     Sequential,
+    /// No estimation and no teacher queries (the paper's RCE baseline, on a one-edge ILG): each
+    /// interval's snapshot becomes the final policy with horizon `episode_length`, the
+    /// intervals limit and the early stop do not apply, and the run spends its whole budget.
+    #[serde(rename = "none")]
+    NoQueries,
+}
+
+impl Estimation {
+    /// Whether intervals are estimated with teacher queries.
+    pub fn asks(self) -> bool {
+        self != Estimation::NoQueries
+    }
 }
 
 /// Wald's SPRT of H0: p = p0 against H1: p = p1 (p0 < p1) on Bernoulli outcomes, with error
@@ -88,6 +106,23 @@ impl Sprt {
     }
 }
 
+/// The longest evaluation rollout a task may ask for (`eval_horizon`).
+pub const MAX_EVAL_HORIZON: usize = 10_000_000;
+
+impl PlannerConfig {
+    /// The evaluation horizon of a task whose shortest source→final route has `route_edges`
+    /// edges: `eval_horizon` if set, else route edges × (episode_length + horizon_slack), the
+    /// longest a path policy along that route can run (each edge's horizon is at most its
+    /// latest entry step, ≤ episode_length, + slack).
+    pub fn eval_horizon_for(&self, route_edges: usize) -> usize {
+        self.eval_horizon.unwrap_or_else(|| {
+            route_edges
+                .saturating_mul(self.episode_length.saturating_add(self.horizon_slack))
+                .min(MAX_EVAL_HORIZON)
+        })
+    }
+}
+
 impl Default for PlannerConfig {
     fn default() -> Self {
         PlannerConfig {
@@ -104,6 +139,7 @@ impl Default for PlannerConfig {
             estimation: Estimation::Fixed,
             sequential_margin: 0.1,
             sequential_error: 0.05,
+            eval_horizon: None,
         }
     }
 }
@@ -123,6 +159,7 @@ impl PlannerConfig {
         positive("intervals_limit", self.intervals_limit as u64);
         positive("estimation_queries", self.estimation_queries as u64);
         positive("budget_steps", self.budget_steps);
+        positive("eval_horizon", self.eval_horizon.unwrap_or(1) as u64);
         // Sizes that allocate (illustrations, rollouts, queries) have limits, and step counts
         // stay within TOML's integers so that a run's settings can be written back.
         for (name, v, max) in [
@@ -138,6 +175,11 @@ impl PlannerConfig {
                 100_000,
             ),
             ("intervals_limit", self.intervals_limit as u64, 1_000_000),
+            (
+                "eval_horizon",
+                self.eval_horizon.unwrap_or(1) as u64,
+                MAX_EVAL_HORIZON as u64,
+            ),
             ("interval_length", self.interval_length, i64::MAX as u64),
             ("budget_steps", self.budget_steps, i64::MAX as u64),
         ] {

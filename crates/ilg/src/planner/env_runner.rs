@@ -313,9 +313,10 @@ impl<E: Env + Clone, L: EdgeLearner<E>, T: Teacher> IntervalRunner for EnvRunner
         let cut = job.left > 0 && job.budget.remaining() == 0;
         let snapshot = self.learner.policy(edge);
         // Estimate only if the interval ran in full and every rollout fits the budget: queries
-        // are the teacher's time, and a partial estimate is not an estimate.
+        // are the teacher's time, and a partial estimate is not an estimate. Without
+        // estimation (`none`) the snapshot is adopted with horizon episode_length.
         let cost = cfg.estimation_queries as u64 * (prefix.horizon() + cfg.episode_length) as u64;
-        let (estimate, latest) = if !cut && budget.remaining() >= cost {
+        let (estimate, latest) = if cfg.estimation.asks() && !cut && budget.remaining() >= cost {
             let (p, latest) = self.estimate(cfg, e.to, &prefix, &snapshot, budget)?;
             (Some(p), latest)
         } else {

@@ -289,6 +289,12 @@ impl Planner {
                 }
                 improved
             }
+            // Without queries every interval's snapshot is the policy (the plain RCE baseline).
+            None if !cfg.estimation.asks() => {
+                self.state.record_unestimated(ilg, edge);
+                runner.adopt(ilg, edge, result.horizon);
+                true
+            }
             None => false,
         };
         self.trace.push(IntervalRecord {
@@ -303,7 +309,7 @@ impl Planner {
             steps: result.steps,
             total_steps: self.budget.used.total(),
         });
-        if result.estimate.is_none() {
+        if result.estimate.is_none() && cfg.estimation.asks() {
             self.stop = Some(StopReason::BudgetExhausted);
         } else if let Some(stop) = self.should_stop(ilg, cfg) {
             self.stop = Some(stop);

@@ -53,11 +53,13 @@ impl PlannerState {
         s
     }
 
-    /// The final vertex with the highest reach (first in file order on ties), if any has reach > 0.
+    /// The final vertex with the highest reach (first in file order on ties) among those with
+    /// a path: a path comes with an estimate above 0, or, without estimation (`none`), with
+    /// the first interval of the edge into it.
     pub fn best_final(&self, ilg: &Ilg) -> Option<VertexId> {
         let mut best: Option<VertexId> = None;
         for &f in &ilg.finals {
-            if self.reach[f] > 0.0 && best.is_none_or(|b| self.reach[f] > self.reach[b]) {
+            if self.path[f].is_some() && best.is_none_or(|b| self.reach[f] > self.reach[b]) {
                 best = Some(f);
             }
         }
@@ -90,14 +92,29 @@ impl PlannerState {
         }
     }
 
+    /// An interval of `edge` that was not estimated (`estimation = "none"`): counted, and the
+    /// path through `edge` becomes the path to its target with no estimate (reach stays as it
+    /// was; 0 for a final).
+    pub fn record_unestimated(&mut self, ilg: &Ilg, edge: EdgeId) {
+        let e = ilg.edges[edge];
+        self.intervals[edge] += 1;
+        let mut path = self.path[e.from]
+            .clone()
+            .expect("invariant: edges are only trained out of vertices with a path");
+        path.push(edge);
+        self.path[e.to] = Some(path);
+    }
+
     /// Updates the four sets and returns the frontier edge with the highest score, or `None`
     /// when the frontier is empty (Algorithm 2).
     pub fn select_edge(&mut self, ilg: &Ilg, cfg: &PlannerConfig) -> Option<Selection> {
         let m = ilg.edges.len();
         // 1–2. Frozen edges: at the interval limit, or estimated above the threshold. The
         // printed "∨" in the second rule is a typo (planner.md §3.2).
+        // Without estimation (the plain RCE baseline) an edge trains until the budget is spent.
         for e in 0..m {
-            if self.intervals[e] >= cfg.intervals_limit || self.best_p[e] > cfg.success_threshold {
+            let limit = self.intervals[e] >= cfg.intervals_limit && cfg.estimation.asks();
+            if limit || self.best_p[e] > cfg.success_threshold {
                 self.learned[e] = true;
             }
         }

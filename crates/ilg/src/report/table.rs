@@ -116,10 +116,11 @@ pub fn summarise(dir: &Path) -> Result<RunSummary, RunError> {
     }
     let info: RunInfo = parse(dir, "run.json", &info_text)?;
     let (task, method) = match parse_end_to_end_name(&info.header.task) {
-        Some((base, examples)) => (
+        Some((base, examples)) if info.planner.estimation.asks() => (
             base.to_string(),
-            format!("RCE end to end, {examples} examples"),
+            format!("RCE end to end, {examples} examples, estimated with queries"),
         ),
+        Some((base, examples)) => (base.to_string(), format!("RCE, {examples} examples")),
         None => (info.header.task.clone(), "ILG-Learn".to_string()),
     };
     let mut s = RunSummary::new(

@@ -13,7 +13,8 @@ use crate::planner::{PathPolicy, Policy};
 pub struct EvalResult {
     /// Rollouts run.
     pub episodes: usize,
-    /// Steps per rollout (the path policy's horizon).
+    /// Steps per rollout (the task's evaluation horizon; before session 8, the path policy's
+    /// own horizon for ILG-Learn and RCE).
     pub horizon: usize,
     /// Fraction of rollouts that reached a final landmark at some step.
     pub success_rate: f64,
@@ -27,20 +28,34 @@ pub type Judge<'a> = dyn Fn(VertexId, &[f64], &[f64]) -> bool + 'a;
 /// Rollouts evaluated together in lockstep (one batched policy call per step).
 const EVAL_BATCH: usize = 256;
 
-/// Runs `episodes` rollouts of `policy` from `env.reset(seed0 + k)` for the policy's horizon,
-/// in lockstep batches. `inside(v, obs, truth)` judges landmarks (the simulated teacher's definition,
-/// not counted as queries).
+/// The rollouts of one evaluation: how many, how long, from which starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct EvalPlan {
+    /// Rollouts.
+    pub episodes: usize,
+    /// Steps of each (the task's evaluation horizon, the same for every method): a path
+    /// policy whose segments end sooner hands over to its last segment.
+    pub horizon: usize,
+    /// Rollout k starts from `env.reset(seed0 + k)`.
+    pub seed0: u64,
+}
+
+/// Runs the rollouts of `plan` with `policy`, in lockstep batches. `inside(v, obs, truth)`
+/// judges landmarks (the simulated teacher's definition, not counted as queries).
 pub fn evaluate_path<E: Env + Clone, P: Policy>(
     env: &mut E,
     policy: &PathPolicy<P>,
     path: &[VertexId],
     finals: &[VertexId],
     inside: &Judge<'_>,
-    episodes: usize,
-    seed0: u64,
+    plan: EvalPlan,
 ) -> EvalResult {
     let (od, ad, td) = (env.obs_dim(), env.act_dim(), env.truth_dim());
-    let horizon = policy.horizon();
+    let EvalPlan {
+        episodes,
+        horizon,
+        seed0,
+    } = plan;
     let mut success = 0usize;
     let mut reached = vec![0usize; path.len()];
     let mut start = 0;

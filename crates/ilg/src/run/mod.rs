@@ -544,7 +544,12 @@ impl Run {
         let inside = |v: VertexId, obs: &[f64], truth: &[f64]| world.inside(v, obs, truth);
         let mut env = self.world.env.clone();
         Some(evaluate_path(
-            &mut env, policy, &path, &g.finals, &inside, episodes, EVAL_SEED,
+            &mut env,
+            policy,
+            &path,
+            &g.finals,
+            &inside,
+            world.eval_plan(episodes),
         ))
     }
 
@@ -809,7 +814,12 @@ pub fn evaluate_saved(dir: &Path, episodes: usize) -> Result<Option<(Ilg, EvalRe
     let inside = |v: VertexId, obs: &[f64], truth: &[f64]| world.inside(v, obs, truth);
     let mut env = world.env.clone();
     let eval = evaluate_path(
-        &mut env, &policy, &path, &g.finals, &inside, episodes, EVAL_SEED,
+        &mut env,
+        &policy,
+        &path,
+        &g.finals,
+        &inside,
+        world.eval_plan(episodes),
     );
     Ok(Some((task.ilg, eval)))
 }

@@ -85,8 +85,11 @@ pub struct World {
     pub regions: Vec<Option<Region>>,
     /// The ILG's shortest source→final path.
     pub route: Vec<VertexId>,
-    /// Steps a whole-task rollout gets: route edges × episode_length.
+    /// Steps of a whole-task exploration rollout or demonstration: route edges ×
+    /// episode_length.
     pub horizon: usize,
+    /// Steps of every evaluation rollout, for every method (`PlannerConfig::eval_horizon_for`).
+    pub eval_horizon: usize,
     /// The maze, for a point-maze task (pictures, demonstrations).
     pub maze: Option<MazeTask>,
 }
@@ -175,6 +178,7 @@ impl World {
                     env: AnyEnv::Gym(env),
                     regions,
                     horizon: (route.len() - 1) * task.planner.episode_length,
+                    eval_horizon: task.planner.eval_horizon_for(route.len() - 1),
                     route,
                     maze: None,
                 })
@@ -187,6 +191,7 @@ impl World {
                     regions: mt.disks.iter().map(|d| d.map(Region::Disk)).collect(),
                     route: mt.route.clone(),
                     horizon: mt.horizon,
+                    eval_horizon: task.planner.eval_horizon_for(mt.route.len() - 1),
                     maze: Some(mt),
                 })
             }
@@ -226,6 +231,7 @@ impl World {
             env: AnyEnv::Stack(Box::new(env)),
             regions,
             horizon: (route.len() - 1) * task.planner.episode_length,
+            eval_horizon: task.planner.eval_horizon_for(route.len() - 1),
             route,
             maze: None,
         })
@@ -254,6 +260,16 @@ impl World {
                 )
                 .exploring(self.env.clone(), self.horizon),
             )),
+        }
+    }
+
+    /// `episodes` evaluation rollouts over the task's evaluation horizon from the fixed
+    /// evaluation starts ([`EVAL_SEED`](super::EVAL_SEED) onwards): every method's protocol.
+    pub fn eval_plan(&self, episodes: usize) -> super::eval::EvalPlan {
+        super::eval::EvalPlan {
+            episodes,
+            horizon: self.eval_horizon,
+            seed0: super::EVAL_SEED,
         }
     }
 

@@ -90,6 +90,8 @@ impl Task {
             p.estimation_queries,
             match p.estimation {
                 crate::planner::Estimation::Fixed => String::new(),
+                crate::planner::Estimation::NoQueries =>
+                    " (estimation none: no queries, the whole budget is spent)".into(),
                 crate::planner::Estimation::Sequential => format!(
                     " (sequential: SPRT, margin {}, error {})",
                     p.sequential_margin, p.sequential_error

@@ -188,8 +188,9 @@ impl Task {
                 });
             }
         };
-        match bad.into_iter().next() {
-            Some((_, msg)) => Err(o.invalid(msg)),
+        let graph = unestimated_graph_error(&self.planner, &self.ilg);
+        match bad.into_iter().map(|(_, msg)| msg).chain(graph).next() {
+            Some(msg) => Err(o.invalid(msg)),
             None => Ok(()),
         }
     }
@@ -391,6 +392,13 @@ impl Task {
             )]));
         }
 
+        if let Some(msg) = unestimated_graph_error(&raw.planner, &ilg) {
+            return Err(SpecErrors(vec![at(
+                key_span("planner", "estimation"),
+                format!("[planner] {msg}"),
+            )]));
+        }
+
         let mut warnings = Vec::new();
         for (v, raw_v) in ilg.vertices.iter().zip(&raw.ilg.vertices) {
             if v.landmark.is_none() && index[v.name.as_str()] != ilg.source && env.is_some() {
@@ -414,4 +422,16 @@ impl Task {
             warnings,
         })
     }
+}
+
+/// Why `estimation = "none"` cannot run on `ilg`: without estimates the planner cannot choose
+/// between edges, so it is for one-edge ILGs, source → final (the plain RCE baseline).
+fn unestimated_graph_error(planner: &PlannerConfig, ilg: &Ilg) -> Option<String> {
+    (!planner.estimation.asks() && ilg.edges.len() != 1).then(|| {
+        format!(
+            "`estimation = \"none\"` (no teacher queries) needs an ILG of one edge, source → \
+             final, as `ilg baseline rce` makes; this ILG has {} edges",
+            ilg.edges.len()
+        )
+    })
 }

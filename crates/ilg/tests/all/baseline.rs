@@ -64,7 +64,8 @@ fn bc_clones_the_demonstrator_on_diagonal_maze_3x3_deterministically() {
     assert_eq!(ra.eval, rb.eval);
     // The saved network is the kept one: it acts like the result says.
     let (p, horizon) = load_bc_policy(&a.join("policy.safetensors")).unwrap();
-    assert_eq!(horizon, 800);
+    // The evaluation horizon of every method: 2 route edges × (400 + 15 slack).
+    assert_eq!((horizon, ra.eval.horizon), (830, 830));
     assert_eq!(p.net.sizes, vec![4, 64, 64, 2]);
     for d in [a, b] {
         std::fs::remove_dir_all(d).ok();
@@ -91,11 +92,11 @@ fn bc_settings_are_checked_by_name() {
 
 #[test]
 fn rce_end_to_end_is_the_one_edge_ilg_source_to_final() {
-    use ilg::baseline::rce::end_to_end_task;
+    use ilg::baseline::rce::{RceVariant, end_to_end_task};
     for (name, edges) in [("diagonal-maze-3x3", 2), ("maze4x4-fine", 6)] {
         let (path, text) = Task::resolve_text(name).unwrap();
         let task = Task::parse(&path, &text).unwrap();
-        let derived = end_to_end_task(&task, &text, 1000).unwrap();
+        let derived = end_to_end_task(&task, &text, 1000, RceVariant::Plain).unwrap();
         let t = Task::parse(Path::new("derived.toml"), &derived).unwrap();
         assert_eq!(t.ilg.len(), 2, "{derived}");
         assert_eq!(t.ilg.edges.len(), 1);
@@ -107,6 +108,18 @@ fn rce_end_to_end_is_the_one_edge_ilg_source_to_final() {
         );
         assert_eq!(t.learner, task.learner);
         assert_eq!(t.env, task.env);
+        // The paper's baseline asks nothing; it is judged over the original task's horizon.
+        assert_eq!(t.planner.estimation, ilg::planner::Estimation::NoQueries);
+        let h = edges * (task.planner.episode_length + task.planner.horizon_slack);
+        assert_eq!(t.planner.eval_horizon, Some(h));
+        assert_eq!(
+            t.planner.eval_horizon_for(1),
+            task.planner.eval_horizon_for(edges)
+        );
+        let variant = end_to_end_task(&task, &text, 1000, RceVariant::Estimated).unwrap();
+        let v = Task::parse(Path::new("derived.toml"), &variant).unwrap();
+        assert_eq!(v.planner.estimation, task.planner.estimation);
+        assert_eq!(v.planner.eval_horizon, Some(h));
         let (s, g) = (t.ilg.source, t.ilg.finals[0]);
         assert_eq!(t.ilg.name(s), task.ilg.name(task.ilg.source));
         assert_eq!(t.ilg.name(g), task.ilg.name(task.ilg.finals[0]));
@@ -114,7 +127,7 @@ fn rce_end_to_end_is_the_one_edge_ilg_source_to_final() {
     let (path, text) = Task::resolve_text("diagonal-maze-3x3").unwrap();
     let task = Task::parse(&path, &text).unwrap();
     assert!(
-        end_to_end_task(&task, &text, 0)
+        end_to_end_task(&task, &text, 0, RceVariant::Plain)
             .unwrap_err()
             .to_string()
             .contains("at least 1")
