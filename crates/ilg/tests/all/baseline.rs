@@ -66,6 +66,15 @@ fn bc_clones_the_demonstrator_on_diagonal_maze_3x3_deterministically() {
     let (p, horizon) = load_bc_policy(&a.join("policy.safetensors")).unwrap();
     // The evaluation horizon of every method: 2 route edges × (400 + 15 slack).
     assert_eq!((horizon, ra.eval.horizon), (830, 830));
+    // `ilg eval` of the finished run measures the saved network as the run's end did.
+    let (_, again) = ilg::baseline::evaluate_saved_baseline(&a, 200)
+        .unwrap()
+        .unwrap();
+    assert_eq!(again, ra.eval);
+    assert!(
+        ilg::baseline::evaluate_saved_baseline(&a.join("missing"), 10).is_err(),
+        "not a run directory"
+    );
     assert_eq!(p.net.sizes, vec![4, 64, 64, 2]);
     for d in [a, b] {
         std::fs::remove_dir_all(d).ok();
@@ -219,6 +228,14 @@ fn hrm_stopped_and_resumed_equals_an_uninterrupted_run() {
     assert!(
         la.0 == weights(&a).0,
         "the policy kept is the final hierarchy (the paper's protocol), not a selected one"
+    );
+    // `ilg eval` of the finished run measures the saved hierarchy as the run's end did.
+    let (_, again) = ilg::baseline::evaluate_saved_baseline(&a, 10)
+        .unwrap()
+        .unwrap();
+    assert_eq!(
+        (again.success_rate, again.episodes, again.horizon),
+        (whole.success_rate, whole.episodes, whole.horizon)
     );
     for d in [a, b] {
         std::fs::remove_dir_all(d).ok();

@@ -256,3 +256,45 @@ fn damaged_run_files_with_matching_checksums_never_panic_the_loaders() {
         std::fs::remove_dir_all(d).ok();
     }
 }
+
+#[test]
+fn plain_rce_spends_its_budget_without_a_query_and_resumes_to_the_same_result() {
+    use ilg::baseline::rce::{RceVariant, end_to_end_task};
+    let base = Task::parse(Path::new("tiny.toml"), TINY).unwrap();
+    let text = end_to_end_task(&base, TINY, 20, RceVariant::Plain).unwrap();
+    let mut task = Task::parse(Path::new("tiny-rce.toml"), &text).unwrap();
+    task.apply_override("planner.budget_steps=2000").unwrap();
+    let open = |dir: &Path| Run::create(task.clone(), &text, start_info(&task), dir).unwrap();
+    let (a, b) = (tmp("rce-a"), tmp("rce-b"));
+    let whole = open(&a).run(50, |_| {}).unwrap();
+    {
+        let mut killed = open(&b);
+        assert!(killed.step().unwrap().is_some());
+    }
+    let rest = Run::open(&b).unwrap().run(50, |_| {}).unwrap();
+    // The whole budget, no early stop (intervals_limit 3 does not apply either), no query.
+    assert_eq!(whole.outcome.steps.total(), 2000);
+    assert_eq!(whole.outcome.steps.estimation, 0);
+    assert_eq!(
+        whole.outcome.intervals, 5,
+        "2000 steps of 400-step intervals"
+    );
+    assert_eq!(whole.teacher.queries, 0);
+    assert!(
+        !std::fs::read_to_string(a.join("teacher.jsonl"))
+            .unwrap()
+            .contains("query")
+    );
+    // The final policy is the last interval's, over the original task's evaluation horizon.
+    assert_eq!(whole.horizons, Some(vec![80]));
+    let eval = whole.eval.clone().expect("the final policy is evaluated");
+    assert_eq!((eval.episodes, eval.horizon), (50, 2 * (40 + 15)));
+    assert_eq!((whole.outcome, whole.eval), (rest.outcome, rest.eval));
+    assert_eq!(
+        std::fs::read(a.join("policy.safetensors")).unwrap(),
+        std::fs::read(b.join("policy.safetensors")).unwrap()
+    );
+    for d in [a, b] {
+        std::fs::remove_dir_all(d).ok();
+    }
+}
