@@ -1,13 +1,17 @@
 //! HRM, hierarchical RL with reward machines (Toro Icarte et al. 2022), the paper's HRM
-//! baseline (App. D): the ILG as a reward machine, one RM state per vertex and one transition
-//! per edge (taken when the agent enters the edge's target landmark); one option per RM
-//! transition, learned with DDPG on the shaped reward −‖position − target landmark centre‖
-//! plus a bonus on entering it; a DQN meta-controller over the options of the current RM state,
-//! rewarded on reaching a final RM state. Every option learns from every transition
+//! baseline (App. D), set up as the authors ran it (their fork `cwatson1998/reward_machines`:
+//! `rl_agents/dhrm`, `dhrm/defaults.py`'s `ilg_environment`): the ILG as a reward machine, one
+//! RM state per vertex and one transition per edge (taken when the agent enters the edge's
+//! target landmark); one option per RM transition, all learned by ONE DDPG learner whose input
+//! is [observation, one-hot option] (baselines' `OptionDDPG`), on the RM's dense reward
+//! exp(−‖position − target landmark centre‖) plus a bonus on entering the target; adaptive
+//! parameter-space noise; 50 updates every 100 env steps; a DQN meta-controller over the
+//! options of the current RM state, rewarded with the discounted RM reward over each option
+//! and a final reward on reaching a final RM state. Every option learns from every transition
 //! (HRM's counterfactual experience): the shared replay holds (s, a, s') and each option
 //! computes its own reward and termination from s'.
 //!
-//! Choices where the paper is silent are in `docs/baselines.md`.
+//! Choices where the paper and the fork are silent are in `docs/baselines.md`.
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -52,13 +56,31 @@ pub struct HrmConfig {
     pub epsilon: f32,
     /// Reward of the meta-controller on reaching a final RM state.
     pub final_reward: f32,
-    /// Bonus of an option on completing its RM transition.
+    /// Bonus of an option on completing its RM transition (the fork's `r_max`).
     pub option_bonus: f32,
-    /// Standard deviation of the Gaussian exploration noise on option actions.
+    /// Adaptive parameter-space noise of the option learner: initial σ and desired action
+    /// distance (the fork's `adaptive-param_0.2`); 0 for none.
+    pub param_noise: f64,
+    /// Option updates between two adaptations of σ (the fork's 50, once per training round).
+    pub param_noise_adapt_every: usize,
+    /// Standard deviation of extra Gaussian noise on option actions (0: none, the fork's).
     pub action_noise: f64,
-    /// Env steps of uniformly random actions before learning starts.
+    /// L2 penalty on the option critic's hidden-layer weights (the fork's `critic_l2_reg`).
+    pub critic_l2: f32,
+    /// Env steps between two training rounds of the option learner (`nb_rollout_steps`).
+    pub train_every: u64,
+    /// Option updates per training round (`nb_train_steps`); each averages the targets by tau.
+    pub train_steps: usize,
+    /// Meta-controller transitions before it learns (`learning_starts`).
+    pub meta_learning_starts: u64,
+    /// Meta-controller transitions between copies of its target network
+    /// (`target_network_update_freq`).
+    pub meta_target_every: u64,
+    /// Meta transitions its replay holds (`buffer_size`).
+    pub meta_replay_capacity: usize,
+    /// Env steps of uniformly random actions before learning starts (0: none, the fork's).
     pub random_steps: u64,
-    /// Transitions the shared replay holds.
+    /// Transitions the shared replay holds (the fork's 1M per option: this × options).
     pub replay_capacity: usize,
     /// Env steps of training.
     pub budget_steps: u64,
@@ -83,8 +105,16 @@ impl Default for HrmConfig {
             epsilon: 0.1,
             final_reward: 1000.0,
             option_bonus: 1000.0,
-            action_noise: 0.1,
-            random_steps: 10_000,
+            param_noise: 0.2,
+            param_noise_adapt_every: 50,
+            action_noise: 0.0,
+            critic_l2: 1e-2,
+            train_every: 100,
+            train_steps: 50,
+            meta_learning_starts: 100,
+            meta_target_every: 100,
+            meta_replay_capacity: 50_000,
+            random_steps: 0,
             replay_capacity: 1_000_000,
             budget_steps: 10_000_000,
             eval_every: 100_000,
@@ -108,6 +138,17 @@ impl HrmConfig {
             ("batch_size", self.batch_size, 65_536),
             ("meta_batch_size", self.meta_batch_size, 65_536),
             ("replay_capacity", self.replay_capacity, 10_000_000),
+            (
+                "meta_replay_capacity",
+                self.meta_replay_capacity,
+                10_000_000,
+            ),
+            ("train_steps", self.train_steps, 100_000),
+            (
+                "param_noise_adapt_every",
+                self.param_noise_adapt_every,
+                100_000,
+            ),
         ];
         for (key, v, most) in sizes {
             if v == 0 || v > most {
@@ -118,6 +159,9 @@ impl HrmConfig {
             ("budget_steps", self.budget_steps, 1),
             ("eval_every", self.eval_every, 1),
             ("random_steps", self.random_steps, 0),
+            ("train_every", self.train_every, 1),
+            ("meta_learning_starts", self.meta_learning_starts, 0),
+            ("meta_target_every", self.meta_target_every, 1),
         ];
         for (key, v, least) in steps {
             if v < least || v > i64::MAX as u64 {
@@ -159,11 +203,14 @@ impl HrmConfig {
                 return Err(bad(key, format!("a finite number, got {v}")));
             }
         }
-        if !(self.action_noise.is_finite() && self.action_noise >= 0.0) {
-            return Err(bad(
-                "action_noise",
-                format!("a number ≥ 0, got {}", self.action_noise),
-            ));
+        for (key, v) in [
+            ("action_noise", self.action_noise),
+            ("param_noise", self.param_noise),
+            ("critic_l2", self.critic_l2 as f64),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(bad(key, format!("a number ≥ 0, got {v}")));
+            }
         }
         Ok(())
     }
@@ -233,18 +280,25 @@ impl RewardMachine {
         self.finals.contains(&u)
     }
 
-    /// Option `e`'s reward and termination for arriving at `obs`: −distance to the target
-    /// landmark's centre, plus `bonus` on entering it; it ends when the RM state would change.
-    fn option_reward(&self, e: EdgeId, obs: &[f32], bonus: f32) -> (f32, bool) {
-        let (u, v) = self.edges[e];
+    /// The RM's dense reward for arriving at `obs` while heading along edge `e`: exp(−distance
+    /// to the target landmark's centre), in (0, 1] (the fork's `IlgVertexRewardFunction`).
+    pub fn dense_reward(&self, e: EdgeId, obs: &[f32]) -> f32 {
+        let v = self.edges[e].1;
         let c = self.disks[v]
             .expect("invariant: RM targets have disks")
             .center;
         let (dx, dy) = (obs[0] as f64 - c[0], obs[1] as f64 - c[1]);
-        let dist = (dx * dx + dy * dy).sqrt() as f32;
+        (-(dx * dx + dy * dy).sqrt()).exp() as f32
+    }
+
+    /// Option `e`'s reward and termination for arriving at `obs`: the dense reward, plus
+    /// `bonus` on entering the target landmark; it ends when the RM state would change.
+    fn option_reward(&self, e: EdgeId, obs: &[f32], bonus: f32) -> (f32, bool) {
+        let (u, v) = self.edges[e];
         let arrived = self.inside(v, obs);
         let left = self.next(u, obs) != u;
-        (-dist + if arrived { bonus } else { 0.0 }, arrived || left)
+        let r = self.dense_reward(e, obs) + if arrived { bonus } else { 0.0 };
+        (r, arrived || left)
     }
 }
 
@@ -267,8 +321,8 @@ pub struct HrmAgent {
     pub cfg: HrmConfig,
     /// The reward machine.
     pub rm: RewardMachine,
-    /// One DDPG learner per RM transition (edge).
-    pub options: Vec<Ddpg>,
+    /// The option learner: one DDPG on [observation, one-hot option] for every RM transition.
+    pub options: Ddpg,
     /// The meta-controller.
     pub meta: Meta,
     /// (s, a, s') of every env step.
@@ -281,6 +335,8 @@ pub struct HrmAgent {
     pub rng: ChaCha8Rng,
     /// Env steps so far.
     pub steps: u64,
+    /// Meta-controller transitions so far.
+    pub meta_steps: u64,
     od: usize,
     ad: usize,
     batch: Batch,
@@ -296,7 +352,7 @@ impl HrmAgent {
     pub fn new(cfg: HrmConfig, rm: RewardMachine, od: usize, ad: usize, seed: u64) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x4a3d_0000_0000_0001);
         let dcfg = DdpgConfig {
-            obs_dim: od,
+            obs_dim: od + rm.edges.len(),
             act_dim: ad,
             hidden: cfg.hidden,
             actor_lr: cfg.actor_lr,
@@ -304,10 +360,9 @@ impl HrmAgent {
             gamma: cfg.gamma,
             tau: cfg.tau,
             precision: cfg.precision,
+            critic_l2: cfg.critic_l2,
         };
-        let options = (0..rm.edges.len())
-            .map(|_| Ddpg::new(dcfg, &mut rng))
-            .collect();
+        let options = Ddpg::new(dcfg, &mut rng).with_param_noise(cfg.param_noise);
         let n = rm.len();
         let net = Mlp::new(
             &[od + n, cfg.meta_hidden, cfg.meta_hidden, rm.edges.len()],
@@ -322,13 +377,14 @@ impl HrmAgent {
         };
         HrmAgent {
             replay: Replay::new(od, ad, cfg.replay_capacity),
-            meta_replay: Replay::new(od + n, 2, 100_000),
+            meta_replay: Replay::new(od + n, 2, cfg.meta_replay_capacity),
             cfg,
             rm,
             options,
             meta,
             rng,
             steps: 0,
+            meta_steps: 0,
             od,
             ad,
             batch: Batch::default(),
@@ -364,19 +420,23 @@ impl HrmAgent {
     }
 
     /// Trains for one episode of at most `horizon` steps from `env.reset(seed)`, never past
-    /// `budget_steps`; updates after every step once `random_steps` have passed.
+    /// `budget_steps`: the option learner acts with a fresh parameter perturbation and trains
+    /// `train_steps` times every `train_every` env steps; the meta-controller learns from each
+    /// option's outcome.
     pub fn train_episode(&mut self, env: &mut PointMaze, horizon: usize) {
-        let (od, ad) = (self.od, self.ad);
+        let (od, ad, ne) = (self.od, self.ad, self.rm.edges.len());
         let seed = self.rng.random::<u64>();
         let mut o64 = vec![0.0; od];
         env.reset(seed, &mut o64);
+        self.options.perturb(&mut self.rng);
         let mut obs: Vec<f32> = o64.iter().map(|&x| x as f32).collect();
         let mut u = self.rm.source;
-        let noise = Normal::new(0.0, self.cfg.action_noise.max(1e-12))
-            .expect("invariant: a positive standard deviation");
+        let noise = (self.cfg.action_noise > 0.0)
+            .then(|| Normal::new(0.0, self.cfg.action_noise).expect("invariant: a positive σ"));
         let mut option: Option<(EdgeId, Vec<f32>, VertexId, f32, usize)> = None;
         let (mut a32, mut a64) = (vec![0.0f32; ad], vec![0.0f64; ad]);
         let mut next64 = vec![0.0; od];
+        let mut x = Vec::with_capacity(od + ne);
         self.replay.end_episode();
         for _ in 0..horizon {
             if self.steps >= self.cfg.budget_steps {
@@ -394,9 +454,12 @@ impl HrmAgent {
                     *a = self.rng.random_range(-1.0..1.0);
                 }
             } else {
-                self.options[e].act(&obs, 1, &mut a32);
+                x.clear();
+                one_hot(&obs, e, ne, &mut x);
+                self.options.act_explore(&x, 1, &mut a32);
                 for (a, &m) in a64.iter_mut().zip(&a32) {
-                    *a = (m as f64 + noise.sample(&mut self.rng)).clamp(-1.0, 1.0);
+                    let n = noise.map_or(0.0, |d| d.sample(&mut self.rng));
+                    *a = (m as f64 + n).clamp(-1.0, 1.0);
                 }
             }
             env.step(&a64, &mut next64);
@@ -404,10 +467,14 @@ impl HrmAgent {
             self.replay.push(&o64, &a64, 0.0, &next64, false);
             let next: Vec<f32> = next64.iter().map(|&x| x as f32).collect();
             let u2 = self.rm.next(u, &next);
-            let (_, _, _, ret, k) = option.as_mut().expect("invariant: set above");
+            // The meta-controller's reward: the RM's dense reward every step, and the final
+            // reward on reaching a final RM state, discounted over the option.
+            let mut r = self.rm.dense_reward(e, &next);
             if u2 != u && self.rm.is_final(u2) {
-                *ret += self.cfg.gamma.powi(*k as i32) * self.cfg.final_reward;
+                r += self.cfg.final_reward;
             }
+            let (_, _, _, ret, k) = option.as_mut().expect("invariant: set above");
+            *ret += self.cfg.gamma.powi(*k as i32) * r;
             *k += 1;
             if u2 != u {
                 let (e, s0, u0, ret, k) = option.take().expect("invariant: set above");
@@ -417,8 +484,12 @@ impl HrmAgent {
             o64.copy_from_slice(&next64);
             obs = next;
             u = u2;
-            if self.steps > self.cfg.random_steps {
-                self.update();
+            let t = self.steps;
+            if t > self.cfg.random_steps
+                && t >= self.cfg.train_every
+                && t.is_multiple_of(self.cfg.train_every)
+            {
+                self.train_options();
             }
             if self.rm.is_final(u) {
                 break;
@@ -432,6 +503,8 @@ impl HrmAgent {
         }
     }
 
+    /// Records a finished option for the meta-controller, which then learns (after
+    /// `meta_learning_starts` transitions) and copies its target every `meta_target_every`.
     #[allow(clippy::too_many_arguments)]
     fn push_meta(
         &mut self,
@@ -452,30 +525,49 @@ impl HrmAgent {
         let x1: Vec<f64> = x1.iter().map(|&x| x as f64).collect();
         self.meta_replay
             .push(&x0, &[e as f64, k as f64], ret as f64, &x1, done);
+        let t = self.meta_steps;
+        if t > self.cfg.meta_learning_starts && self.meta_replay.len() >= self.cfg.meta_batch_size {
+            self.meta_update();
+        }
+        if t > self.cfg.meta_learning_starts && t.is_multiple_of(self.cfg.meta_target_every) {
+            self.meta.target = self.meta.net.clone();
+        }
+        self.meta_steps += 1;
     }
 
-    /// One DDPG update per option on its counterfactual rewards, one meta-controller update.
-    fn update(&mut self) {
-        let _ftz = FlushDenormals::new();
-        let (od, ad) = (self.od, self.ad);
-        for e in 0..self.options.len() {
-            self.batch.clear();
-            for _ in 0..self.cfg.batch_size {
-                let i = self.replay.sample_index(&mut self.rng);
-                let next = self.replay.next_obs(i);
-                let (r, done) = self.rm.option_reward(e, next, self.cfg.option_bonus);
-                self.batch.obs.extend_from_slice(self.replay.obs(i));
-                self.batch.act.extend_from_slice(self.replay.action(i));
-                self.batch.next_obs.extend_from_slice(next);
-                self.batch.reward.push(r);
-                self.batch.done.push(done as u8 as f32);
-            }
-            debug_assert_eq!(self.batch.obs.len(), self.cfg.batch_size * od);
-            debug_assert_eq!(self.batch.act.len(), self.cfg.batch_size * ad);
-            self.options[e].update(&self.batch);
+    /// A minibatch of `batch_size` × options rows for the option learner: a uniform transition
+    /// and a uniform option per row, with that option's counterfactual reward and termination.
+    fn option_batch(&mut self) {
+        let (od, ne) = (self.od, self.rm.edges.len());
+        self.batch.clear();
+        for _ in 0..self.cfg.batch_size * ne {
+            let i = self.replay.sample_index(&mut self.rng);
+            let e = self.rng.random_range(0..ne);
+            let next = self.replay.next_obs(i);
+            let (r, done) = self.rm.option_reward(e, next, self.cfg.option_bonus);
+            one_hot(self.replay.obs(i), e, ne, &mut self.batch.obs);
+            self.batch.act.extend_from_slice(self.replay.action(i));
+            one_hot(next, e, ne, &mut self.batch.next_obs);
+            self.batch.reward.push(r);
+            self.batch.done.push(done as u8 as f32);
         }
-        if self.meta_replay.len() >= self.cfg.meta_batch_size {
-            self.meta_update();
+        debug_assert_eq!(self.batch.obs.len(), self.batch.len() * (od + ne));
+    }
+
+    /// One training round of the option learner: `train_steps` DDPG updates (each with its
+    /// target averaging), the parameter noise adapted every `param_noise_adapt_every`.
+    fn train_options(&mut self) {
+        let _ftz = FlushDenormals::new();
+        let rows = self.cfg.batch_size * self.rm.edges.len();
+        for j in 0..self.cfg.train_steps {
+            if self.replay.len() >= rows && j % self.cfg.param_noise_adapt_every == 0 {
+                self.option_batch();
+                let obs = std::mem::take(&mut self.batch.obs);
+                self.options.adapt_param_noise(&obs, rows, &mut self.rng);
+                self.batch.obs = obs;
+            }
+            self.option_batch();
+            self.options.update(&self.batch);
         }
     }
 
@@ -521,7 +613,6 @@ impl HrmAgent {
         m.net
             .backward(&mut m.cache, &dq, Some(&mut g), None, &mut m.ws);
         m.opt.step(&mut m.net.params, &g);
-        m.target.soft_update(&m.net, self.cfg.tau);
     }
 
     /// Any-time whole-task success of the greedy hierarchy (ε = 0, no noise) over `episodes`
@@ -534,9 +625,10 @@ impl HrmAgent {
         episodes: usize,
         seed0: u64,
     ) -> f64 {
-        let (od, ad) = (self.od, self.ad);
+        let (od, ad, ne) = (self.od, self.ad, self.rm.edges.len());
         let mut env = env.clone();
         let mut wins = 0;
+        let mut x = Vec::with_capacity(od + ne);
         let (mut o64, mut a64, mut a32) = (vec![0.0; od], vec![0.0; ad], vec![0.0f32; ad]);
         for k in 0..episodes {
             env.reset(seed0.wrapping_add(k as u64), &mut o64);
@@ -552,7 +644,9 @@ impl HrmAgent {
                     option = self.greedy_option(&obs, u);
                 }
                 let Some(e) = option else { break };
-                self.options[e].act(&obs, 1, &mut a32);
+                x.clear();
+                one_hot(&obs, e, ne, &mut x);
+                self.options.act(&x, 1, &mut a32);
                 for (a, &m) in a64.iter_mut().zip(&a32) {
                     *a = m as f64;
                 }
@@ -605,14 +699,17 @@ use crate::learn::checkpoint::{
 impl HrmAgent {
     /// Adds the whole agent to `tf` under `p`.
     pub fn save(&self, tf: &mut TensorFile, p: &str) {
-        for (e, o) in self.options.iter().enumerate() {
-            let q = format!("{p}.option{e}");
-            tf.f32(format!("{q}.actor"), &o.actor.params);
-            tf.f32(format!("{q}.critic"), &o.critic.params);
-            tf.f32(format!("{q}.actor_target"), &o.actor_target.params);
-            tf.f32(format!("{q}.critic_target"), &o.critic_target.params);
-            save_adam(tf, &format!("{q}.actor_opt"), &o.actor_opt);
-            save_adam(tf, &format!("{q}.critic_opt"), &o.critic_opt);
+        let o = &self.options;
+        let q = format!("{p}.options");
+        tf.f32(format!("{q}.actor"), &o.actor.params);
+        tf.f32(format!("{q}.critic"), &o.critic.params);
+        tf.f32(format!("{q}.actor_target"), &o.actor_target.params);
+        tf.f32(format!("{q}.critic_target"), &o.critic_target.params);
+        save_adam(tf, &format!("{q}.actor_opt"), &o.actor_opt);
+        save_adam(tf, &format!("{q}.critic_opt"), &o.critic_opt);
+        if let Some(n) = &o.param_noise {
+            tf.f32(format!("{q}.perturbed"), &n.perturbed.params);
+            tf.meta(format!("{q}.param_std"), &n.std);
         }
         tf.f32(format!("{p}.meta"), &self.meta.net.params);
         tf.f32(format!("{p}.meta_target"), &self.meta.target.params);
@@ -621,6 +718,7 @@ impl HrmAgent {
         save_replay(tf, &format!("{p}.meta_replay"), &self.meta_replay);
         tf.meta(format!("{p}.rng"), &self.rng);
         tf.meta(format!("{p}.steps"), &self.steps);
+        tf.meta(format!("{p}.meta_steps"), &self.meta_steps);
     }
 
     /// Restores an agent saved under `p` into a fresh agent of the same shape.
@@ -636,14 +734,17 @@ impl HrmAgent {
             *into = v;
             Ok(())
         };
-        for (e, o) in self.options.iter_mut().enumerate() {
-            let q = format!("{p}.option{e}");
-            read(format!("{q}.actor"), &mut o.actor.params)?;
-            read(format!("{q}.critic"), &mut o.critic.params)?;
-            read(format!("{q}.actor_target"), &mut o.actor_target.params)?;
-            read(format!("{q}.critic_target"), &mut o.critic_target.params)?;
-            load_adam(l, &format!("{q}.actor_opt"), &mut o.actor_opt)?;
-            load_adam(l, &format!("{q}.critic_opt"), &mut o.critic_opt)?;
+        let o = &mut self.options;
+        let q = format!("{p}.options");
+        read(format!("{q}.actor"), &mut o.actor.params)?;
+        read(format!("{q}.critic"), &mut o.critic.params)?;
+        read(format!("{q}.actor_target"), &mut o.actor_target.params)?;
+        read(format!("{q}.critic_target"), &mut o.critic_target.params)?;
+        load_adam(l, &format!("{q}.actor_opt"), &mut o.actor_opt)?;
+        load_adam(l, &format!("{q}.critic_opt"), &mut o.critic_opt)?;
+        if let Some(n) = o.param_noise.as_mut() {
+            read(format!("{q}.perturbed"), &mut n.perturbed.params)?;
+            n.std = l.meta(&format!("{q}.param_std"))?;
         }
         read(format!("{p}.meta"), &mut self.meta.net.params)?;
         read(format!("{p}.meta_target"), &mut self.meta.target.params)?;
@@ -652,22 +753,18 @@ impl HrmAgent {
         self.meta_replay = load_replay(l, &format!("{p}.meta_replay"))?;
         self.rng = l.meta(&format!("{p}.rng"))?;
         self.steps = l.meta(&format!("{p}.steps"))?;
+        self.meta_steps = l.meta(&format!("{p}.meta_steps"))?;
         Ok(())
     }
 
-    /// The acting parts (option actors, meta-controller), for keeping the best.
-    pub fn snapshot(&self) -> (Vec<Mlp>, Mlp) {
-        (
-            self.options.iter().map(|o| o.actor.clone()).collect(),
-            self.meta.net.clone(),
-        )
+    /// The acting parts (the option actor, the meta-controller), for keeping the best.
+    pub fn snapshot(&self) -> (Mlp, Mlp) {
+        (self.options.actor.clone(), self.meta.net.clone())
     }
 
     /// Puts acting parts taken by [`HrmAgent::snapshot`] back (for evaluating them).
-    pub fn set_acting(&mut self, actors: &[Mlp], meta: &Mlp) {
-        for (o, a) in self.options.iter_mut().zip(actors) {
-            o.actor = a.clone();
-        }
+    pub fn set_acting(&mut self, actor: &Mlp, meta: &Mlp) {
+        self.options.actor = actor.clone();
         self.meta.net = meta.clone();
     }
 }

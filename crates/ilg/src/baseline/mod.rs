@@ -444,7 +444,7 @@ pub fn run_hrm(
     let rm = maze_reward_machine(&task, &mt)?;
     let mut agent = HrmAgent::new(cfg.clone(), rm, 4, 2, info.header.seed);
     let mut rows: Vec<HrmRow> = Vec::new();
-    let mut best = (agent.snapshot(), f64::NEG_INFINITY, 0u64);
+    let mut best = (f64::NEG_INFINITY, 0u64);
     let mut elapsed_before = 0.0;
     let ckpt = dir.join("checkpoint.safetensors");
     if start.is_none() && ckpt.exists() {
@@ -452,13 +452,7 @@ pub fn run_hrm(
         agent.load(&l, "agent")?;
         rows = l.meta("rows")?;
         elapsed_before = l.meta("elapsed_s")?;
-        let (success, step): (f64, u64) = l.meta("best")?;
-        let mut b = agent.snapshot();
-        for (e, a) in b.0.iter_mut().enumerate() {
-            a.params = l.f32(&format!("best.option{e}"))?;
-        }
-        b.1.params = l.f32("best.meta")?;
-        best = (b, success, step);
+        best = l.meta("best")?;
     }
     let started = Instant::now();
     let wall = |s: &Instant| elapsed_before + s.elapsed().as_secs_f64();
@@ -468,20 +462,20 @@ pub fn run_hrm(
         while agent.steps < next {
             agent.train_episode(&mut env, mt.horizon);
         }
-        if let Some(e) = agent
-            .options
-            .iter()
-            .position(|o| o.critic.params.iter().any(|x| !x.is_finite()))
+        let o = &agent.options;
+        if let Some(net) = [("critic", &o.critic), ("actor", &o.actor)]
+            .into_iter()
+            .find(|(_, n)| n.params.iter().any(|x| !x.is_finite()))
+            .map(|(name, _)| name)
         {
             return Err(RunError::Task(format!(
-                "HRM diverged: the critic of option {} has a non-finite weight at {} env steps",
-                task.ilg.edge_label(e),
+                "HRM diverged: the option {net} has a non-finite weight at {} env steps",
                 agent.steps
             )));
         }
         let success = agent.evaluate(&mt.env, eval_horizon, info.header.eval_episodes, EVAL_SEED);
-        if success > best.1 {
-            best = (agent.snapshot(), success, agent.steps);
+        if success > best.0 {
+            best = (success, agent.steps);
         }
         let row = HrmRow {
             env_steps: agent.steps,
@@ -492,11 +486,7 @@ pub fn run_hrm(
         write_rows(dir, &rows)?;
         let mut tf = TensorFile::default();
         agent.save(&mut tf, "agent");
-        for (e, a) in best.0.0.iter().enumerate() {
-            tf.f32(format!("best.option{e}"), &a.params);
-        }
-        tf.f32("best.meta".into(), &best.0.1.params);
-        tf.meta("best".into(), &(best.1, best.2));
+        tf.meta("best".into(), &best);
         tf.meta("rows".into(), &rows);
         tf.meta("elapsed_s".into(), &wall(&started));
         tf.write(&ckpt)?;
@@ -509,12 +499,10 @@ pub fn run_hrm(
     // choosing by evaluations would leak the selection into the number.
     let episodes = final_episodes.max(1);
     let success_rate = agent.evaluate(&mt.env, eval_horizon, episodes, EVAL_SEED);
-    let (actors, meta) = agent.snapshot();
+    let (actor, meta) = agent.snapshot();
     let mut tf = TensorFile::default();
-    for (e, a) in actors.iter().enumerate() {
-        tf.f32(format!("hrm.option{e}"), &a.params);
-        tf.meta(format!("hrm.option{e}.sizes"), &a.sizes);
-    }
+    tf.f32("hrm.options".into(), &actor.params);
+    tf.meta("hrm.options.sizes".into(), &actor.sizes);
     tf.f32("hrm.meta".into(), &meta.params);
     tf.meta("hrm.meta.sizes".into(), &meta.sizes);
     tf.write(&dir.join("policy.safetensors"))?;
@@ -522,8 +510,8 @@ pub fn run_hrm(
         task: task.name.clone(),
         seed: info.header.seed,
         env_steps: agent.steps,
-        best_step: best.2,
-        best_success: best.1,
+        best_step: best.1,
+        best_success: best.0,
         success_rate,
         episodes,
         horizon: eval_horizon,
@@ -614,11 +602,8 @@ pub fn evaluate_saved_baseline(
             let (od, ad) = (mt.env.obs_dim(), mt.env.act_dim());
             let mut agent = HrmAgent::new(info.hrm.clone(), rm, od, ad, info.header.seed);
             let l = Loaded::read(&policy_path)?;
-            let mut actors = Vec::with_capacity(agent.options.len());
-            for e in 0..agent.options.len() {
-                let (name, sizes) = (format!("hrm.option{e}"), format!("hrm.option{e}.sizes"));
-                actors.push(l.mlp_of(&name, &sizes, Some((od, ad)))?);
-            }
+            let options = od + task.ilg.edges.len();
+            let actor = l.mlp_of("hrm.options", "hrm.options.sizes", Some((options, ad)))?;
             let meta = l.mlp_of("hrm.meta", "hrm.meta.sizes", None)?;
             if meta.sizes != agent.meta.net.sizes {
                 return Err(RunError::Dir(format!(
@@ -628,7 +613,7 @@ pub fn evaluate_saved_baseline(
                     agent.meta.net.sizes
                 )));
             }
-            agent.set_acting(&actors, &meta);
+            agent.set_acting(&actor, &meta);
             let horizon = world.eval_horizon;
             EvalResult {
                 episodes,

@@ -204,7 +204,7 @@ fn hrm_stopped_and_resumed_equals_an_uninterrupted_run() {
     // The kept hierarchy is the same, weight for weight.
     let weights = |d: &Path| {
         let l = ilg::learn::checkpoint::Loaded::read(&d.join("policy.safetensors")).unwrap();
-        (l.f32("hrm.option0").unwrap(), l.f32("hrm.meta").unwrap())
+        (l.f32("hrm.options").unwrap(), l.f32("hrm.meta").unwrap())
     };
     assert!(weights(&a) == weights(&b), "the kept hierarchies differ");
     // Byte for byte, too: the metadata is written in a fixed order.
@@ -217,10 +217,10 @@ fn hrm_stopped_and_resumed_equals_an_uninterrupted_run() {
     let last = |d: &Path| {
         let l = ilg::learn::checkpoint::Loaded::read(&d.join("checkpoint.safetensors")).unwrap();
         (
-            l.f32("agent.option0.actor").unwrap(),
-            l.f32("agent.option0.critic").unwrap(),
+            l.f32("agent.options.actor").unwrap(),
+            l.f32("agent.options.critic").unwrap(),
             l.f32("agent.meta").unwrap(),
-            l.f32("agent.option0.critic_opt.v").unwrap(),
+            l.f32("agent.options.critic_opt.v").unwrap(),
         )
     };
     let (la, lb) = (last(&a), last(&b));
