@@ -91,7 +91,17 @@ pub fn evaluate_path<E: Env + Clone, P: Policy>(
             };
         envs.truth(&mut truth);
         look(&obs, &truth, &stopped, &mut hit, &mut done);
+        let p = path.len();
+        // Nothing can change any more for a rollout that has terminated, or that has reached a
+        // final and every landmark of the path: once all are so, the batch's remaining steps
+        // are skipped (the result is exactly that of running them).
+        let settled = |k: usize, stopped: &[bool], done: &[bool], hit: &[bool]| {
+            stopped[k] || (done[k] && hit[k * p..(k + 1) * p].iter().all(|&h| h))
+        };
         for t in 0..horizon {
+            if (0..n).all(|k| settled(k, &stopped, &done, &hit)) {
+                break;
+            }
             policy.act_batch(t, &obs, n, &mut act);
             envs.step(&act, &mut obs, &mut out);
             envs.truth(&mut truth);

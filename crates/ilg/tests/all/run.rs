@@ -298,3 +298,87 @@ fn plain_rce_spends_its_budget_without_a_query_and_resumes_to_the_same_result() 
         std::fs::remove_dir_all(d).ok();
     }
 }
+
+/// Heads right at full speed: reaches S, M and G of TINY in a straight line. Counts its calls.
+#[derive(Clone)]
+struct Right {
+    calls: std::rc::Rc<std::cell::Cell<usize>>,
+}
+
+impl ilg::planner::Policy for Right {
+    fn act(&self, _obs: &[f64], a: &mut [f64]) {
+        self.calls.set(self.calls.get() + 1);
+        a[0] = 1.0;
+        a[1] = 0.0;
+    }
+}
+
+#[test]
+fn an_evaluation_that_stops_once_every_rollout_is_settled_gives_the_full_result() {
+    use ilg::env::Env;
+    use ilg::planner::PathPolicy;
+    use ilg::run::eval::{EvalPlan, evaluate_path};
+    let task = Task::parse(Path::new("tiny.toml"), TINY).unwrap();
+    let mt = ilg::run::maze_task::MazeTask::new(&task).unwrap();
+    let inside = |v: usize, obs: &[f64], _: &[f64]| mt.disks[v].is_some_and(|d| d.contains(obs));
+    let calls = std::rc::Rc::new(std::cell::Cell::new(0));
+    let policy = PathPolicy::default().then(
+        Right {
+            calls: calls.clone(),
+        },
+        50,
+    );
+    let (episodes, horizon) = (7, 400);
+    let plan = EvalPlan {
+        episodes,
+        horizon,
+        seed0: 3,
+    };
+    let got = evaluate_path(
+        &mut mt.env.clone(),
+        &policy,
+        &mt.route,
+        &task.ilg.finals,
+        &inside,
+        plan,
+    );
+    // The same rollouts one by one over the whole horizon.
+    let mut env = mt.env.clone();
+    let (mut obs, mut a) = (vec![0.0; env.obs_dim()], vec![0.0; env.act_dim()]);
+    let (mut wins, mut reach) = (0, vec![0usize; mt.route.len()]);
+    for k in 0..episodes {
+        env.reset(3 + k as u64, &mut obs);
+        let mut hit: Vec<bool> = mt.route.iter().map(|&v| inside(v, &obs, &[])).collect();
+        let mut won = task.ilg.finals.iter().any(|&f| inside(f, &obs, &[]));
+        for t in 0..horizon {
+            policy.act(t, &obs, &mut a);
+            env.step(&a, &mut obs);
+            for (h, &v) in hit.iter_mut().zip(&mt.route) {
+                *h |= inside(v, &obs, &[]);
+            }
+            won |= task.ilg.finals.iter().any(|&f| inside(f, &obs, &[]));
+        }
+        wins += won as usize;
+        for (r, h) in reach.iter_mut().zip(&hit) {
+            *r += *h as usize;
+        }
+    }
+    assert_eq!(wins, episodes, "the straight run reaches G");
+    assert_eq!(got.success_rate, wins as f64 / episodes as f64);
+    let want: Vec<_> = mt
+        .route
+        .iter()
+        .zip(&reach)
+        .map(|(&v, &r)| (v, r as f64 / episodes as f64))
+        .collect();
+    assert_eq!(got.reach, want);
+    assert_eq!(got.horizon, horizon);
+    // The batch stopped early: it made fewer policy calls than the reference's 7 × 400, since
+    // every rollout had reached G and every landmark well before step 400.
+    let reference = episodes * horizon;
+    assert!(
+        calls.get() < 2 * reference,
+        "{} calls for the batch and the reference",
+        calls.get()
+    );
+}
