@@ -34,6 +34,8 @@ fn main() {
                 start: MazeLocation::Room([2, 0]),
                 landmark_radius: 0.5,
                 reset_noise: 0.0,
+                room_cells: 5,
+                door_cells: 1,
             };
             let mut env = PointMaze::from_spec(&spec).expect("valid maze");
             let mut obs = [0.0; 4];

@@ -54,6 +54,12 @@ pub struct MazeSpec {
     /// Reset noise, uniform ± this fraction of `maze_size_scaling` per axis (Gymnasium: 0.25).
     #[serde(default = "MazeSpec::default_noise")]
     pub reset_noise: f64,
+    /// Generated layouts: open cells per room side (the paper's 5; walls are one cell).
+    #[serde(default = "MazeSpec::default_room_cells")]
+    pub room_cells: usize,
+    /// Generated layouts: open cells of a door, centred on its wall (the paper's 1).
+    #[serde(default = "MazeSpec::default_door_cells")]
+    pub door_cells: usize,
 }
 
 impl MazeSpec {
@@ -65,6 +71,12 @@ impl MazeSpec {
     }
     fn default_noise() -> f64 {
         0.25
+    }
+    fn default_room_cells() -> usize {
+        5
+    }
+    fn default_door_cells() -> usize {
+        1
     }
 }
 

@@ -57,7 +57,7 @@ pub fn check_landmark(env: &EnvSpec, landmark: &Landmark) -> Result<(), String> 
 }
 
 fn maze_map(m: &MazeSpec) -> Result<MazeMap, MapError> {
-    MazeMap::from_layout(&m.layout)
+    MazeMap::from_spec(m)
 }
 
 /// Checks the env settings on their own.

@@ -29,7 +29,19 @@ impl Task {
                         rows.first().map_or(0, |r| r.chars().count())
                     ),
                 };
-                format!("point-maze ({layout}, {} m per cell)", m.maze_size_scaling)
+                let s = m.maze_size_scaling;
+                let shape = if matches!(m.layout, MazeLayout::Map(_)) {
+                    String::new()
+                } else {
+                    format!(
+                        ", rooms {} cells = {:.2} m open, doors {} cells = {:.2} m",
+                        m.room_cells,
+                        m.room_cells as f64 * s,
+                        m.door_cells,
+                        m.door_cells as f64 * s
+                    )
+                };
+                format!("point-maze ({layout}, {s} m per cell{shape})")
             }
             Some(EnvSpec::RobosuiteStack(st)) => {
                 format!("robosuite-stack (outward_view {})", st.outward_view)

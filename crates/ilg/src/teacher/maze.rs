@@ -36,7 +36,7 @@ pub enum LandmarkError {
 
 /// The disk of every vertex that has a maze landmark.
 pub fn landmark_disks(ilg: &Ilg, spec: &MazeSpec) -> Result<Vec<Option<Disk>>, LandmarkError> {
-    let map = MazeMap::from_layout(&spec.layout).map_err(LandmarkError::Map)?;
+    let map = MazeMap::from_spec(spec).map_err(LandmarkError::Map)?;
     let s = spec.maze_size_scaling;
     ilg.vertices
         .iter()

@@ -21,7 +21,7 @@ pub struct PointMaze {
 impl PointMaze {
     /// The maze a task's `[env.point-maze]` section describes.
     pub fn from_spec(spec: &MazeSpec) -> Result<Self, MapError> {
-        let map = MazeMap::from_layout(&spec.layout)?;
+        let map = MazeMap::from_spec(spec)?;
         let start = map.locate(&spec.start, spec.maze_size_scaling)?;
         Ok(PointMaze {
             walls: Walls::new(map, spec.maze_size_scaling),

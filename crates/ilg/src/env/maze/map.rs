@@ -1,10 +1,40 @@
 //! Maze maps: a grid of wall and free cells, built from text or by the paper's rules
 //! (`point-maze.md`: 5×5-cell rooms with 1-cell walls, pitch 6; 1-cell doors at wall midpoints).
 
-use crate::env::config::{MazeLayout, MazeLocation};
+use crate::env::config::{MazeLayout, MazeLocation, MazeSpec};
 
 /// Cells per room side plus one wall (the paper's room pitch).
 pub const ROOM_PITCH: usize = 6;
+
+/// The open cells of a generated room's side, and of a door: the paper's 5 and 1 by default
+/// (`room_cells`, `door_cells` in `[env.point-maze]`). A door is centred on its wall, so the
+/// two have the same parity.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct RoomShape {
+    /// Open cells per room side.
+    pub cells: usize,
+    /// Open cells of a door.
+    pub door: usize,
+}
+
+impl Default for RoomShape {
+    fn default() -> Self {
+        RoomShape {
+            cells: ROOM_PITCH - 1,
+            door: 1,
+        }
+    }
+}
+
+impl RoomShape {
+    /// Cells from one room's start to the next (open cells plus one wall).
+    pub fn pitch(&self) -> usize {
+        self.cells + 1
+    }
+}
+
+/// Open cells a generated room's side may have at most.
+pub const MAX_ROOM_CELLS: usize = 64;
 
 /// A maze map: `rows × cols` cells, row 0 at the top (+y), each a wall or free.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -17,6 +47,8 @@ pub struct MazeMap {
     pub wall: Vec<bool>,
     /// For generated maps, rooms per side (None for text maps).
     pub rooms: Option<usize>,
+    /// For generated maps, the rooms' and doors' widths.
+    pub shape: RoomShape,
 }
 
 /// Rooms per side a generated layout may have at most (its map is 6·n + 1 cells square;
@@ -36,13 +68,28 @@ pub enum MapError {
     Empty,
     /// A generated layout too large to build.
     #[error(
-        "{n} rooms per side is more than the {MAX_ROOMS} a generated layout may have (its map would hold {} cells)",
-        (ROOM_PITCH as u128 * *n as u128 + 1).pow(2)
+        "{n} rooms per side of {cells} cells is more than a generated layout may have (at most {MAX_ROOMS} rooms and {MAX_CELLS} cells per side; this map would have {} cells per side)",
+        (*cells as u128 + 1) * *n as u128 + 1
     )]
     TooManyRooms {
         /// Rooms per side.
         n: usize,
+        /// Open cells per room side.
+        cells: usize,
     },
+    /// Room or door widths that do not make a map.
+    #[error(
+        "room_cells = {cells}, door_cells = {door}: need 1 ≤ door_cells ≤ room_cells ≤ {MAX_ROOM_CELLS}, both odd or both even (a door is centred on its wall)"
+    )]
+    BadShape {
+        /// Open cells per room side.
+        cells: usize,
+        /// Open cells of a door.
+        door: usize,
+    },
+    /// Room or door widths given for a text map.
+    #[error("room_cells and door_cells shape generated layouts; a text map draws its own rooms")]
+    ShapeOfText,
     /// A text map too large to build.
     #[error("a text map may have at most {MAX_CELLS} rows and {MAX_CELLS} columns")]
     TooLarge,
@@ -129,6 +176,7 @@ impl MazeMap {
             cols,
             wall,
             rooms: None,
+            shape: RoomShape::default(),
         })
     }
 
@@ -139,31 +187,40 @@ impl MazeMap {
             cols: grid.first().map_or(0, Vec::len),
             wall: grid.iter().flatten().map(|&c| c != 0).collect(),
             rooms: None,
+            shape: RoomShape::default(),
         }
     }
 
-    /// N×N rooms where `exists(r, c)`; every wall shared by two existing rooms gets a door at
-    /// its midpoint; everything outside the rooms is wall.
+    /// N×N rooms of the paper's shape where `exists(r, c)`; every wall shared by two existing
+    /// rooms gets a door at its midpoint; everything outside the rooms is wall.
     pub fn rooms(n: usize, exists: impl Fn(usize, usize) -> bool) -> Self {
-        let size = ROOM_PITCH * n + 1;
+        Self::rooms_of(n, RoomShape::default(), exists)
+    }
+
+    /// N×N rooms of `shape` where `exists(r, c)`; doors centred on the shared walls.
+    pub fn rooms_of(n: usize, shape: RoomShape, exists: impl Fn(usize, usize) -> bool) -> Self {
+        let pitch = shape.pitch();
+        let size = pitch * n + 1;
         let mut wall = vec![true; size * size];
         let mut open = |i: usize, j: usize| wall[i * size + j] = false;
+        let door = 1 + (shape.cells - shape.door) / 2..1 + (shape.cells + shape.door) / 2;
         for r in 0..n {
             for c in 0..n {
                 if !exists(r, c) {
                     continue;
                 }
-                for i in 1..ROOM_PITCH {
-                    for j in 1..ROOM_PITCH {
-                        open(ROOM_PITCH * r + i, ROOM_PITCH * c + j);
+                for i in 1..pitch {
+                    for j in 1..pitch {
+                        open(pitch * r + i, pitch * c + j);
                     }
                 }
-                let mid = ROOM_PITCH / 2;
-                if c + 1 < n && exists(r, c + 1) {
-                    open(ROOM_PITCH * r + mid, ROOM_PITCH * (c + 1));
-                }
-                if r + 1 < n && exists(r + 1, c) {
-                    open(ROOM_PITCH * (r + 1), ROOM_PITCH * c + mid);
+                for d in door.clone() {
+                    if c + 1 < n && exists(r, c + 1) {
+                        open(pitch * r + d, pitch * (c + 1));
+                    }
+                    if r + 1 < n && exists(r + 1, c) {
+                        open(pitch * (r + 1), pitch * c + d);
+                    }
                 }
             }
         }
@@ -172,6 +229,7 @@ impl MazeMap {
             cols: size,
             wall,
             rooms: Some(n),
+            shape,
         }
     }
 
@@ -185,20 +243,46 @@ impl MazeMap {
         Self::rooms(n, |_, _| true)
     }
 
-    /// The map a task's layout describes.
+    /// The map a task's layout describes, with the paper's room shape.
     pub fn from_layout(layout: &MazeLayout) -> Result<Self, MapError> {
+        Self::from_layout_of(layout, RoomShape::default())
+    }
+
+    /// The map of a task's `[env.point-maze]` section (layout, room and door widths).
+    pub fn from_spec(spec: &MazeSpec) -> Result<Self, MapError> {
+        let shape = RoomShape {
+            cells: spec.room_cells,
+            door: spec.door_cells,
+        };
+        if matches!(spec.layout, MazeLayout::Map(_)) && shape != RoomShape::default() {
+            return Err(MapError::ShapeOfText);
+        }
+        Self::from_layout_of(&spec.layout, shape)
+    }
+
+    /// The map `layout` describes, generated rooms of `shape`.
+    pub fn from_layout_of(layout: &MazeLayout, shape: RoomShape) -> Result<Self, MapError> {
+        let (cells, door) = (shape.cells, shape.door);
+        if door == 0 || door > cells || cells > MAX_ROOM_CELLS || (cells - door) % 2 != 0 {
+            return Err(MapError::BadShape { cells, door });
+        }
         let map = match layout {
             MazeLayout::Diagonal(0) | MazeLayout::RoomGrid(0) => return Err(MapError::NoRoom),
-            MazeLayout::Diagonal(n) | MazeLayout::RoomGrid(n) if *n > MAX_ROOMS => {
-                return Err(MapError::TooManyRooms { n: *n });
+            MazeLayout::Diagonal(n) | MazeLayout::RoomGrid(n)
+                if *n > MAX_ROOMS || shape.pitch() * *n + 1 > MAX_CELLS =>
+            {
+                return Err(MapError::TooManyRooms { n: *n, cells });
             }
             MazeLayout::Map(rows)
                 if rows.len() > MAX_CELLS || rows.iter().any(|r| r.chars().count() > MAX_CELLS) =>
             {
                 return Err(MapError::TooLarge);
             }
-            MazeLayout::Diagonal(n) => Self::diagonal(*n),
-            MazeLayout::RoomGrid(n) => Self::room_grid(*n),
+            MazeLayout::Diagonal(n) => {
+                let n = *n;
+                Self::rooms_of(n, shape, |r, c| (r + c).abs_diff(n - 1) <= 1)
+            }
+            MazeLayout::RoomGrid(n) => Self::rooms_of(*n, shape, |_, _| true),
             MazeLayout::Map(rows) => Self::from_text(rows)?,
         };
         if map.rows == 0 || map.cols == 0 {
@@ -220,12 +304,22 @@ impl MazeMap {
         ]
     }
 
-    /// The cell (i, j) of room (r, c) 's centre.
+    /// The cell (i, j) of room (r, c)'s centre, in the paper's room shape.
     pub fn room_cell(r: usize, c: usize) -> (usize, usize) {
         (
             ROOM_PITCH * r + ROOM_PITCH / 2,
             ROOM_PITCH * c + ROOM_PITCH / 2,
         )
+    }
+
+    /// Room (r, c)'s centre as a (fractional, for an even room width) cell index pair, in this
+    /// map's room shape.
+    fn room_centre(&self, r: usize, c: usize) -> (f64, f64) {
+        let (p, half) = (
+            self.shape.pitch() as f64,
+            (self.shape.cells - 1) as f64 / 2.0,
+        );
+        (p * r as f64 + 1.0 + half, p * c as f64 + 1.0 + half)
     }
 
     /// The position (metres) of a location, or an error if it is a wall or not a room.
@@ -239,11 +333,15 @@ impl MazeMap {
                     return Err(MapError::RoomOutside { room: [r, c], n });
                 }
                 Some(_) => {
-                    let (i, j) = Self::room_cell(r, c);
-                    if self.is_wall(i, j) {
+                    let (fi, fj) = self.room_centre(r, c);
+                    if self.is_wall(fi as usize, fj as usize) {
                         return Err(MapError::RoomIsWall { room: [r, c] });
                     }
-                    (i, j)
+                    // x = (j + ½)s − W·s/2, y = L·s/2 − (i + ½)s at the fractional centre.
+                    return Ok([
+                        (fj + 0.5) * s - self.cols as f64 * s / 2.0,
+                        self.rows as f64 * s / 2.0 - (fi + 0.5) * s,
+                    ]);
                 }
             },
             MazeLocation::Cell([i, j]) => {
@@ -316,6 +414,52 @@ mod tests {
                 Some(mark)
             );
         }
+    }
+
+    /// Wider rooms and doors of any width keep the map's symmetry: the middle room of the 3x3
+    /// diagonal maze is centred at the origin, its doors centred on their walls; the paper's
+    /// shape is the default.
+    #[test]
+    fn room_and_door_widths_shape_generated_maps() {
+        let d = MazeLayout::Diagonal(3);
+        assert_eq!(
+            MazeMap::from_layout_of(&d, RoomShape::default()).unwrap(),
+            MazeMap::diagonal(3)
+        );
+        for (cells, door) in [(5, 1), (5, 3), (6, 2), (10, 2), (12, 2), (6, 6)] {
+            let m = MazeMap::from_layout_of(&d, RoomShape { cells, door }).unwrap();
+            let p = cells + 1;
+            assert_eq!(m.rows, 3 * p + 1);
+            let c = m.locate(&MazeLocation::Room([1, 1]), 0.3).unwrap();
+            assert!(
+                c[0].abs() < 1e-12 && c[1].abs() < 1e-12,
+                "{cells}/{door}: {c:?}"
+            );
+            // The wall between rooms (1,0) and (1,1) at column p: open exactly `door` cells,
+            // symmetric about the room's middle row.
+            let open: Vec<usize> = (p + 1..2 * p).filter(|&i| !m.is_wall(i, p)).collect();
+            assert_eq!(open.len(), door, "{cells}/{door}");
+            assert_eq!(
+                open[0] - (p + 1),
+                2 * p - 1 - open[door - 1],
+                "{cells}/{door}"
+            );
+            // Room (2,0)'s centre is free and one room pitch down-left of (1,1)'s.
+            let s = m.locate(&MazeLocation::Room([2, 0]), 0.3).unwrap();
+            assert!((s[0] + p as f64 * 0.3).abs() < 1e-12 && (s[1] + p as f64 * 0.3).abs() < 1e-12);
+        }
+        for (cells, door) in [(5, 2), (6, 1), (5, 0), (4, 6), (65, 1)] {
+            assert_eq!(
+                MazeMap::from_layout_of(&d, RoomShape { cells, door }),
+                Err(MapError::BadShape { cells, door })
+            );
+        }
+        let big =
+            MazeMap::from_layout_of(&MazeLayout::Diagonal(100), RoomShape { cells: 64, door: 2 });
+        assert!(matches!(
+            big,
+            Err(MapError::TooManyRooms { n: 100, cells: 64 })
+        ));
     }
 
     #[test]
