@@ -355,3 +355,35 @@ mod diffusion {
         assert!(DiffusionConfig::profile("fast").is_err());
     }
 }
+
+#[test]
+fn hrm_with_the_authors_settings_learns_the_two_room_task() {
+    use ilg::baseline::hrm::HrmConfig;
+    use ilg::baseline::{HrmInfo, run_hrm};
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../examples/two-rooms.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let task = Task::parse(&path, &text).unwrap();
+    let info = HrmInfo {
+        header: ilg::run::RunHeader {
+            version: "test".into(),
+            command: vec![],
+            seed: 0,
+            task: task.name.clone(),
+            eval_episodes: 10,
+        },
+        // The fork's settings (parameter noise, critic L2, 50 updates per 100 steps, dense
+        // reward) at 64 units and a 40k-step budget.
+        hrm: HrmConfig {
+            hidden: 64,
+            budget_steps: 40_000,
+            eval_every: 20_000,
+            ..HrmConfig::default()
+        },
+    };
+    let dir = tmp("hrm-learns");
+    let r = run_hrm(&dir, Some((&task, &text, &info)), 200, &mut |_| true)
+        .unwrap()
+        .unwrap();
+    assert!(r.success_rate >= 0.9, "{r:?}");
+    std::fs::remove_dir_all(&dir).ok();
+}
