@@ -316,11 +316,11 @@ fn sizes_that_allocate_have_limits() {
     };
     let e = errors(&maze("{ room-grid = 1000000000 }")).to_string();
     assert!(
-        e.contains("more than the 256") && e.matches("error:").count() == 1,
+        e.contains("at most 256 rooms") && e.matches("error:").count() == 1,
         "{e}"
     );
     let e = errors(&maze("{ diagonal = 100000 }")).to_string();
-    assert!(e.contains("more than the 256"), "{e}");
+    assert!(e.contains("at most 256 rooms"), "{e}");
     let row = format!("\"{}\"", ".".repeat(5000));
     let e = errors(&maze(&format!("{{ map = [{row}] }}"))).to_string();
     assert!(e.contains("at most 4096 rows and 4096 columns"), "{e}");
