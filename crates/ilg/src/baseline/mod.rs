@@ -595,8 +595,12 @@ pub fn evaluate_saved_baseline(
             evaluate_on_route(&world, &task, &p, episodes)
         }
         RunKind::Hrm => {
+            let run_json = dir.join("run.json");
             let info: HrmInfo = serde_json::from_str(&info_text)
-                .map_err(|e| RunError::Dir(format!("{}: {e}", dir.join("run.json").display())))?;
+                .map_err(|e| RunError::Dir(format!("{}: {e}", run_json.display())))?;
+            info.hrm
+                .validate()
+                .map_err(|e| RunError::Dir(format!("{}: {e}", run_json.display())))?;
             let mt = MazeTask::new(&task).map_err(RunError::World)?;
             let rm = maze_reward_machine(&task, &mt)?;
             let (od, ad) = (mt.env.obs_dim(), mt.env.act_dim());
