@@ -601,8 +601,11 @@ pub fn evaluate_saved_baseline(
             info.hrm
                 .validate()
                 .map_err(|e| RunError::Dir(format!("{}: {e}", run_json.display())))?;
-            let mt = MazeTask::new(&task).map_err(RunError::World)?;
-            let rm = maze_reward_machine(&task, &mt)?;
+            let mt = world
+                .maze
+                .as_ref()
+                .ok_or_else(|| RunError::Task("HRM runs on point-maze tasks".into()))?;
+            let rm = maze_reward_machine(&task, mt)?;
             let (od, ad) = (mt.env.obs_dim(), mt.env.act_dim());
             let mut agent = HrmAgent::new(info.hrm.clone(), rm, od, ad, info.header.seed);
             let l = Loaded::read(&policy_path)?;

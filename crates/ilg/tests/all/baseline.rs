@@ -146,19 +146,11 @@ fn rce_end_to_end_is_the_one_edge_ilg_source_to_final() {
 #[test]
 fn hrm_stopped_and_resumed_equals_an_uninterrupted_run() {
     use ilg::baseline::hrm::HrmConfig;
-    use ilg::baseline::{HrmInfo, run_hrm};
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../examples/two-rooms.toml");
-    let text = std::fs::read_to_string(&path).unwrap();
-    let task = Task::parse(&path, &text).unwrap();
-    let info = HrmInfo {
-        header: ilg::run::RunHeader {
-            version: "test".into(),
-            command: vec![],
-            seed: 2,
-            task: task.name.clone(),
-            eval_episodes: 5,
-        },
-        hrm: HrmConfig {
+    use ilg::baseline::run_hrm;
+    let (task, text, info) = two_rooms_hrm(
+        2,
+        5,
+        HrmConfig {
             hidden: 16,
             meta_hidden: 8,
             batch_size: 16,
@@ -168,7 +160,7 @@ fn hrm_stopped_and_resumed_equals_an_uninterrupted_run() {
             eval_every: 500,
             ..HrmConfig::default()
         },
-    };
+    );
     let (a, b) = (tmp("hrm-a"), tmp("hrm-b"));
     let whole = run_hrm(&a, Some((&task, &text, &info)), 10, &mut |_| true)
         .unwrap()
@@ -359,31 +351,45 @@ mod diffusion {
 #[test]
 fn hrm_with_the_authors_settings_learns_the_two_room_task() {
     use ilg::baseline::hrm::HrmConfig;
-    use ilg::baseline::{HrmInfo, run_hrm};
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../examples/two-rooms.toml");
-    let text = std::fs::read_to_string(&path).unwrap();
-    let task = Task::parse(&path, &text).unwrap();
-    let info = HrmInfo {
-        header: ilg::run::RunHeader {
-            version: "test".into(),
-            command: vec![],
-            seed: 0,
-            task: task.name.clone(),
-            eval_episodes: 10,
-        },
-        // The fork's settings (parameter noise, critic L2, 50 updates per 100 steps, dense
-        // reward) at 64 units and a 40k-step budget.
-        hrm: HrmConfig {
+    use ilg::baseline::run_hrm;
+    // The fork's settings (parameter noise, critic L2, 50 updates per 100 steps, dense
+    // reward) at 64 units and a 40k-step budget.
+    let (task, text, info) = two_rooms_hrm(
+        0,
+        10,
+        HrmConfig {
             hidden: 64,
             budget_steps: 40_000,
             eval_every: 20_000,
             ..HrmConfig::default()
         },
-    };
+    );
     let dir = tmp("hrm-learns");
     let r = run_hrm(&dir, Some((&task, &text, &info)), 200, &mut |_| true)
         .unwrap()
         .unwrap();
     assert!(r.success_rate >= 0.9, "{r:?}");
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The two-room example task, its text, and the run.json settings of an HRM test run on it.
+fn two_rooms_hrm(
+    seed: u64,
+    eval_episodes: usize,
+    hrm: ilg::baseline::hrm::HrmConfig,
+) -> (Task, String, ilg::baseline::HrmInfo) {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../examples/two-rooms.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let task = Task::parse(&path, &text).unwrap();
+    let info = ilg::baseline::HrmInfo {
+        header: ilg::run::RunHeader {
+            version: "test".into(),
+            command: vec![],
+            seed,
+            task: task.name.clone(),
+            eval_episodes,
+        },
+        hrm,
+    };
+    (task, text, info)
 }

@@ -235,7 +235,12 @@ impl MazeMap {
 
     /// The paper's DiagonalMaze: room (r, c) exists iff |r + c − (N − 1)| ≤ 1.
     pub fn diagonal(n: usize) -> Self {
-        Self::rooms(n, |r, c| (r + c).abs_diff(n - 1) <= 1)
+        Self::diagonal_of(n, RoomShape::default())
+    }
+
+    /// The DiagonalMaze with rooms and doors of `shape`.
+    pub fn diagonal_of(n: usize, shape: RoomShape) -> Self {
+        Self::rooms_of(n, shape, |r, c| (r + c).abs_diff(n - 1) <= 1)
     }
 
     /// N×N rooms, all of them, every pair of 4-adjacent rooms joined (the Maze4x4 family).
@@ -278,10 +283,7 @@ impl MazeMap {
             {
                 return Err(MapError::TooLarge);
             }
-            MazeLayout::Diagonal(n) => {
-                let n = *n;
-                Self::rooms_of(n, shape, |r, c| (r + c).abs_diff(n - 1) <= 1)
-            }
+            MazeLayout::Diagonal(n) => Self::diagonal_of(*n, shape),
             MazeLayout::RoomGrid(n) => Self::rooms_of(*n, shape, |_, _| true),
             MazeLayout::Map(rows) => Self::from_text(rows)?,
         };
