@@ -3,7 +3,12 @@ answers one JSON request per line on stdin with one JSON line on stdout.
 
 Requests ("id" names an instance):
   {"op": "make", "id": k, "env": "Pendulum-v1", "kwargs": {...}}
-      -> {"obs_dim": n, "act_dim": m, "act_low": [...], "act_high": [...]}
+      -> {"obs_dim": n, "act_dim": m, "act_low": [...], "act_high": [...],
+          "obs_keys": [[name, size], ...]}
+      A Dict observation space (Gymnasium-Robotics' PointMaze, Fetch) is flattened: its Box
+      parts in the space's own key order (Gymnasium sorts the keys of a plain dict), nested
+      Dicts depth first with names joined by "."; obs_keys lists them in that order (empty
+      for a Box observation space).
   {"op": "reset", "id": k, "seed": s}             -> {"obs": [...]}
   {"op": "step", "id": k, "action": [...]}        -> {"obs": [...], "reward": r,
                                                       "terminated": b, "truncated": b}
@@ -25,6 +30,32 @@ def flat(x):
     return [float(v) for v in np.asarray(x, dtype=np.float64).ravel()]
 
 
+def layout(space, prefix=""):
+    """The (name, size) parts of an observation space, in the order flat_obs writes them."""
+    import gymnasium as gym
+
+    if isinstance(space, gym.spaces.Dict):
+        parts = []
+        for key, sub in space.spaces.items():
+            parts += layout(sub, f"{prefix}{key}.")
+        return parts
+    if isinstance(space, gym.spaces.Box):
+        return [(prefix[:-1], int(np.prod(space.shape)))]
+    raise ValueError(f"only Box and Dict-of-Box observation spaces are bridged, not {space}")
+
+
+def flat_obs(space, obs):
+    """The observation as one list of floats, Dict parts in layout's order."""
+    import gymnasium as gym
+
+    if isinstance(space, gym.spaces.Dict):
+        out = []
+        for key, sub in space.spaces.items():
+            out += flat_obs(sub, obs[key])
+        return out
+    return flat(obs)
+
+
 def main():
     import gymnasium as gym
 
@@ -42,17 +73,19 @@ def main():
                 space = env.action_space
                 if not isinstance(space, gym.spaces.Box):
                     raise ValueError(f"{req['env']}: only Box action spaces are bridged, not {space}")
+                parts = layout(env.observation_space)
                 envs[k] = env
-                obs_shape = env.observation_space.shape
                 rep = {
-                    "obs_dim": int(np.prod(obs_shape)),
+                    "obs_dim": sum(n for _, n in parts),
+                    "obs_keys": [[name, n] for name, n in parts if name],
                     "act_dim": int(np.prod(space.shape)),
                     "act_low": flat(space.low),
                     "act_high": flat(space.high),
                 }
             elif op == "reset":
-                obs, _ = envs[k].reset(seed=int(req["seed"]) % (2**63))
-                rep = {"obs": flat(obs)}
+                env = envs[k]
+                obs, _ = env.reset(seed=int(req["seed"]) % (2**63))
+                rep = {"obs": flat_obs(env.observation_space, obs)}
             elif op == "step":
                 env = envs[k]
                 action = np.asarray(req["action"], dtype=env.action_space.dtype).reshape(
@@ -60,15 +93,16 @@ def main():
                 )
                 obs, r, term, trunc, _ = env.step(action)
                 rep = {
-                    "obs": flat(obs),
+                    "obs": flat_obs(env.observation_space, obs),
                     "reward": float(r),
                     "terminated": bool(term),
                     "truncated": bool(trunc),
                 }
             elif op == "set":
-                u = envs[k].unwrapped
+                env = envs[k]
+                u = env.unwrapped
                 setattr(u, req["attr"], np.asarray(req["value"], dtype=np.float64))
-                rep = {"obs": flat(u._get_obs())} if hasattr(u, "_get_obs") else {}
+                rep = {"obs": flat_obs(env.observation_space, u._get_obs())} if hasattr(u, "_get_obs") else {}
             elif op == "close":
                 envs.pop(k).close()
                 rep = {}

@@ -5,10 +5,15 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{Context, Result};
+use ilg::env::Env;
+use ilg::env::any::AnyEnv;
+use ilg::env::config::EnvSpec;
+use ilg::env::gym::GymError;
 use ilg::planner::{Planner, Script, ScriptRunner, TraceView};
 use ilg::report::render::render_svg;
 use ilg::run::Run;
 use ilg::run::maze_task::MazeTask;
+use ilg::run::world::{TaskError, World};
 use ilg::spec::{LoadError, Task};
 
 /// `ilg check`.
@@ -17,8 +22,48 @@ pub fn check(task: &str) -> Result<ExitCode> {
     for w in &t.warnings {
         eprintln!("warning: {w}");
     }
+    // A Gymnasium task: make the env once, so that the boxes are checked against its
+    // observation and the layout of a Dict observation is shown (for bounds by key).
+    let layout = match &t.env {
+        Some(EnvSpec::Gymnasium(_)) => match World::new(&t) {
+            Ok(world) => {
+                // Illustrations files are read and checked by the teacher.
+                world
+                    .teacher(&t, 0)
+                    .with_context(|| format!("checking {task}'s illustrations files"))?;
+                Some(observation_layout(&world.env))
+            }
+            Err(TaskError::Gym(e @ (GymError::Spawn { .. } | GymError::Gone(_)))) => {
+                eprintln!("warning: the env was not made, so its observation is not checked: {e}");
+                None
+            }
+            Err(e) => return Err(e).context(format!("checking {task} against its env")),
+        },
+        _ => None,
+    };
     print!("ok: {}", t.summary());
+    if let Some(l) = layout {
+        print!("{l}");
+    }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `  observation …` lines: the size, and for a Dict space each key's components.
+fn observation_layout(env: &AnyEnv) -> String {
+    let AnyEnv::Gym(g) = env else {
+        return String::new();
+    };
+    let mut s = format!("  observation  {} values", g.obs_dim());
+    if g.obs_keys().is_empty() {
+        return s + " (a Box)\n";
+    }
+    s += ", a Dict flattened in this order:\n";
+    let mut at = 0;
+    for (k, n) in g.obs_keys() {
+        s += &format!("    {k:<20} {n:>3}  components {at}..{}\n", at + n);
+        at += n;
+    }
+    s
 }
 
 /// `ilg plan`.

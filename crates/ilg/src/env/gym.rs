@@ -196,6 +196,7 @@ pub struct GymEnv {
     act_dim: usize,
     low: Vec<f64>,
     high: Vec<f64>,
+    obs_keys: Vec<(String, usize)>,
 }
 
 #[derive(Deserialize)]
@@ -204,6 +205,8 @@ struct Made {
     act_dim: usize,
     act_low: Vec<f64>,
     act_high: Vec<f64>,
+    #[serde(default)]
+    obs_keys: Vec<(String, usize)>,
 }
 
 #[derive(Deserialize)]
@@ -251,6 +254,16 @@ impl GymEnv {
             )?;
             (id, parse::<Made>(&spec.id, rep)?)
         };
+        let parts: usize = made.obs_keys.iter().map(|(_, n)| n).sum();
+        if !made.obs_keys.is_empty() && parts != made.obs_dim {
+            return Err(GymError::Env {
+                env: spec.id.clone(),
+                message: format!(
+                    "the observation's keys add up to {parts} values where the env said {}",
+                    made.obs_dim
+                ),
+            });
+        }
         Ok(GymEnv {
             bridge,
             id,
@@ -258,6 +271,7 @@ impl GymEnv {
             act_dim: made.act_dim,
             low: made.act_low,
             high: made.act_high,
+            obs_keys: made.obs_keys,
             spec,
         })
     }
@@ -272,6 +286,18 @@ impl GymEnv {
             .lock()
             .expect("invariant: the bridge lock is not poisoned")
             .call(&self.spec.id, &req)
+    }
+
+    /// The registered id the env was made from.
+    pub fn spec_id(&self) -> &str {
+        &self.spec.id
+    }
+
+    /// For a Dict observation space, its parts (name, size) in the order the flattened
+    /// observation holds them (the space's key order, nested Dicts depth first with names
+    /// joined by "."); empty for a Box observation space.
+    pub fn obs_keys(&self) -> &[(String, usize)] {
+        &self.obs_keys
     }
 
     /// Action bounds (low, high) per component.

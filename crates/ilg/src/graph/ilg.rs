@@ -19,6 +19,10 @@ pub struct Vertex {
     pub name: String,
     /// Its definition for a simulated teacher, if the file gives one (the learner never sees it).
     pub landmark: Option<Landmark>,
+    /// A file of the user's own illustrations of it (`illustrations = "FILE"`, resolved against
+    /// the task file's folder), which the simulated box teacher hands out instead of exploring.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub illustrations: Option<std::path::PathBuf>,
 }
 
 /// A directed edge: a sub-task from one landmark to the next.

@@ -2,6 +2,7 @@
 //! teachers read them; the learner sees a landmark through illustrations and query answers.
 
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 
 /// A landmark definition, tagged by its kind (`landmark = { room = [2, 0] }`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -25,14 +26,101 @@ pub enum Landmark {
     /// `either` accepts both orders (StackChoice).
     Stack(StackOrder),
     /// Gymnasium: the observations with low[i] ≤ obs[i] ≤ high[i] for every component
-    /// (`landmark = { box = { low = [...], high = [...] } }`).
+    /// (`landmark = { box = { low = [...], high = [...] } }`, `inf` allowed), or, for a Dict
+    /// observation space, bounds on named parts with the rest unbounded
+    /// (`landmark = { box = { keys = { achieved_goal = { low = [...], high = [...] } } } }`).
     #[serde(rename = "box")]
     ObsBox {
-        /// Lower bounds, one per observation component.
+        /// Lower bounds, one per observation component (empty when `keys` is given).
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
         low: Vec<f64>,
-        /// Upper bounds, one per observation component.
+        /// Upper bounds, one per observation component (empty when `keys` is given).
+        #[serde(default, skip_serializing_if = "Vec::is_empty")]
         high: Vec<f64>,
+        /// Bounds on parts of a Dict observation, by key (`ilg check` lists the keys).
+        #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+        keys: BTreeMap<String, KeyBounds>,
     },
+}
+
+/// The bounds of one named part of a Dict observation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct KeyBounds {
+    /// Lower bounds, one per component of the part.
+    pub low: Vec<f64>,
+    /// Upper bounds, one per component of the part.
+    pub high: Vec<f64>,
+}
+
+/// Checks one list of box bounds: as many `low` as `high`, at least one, low ≤ high with no
+/// NaN (infinities allowed, but not an empty side such as low = +inf).
+pub fn check_bounds(low: &[f64], high: &[f64]) -> Result<(), String> {
+    if low.is_empty() || low.len() != high.len() {
+        return Err(format!(
+            "a box needs as many `low` as `high` bounds, at least one: got {} and {}",
+            low.len(),
+            high.len()
+        ));
+    }
+    match low
+        .iter()
+        .zip(high)
+        .position(|(l, h)| !(l <= h && *l < f64::INFINITY && *h > f64::NEG_INFINITY))
+    {
+        Some(i) => Err(format!(
+            "box component {i}: need low ≤ high (not NaN; inf allowed), got {} and {}",
+            low[i], high[i]
+        )),
+        None => Ok(()),
+    }
+}
+
+/// A `box` landmark's bounds over the whole flattened observation: `low`/`high` as written, or
+/// for bounds by key, each part placed where `obs_keys` (name, size, in order) puts it and
+/// every other component unbounded. The error names the unknown key or the wrong size.
+pub fn resolve_box(
+    low: &[f64],
+    high: &[f64],
+    keys: &BTreeMap<String, KeyBounds>,
+    obs_keys: &[(String, usize)],
+) -> Result<(Vec<f64>, Vec<f64>), String> {
+    if keys.is_empty() {
+        return Ok((low.to_vec(), high.to_vec()));
+    }
+    if obs_keys.is_empty() {
+        return Err(
+            "bounds by `keys` need a Dict observation space; this env's is a Box (give `low` \
+             and `high` over the whole observation)"
+                .into(),
+        );
+    }
+    let dim: usize = obs_keys.iter().map(|(_, n)| n).sum();
+    let (mut lo, mut hi) = (vec![f64::NEG_INFINITY; dim], vec![f64::INFINITY; dim]);
+    for (key, b) in keys {
+        let mut at = 0;
+        let Some((_, n)) = obs_keys.iter().find(|(k, n)| {
+            at += n;
+            k == key
+        }) else {
+            let names: Vec<&str> = obs_keys.iter().map(|(k, _)| k.as_str()).collect();
+            return Err(format!(
+                "no observation key `{key}` (the env's keys, in order: {})",
+                names.join(", ")
+            ));
+        };
+        let start = at - n;
+        if b.low.len() != *n || b.high.len() != *n {
+            return Err(format!(
+                "key `{key}` has {n} components, its bounds {} and {}",
+                b.low.len(),
+                b.high.len()
+            ));
+        }
+        lo[start..at].copy_from_slice(&b.low);
+        hi[start..at].copy_from_slice(&b.high);
+    }
+    Ok((lo, hi))
 }
 
 impl Landmark {

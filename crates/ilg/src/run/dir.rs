@@ -242,6 +242,20 @@ pub fn create(
     info: &impl Serialize,
     subdirs: &[&str],
 ) -> Result<RunLock, RunError> {
+    create_with_files(dir, kind, task_text, info, subdirs, &[])
+}
+
+/// [`create`], with copies of `files` (name inside the run directory, source path) made with
+/// it: the files a run reads again on resume (a task's illustrations files), so that the run
+/// does not depend on where its task file was.
+pub fn create_with_files(
+    dir: &Path,
+    kind: RunKind,
+    task_text: &str,
+    info: &impl Serialize,
+    subdirs: &[&str],
+    files: &[(String, std::path::PathBuf)],
+) -> Result<RunLock, RunError> {
     ensure_new(dir)?;
     let name = dir
         .file_name()
@@ -262,6 +276,19 @@ pub fn create(
         std::fs::create_dir_all(making.join(s)).map_err(io(&making))?;
     }
     write_atomic(&making.join("task.toml"), task_text.as_bytes())?;
+    for (name, src) in files {
+        let to = making.join(name);
+        if let Some(p) = to.parent() {
+            std::fs::create_dir_all(p).map_err(io(p))?;
+        }
+        if let Err(e) = std::fs::copy(src, &to) {
+            std::fs::remove_dir_all(&making).ok();
+            return Err(RunError::Dir(format!(
+                "cannot copy {} into the run: {e}",
+                src.display()
+            )));
+        }
+    }
     #[derive(Serialize)]
     struct Tagged<'a, T> {
         kind: RunKind,

@@ -235,12 +235,13 @@ impl Run {
         dir::ensure_new(dir)?;
         // Build everything first, so a task that cannot run leaves no directory behind.
         let mut run = Self::fresh(task, info, dir)?;
-        run.lock = Some(dir::create(
+        run.lock = Some(dir::create_with_files(
             dir,
             RunKind::Ilg,
             task_text,
             &run.info,
             &["checkpoints"],
+            &illustration_copies(&run.task),
         )?);
         Ok(run)
     }
@@ -698,6 +699,26 @@ impl Run {
     }
 }
 
+/// Where a run keeps the copy of vertex `v`'s illustrations file `file` (the extension kept:
+/// it names the format).
+fn illustration_copy(v: usize, file: &Path) -> String {
+    let ext = file
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
+    format!("illustrations/v{v}.{ext}")
+}
+
+/// The illustrations files of `task` to copy into its run (name in the run, source).
+fn illustration_copies(task: &Task) -> Vec<(String, PathBuf)> {
+    (task.ilg.vertices.iter().enumerate())
+        .filter_map(|(v, x)| {
+            let f = x.illustrations.as_ref()?;
+            Some((illustration_copy(v, f), f.clone()))
+        })
+        .collect()
+}
+
 /// The task and settings of the ILG-Learn run in `dir` (task.toml with run.json's settings,
 /// which pass the task file's checks again: run.json is a file a user can edit).
 fn open_settings(dir: &Path) -> Result<(Task, RunInfo), RunError> {
@@ -710,6 +731,12 @@ fn open_settings(dir: &Path) -> Result<(Task, RunInfo), RunError> {
         .map_err(|e| RunError::Dir(format!("{}: {e}", dir.join("run.json").display())))?;
     let text = read("task.toml")?;
     let mut task = Task::parse(&dir.join("task.toml"), &text)?;
+    // Illustrations files: the run's own copies, made when it was created.
+    for (v, x) in task.ilg.vertices.iter_mut().enumerate() {
+        if let Some(f) = &mut x.illustrations {
+            *f = dir.join(illustration_copy(v, f));
+        }
+    }
     task.planner = info.planner.clone();
     task.learner = info.learner.clone();
     // run.json is a file a user can edit: its settings pass the task file's checks again.

@@ -13,8 +13,9 @@ use crate::env::gym::{GymEnv, GymError, GymSpec};
 use crate::env::maze::MapError;
 #[cfg(feature = "stack")]
 use crate::graph::{Cube, StackOrder};
-use crate::graph::{Ilg, Landmark, VertexId};
+use crate::graph::{Ilg, Landmark, VertexId, resolve_box};
 use crate::spec::Task;
+use crate::teacher::given;
 use crate::teacher::maze::LandmarkError;
 use crate::teacher::region::{AnyTeacher, BoxTeacher, Region};
 
@@ -60,6 +61,22 @@ pub enum TaskError {
     /// `[env.gymnasium] kwargs` that JSON cannot carry.
     #[error("[env.gymnasium] kwargs: {0}")]
     Kwargs(String),
+    /// A vertex's illustrations file that cannot be used.
+    #[error("the illustrations of vertex \"{vertex}\": {message}")]
+    Illustrations {
+        /// The vertex.
+        vertex: String,
+        /// What is wrong, naming the file.
+        message: String,
+    },
+    /// A box landmark by keys that the env's Dict observation does not have.
+    #[error("the box of vertex \"{vertex}\": {message}")]
+    BoxKeys {
+        /// The vertex.
+        vertex: String,
+        /// What is wrong.
+        message: String,
+    },
     /// A box landmark whose size is not the env's observation size.
     #[error(
         "the box of vertex \"{vertex}\" has {components} components; {env}'s observation has {obs}"
@@ -124,15 +141,31 @@ fn cube_index(c: Cube) -> usize {
     }
 }
 
-fn gym_regions(ilg: &Ilg) -> Vec<Option<Region>> {
+/// Each vertex's `box` landmark as a region of `env`'s flattened observation (bounds by key
+/// placed where the env's Dict layout puts them); the error names the vertex.
+fn gym_regions(ilg: &Ilg, env: &GymEnv) -> Result<Vec<Option<Region>>, TaskError> {
     ilg.vertices
         .iter()
         .map(|v| match &v.landmark {
-            Some(Landmark::ObsBox { low, high }) => Some(Region::Box {
-                low: low.clone(),
-                high: high.clone(),
-            }),
-            _ => None,
+            Some(Landmark::ObsBox { low, high, keys }) => {
+                let (low, high) =
+                    resolve_box(low, high, keys, env.obs_keys()).map_err(|message| {
+                        TaskError::BoxKeys {
+                            vertex: v.name.clone(),
+                            message,
+                        }
+                    })?;
+                if low.len() != env.obs_dim() {
+                    return Err(TaskError::BoxSize {
+                        vertex: v.name.clone(),
+                        components: low.len(),
+                        env: env.spec_id().to_string(),
+                        obs: env.obs_dim(),
+                    });
+                }
+                Ok(Some(Region::Box { low, high }))
+            }
+            _ => Ok(None),
         })
         .collect()
 }
@@ -146,12 +179,6 @@ impl World {
                     .ilg
                     .shortest_path_to_final()
                     .ok_or(TaskError::NoFinal)?;
-                let regions = gym_regions(&task.ilg);
-                for &v in &route[1..] {
-                    if regions[v].is_none() {
-                        return Err(TaskError::NoLandmark(task.ilg.name(v).to_string()));
-                    }
-                }
                 let kwargs = serde_json::to_value(&g.kwargs)
                     .map_err(|e| TaskError::Kwargs(e.to_string()))?;
                 let Value::Object(kwargs) = kwargs else {
@@ -162,16 +189,10 @@ impl World {
                     kwargs,
                     rescale_actions: g.rescale_actions,
                 })?;
-                for (v, r) in regions.iter().enumerate() {
-                    if let Some(Region::Box { low, .. }) = r
-                        && low.len() != env.obs_dim()
-                    {
-                        return Err(TaskError::BoxSize {
-                            vertex: task.ilg.name(v).to_string(),
-                            components: low.len(),
-                            env: g.id.clone(),
-                            obs: env.obs_dim(),
-                        });
+                let regions = gym_regions(&task.ilg, &env)?;
+                for &v in &route[1..] {
+                    if regions[v].is_none() {
+                        return Err(TaskError::NoLandmark(task.ilg.name(v).to_string()));
                     }
                 }
                 Ok(World {
@@ -252,15 +273,67 @@ impl World {
         }
         match &self.maze {
             Some(mt) => mt.teacher(task, seed).map(AnyTeacher::Maze),
-            None => Ok(AnyTeacher::Box(
-                BoxTeacher::new(
+            None => {
+                let mut t = BoxTeacher::new(
                     task.ilg.vertices.iter().map(|v| v.name.clone()).collect(),
                     self.regions.clone(),
                     seed,
                 )
-                .exploring(self.env.clone(), self.horizon),
-            )),
+                .exploring(self.env.clone(), self.horizon);
+                for (v, vertex) in task.ilg.vertices.iter().enumerate() {
+                    if let Some(file) = &vertex.illustrations {
+                        t = t.with_given(v, self.given_illustrations(task, v, file)?);
+                    }
+                }
+                Ok(AnyTeacher::Box(t))
+            }
         }
+    }
+
+    /// The observations of vertex `v`'s illustrations file, checked: the env's observation
+    /// size, inside the landmark, at least `planner.illustrations` of them.
+    fn given_illustrations(
+        &self,
+        task: &Task,
+        v: VertexId,
+        file: &std::path::Path,
+    ) -> Result<Vec<Vec<f64>>, TaskError> {
+        let name = task.ilg.name(v);
+        let fail = |message: String| TaskError::Illustrations {
+            vertex: name.to_string(),
+            message,
+        };
+        let rows = given::load(file, self.env.obs_dim()).map_err(|e| fail(e.to_string()))?;
+        if let Some(region) = &self.regions[v]
+            && let Some(i) = rows.iter().position(|r| !region.contains(r, &[]))
+        {
+            let outside = match region {
+                Region::Box { low, high } => (0..low.len())
+                    .find(|&j| !(low[j] <= rows[i][j] && rows[i][j] <= high[j]))
+                    .map(|j| {
+                        format!(
+                            " (component {j} is {}, the box {}..{})",
+                            rows[i][j], low[j], high[j]
+                        )
+                    })
+                    .unwrap_or_default(),
+                _ => String::new(),
+            };
+            return Err(fail(format!(
+                "{}: observation {} is outside the landmark{outside}",
+                file.display(),
+                i + 1
+            )));
+        }
+        let want = task.planner.illustration_count;
+        if rows.len() < want {
+            return Err(fail(format!(
+                "{}: {} observations; planner.illustration_count asks for {want}",
+                file.display(),
+                rows.len()
+            )));
+        }
+        Ok(rows)
     }
 
     /// `episodes` evaluation rollouts over the task's evaluation horizon from the fixed

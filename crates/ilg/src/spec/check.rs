@@ -5,6 +5,7 @@
 use crate::env::config::{EnvSpec, MazeLocation, MazeSpec};
 use crate::env::maze::{MapError, MazeMap};
 use crate::graph::Landmark;
+use crate::graph::check_bounds;
 
 /// Checks that `landmark` makes sense in `env`: its kind, and for mazes that it names a room
 /// or free cell of the map.
@@ -32,25 +33,20 @@ pub fn check_landmark(env: &EnvSpec, landmark: &Landmark) -> Result<(), String> 
         (EnvSpec::RobosuiteStack(_), _) => {
             Err("a robosuite-stack task takes `grasp` or `stack` landmarks".into())
         }
-        (EnvSpec::Gymnasium(_), Landmark::ObsBox { low, high }) => {
-            if low.is_empty() || low.len() != high.len() {
-                return Err(format!(
-                    "a box needs as many `low` as `high` bounds, at least one: got {} and {}",
-                    low.len(),
-                    high.len()
-                ));
+        (EnvSpec::Gymnasium(_), Landmark::ObsBox { low, high, keys }) => {
+            if keys.is_empty() {
+                return check_bounds(low, high);
             }
-            match low
-                .iter()
-                .zip(high)
-                .position(|(l, h)| !(l.is_finite() && h.is_finite() && l <= h))
-            {
-                Some(i) => Err(format!(
-                    "box component {i}: need finite low ≤ high, got {} and {}",
-                    low[i], high[i]
-                )),
-                None => Ok(()),
+            if !low.is_empty() || !high.is_empty() {
+                return Err(
+                    "a box takes either `low` and `high` or `keys`, not both (components no key \
+                     names are unbounded)"
+                        .into(),
+                );
             }
+            keys.iter().try_for_each(|(k, b)| {
+                check_bounds(&b.low, &b.high).map_err(|m| format!("key `{k}`: {m}"))
+            })
         }
         (EnvSpec::Gymnasium(_), _) => Err("a gymnasium task takes `box` landmarks".into()),
     }

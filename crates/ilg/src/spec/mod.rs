@@ -74,6 +74,28 @@ pub enum LoadError {
     Invalid(#[from] SpecErrors),
 }
 
+/// Why `illustrations = "FILE"` cannot stand in a task of `env`, if it cannot: only the
+/// Gymnasium box teacher reads such files (the maze and Stack teachers make their own), and the
+/// file's extension names its format.
+fn illustrations_file_error(file: &str, env: Option<&EnvSpec>) -> Option<String> {
+    if !matches!(env, Some(EnvSpec::Gymnasium(_))) {
+        return Some(
+            "an illustrations file is read by the Gymnasium box teacher; point-maze and Stack \
+             teachers make their own illustrations"
+                .into(),
+        );
+    }
+    let ext = Path::new(file)
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase());
+    match ext.as_deref() {
+        Some("csv" | "jsonl" | "npy") => None,
+        _ => Some(format!(
+            "\"{file}\": give a .csv, .jsonl or .npy file (one observation per row)"
+        )),
+    }
+}
+
 /// The largest task (or sweep) file read, in bytes: a task file is a page of TOML; anything
 /// near this is a mistake (a log or a data file named by accident).
 pub const MAX_FILE_BYTES: u64 = 16 << 20;
@@ -129,6 +151,7 @@ struct IlgRaw {
 struct VertexRaw {
     name: Spanned<String>,
     landmark: Option<Spanned<Landmark>>,
+    illustrations: Option<Spanned<String>>,
 }
 
 #[derive(Deserialize)]
@@ -243,9 +266,24 @@ impl Task {
                 continue;
             }
             index.insert(name, vertices.len());
+            let illustrations = v.illustrations.as_ref().and_then(|f| {
+                let why =
+                    illustrations_file_error(f.get_ref(), raw.env.as_ref().map(|e| e.get_ref()));
+                if let Some(msg) = why {
+                    errors.push(at(
+                        Some(f.span()),
+                        format!("illustrations of vertex \"{name}\": {msg}"),
+                    ));
+                    return None;
+                }
+                // Relative to the task file's folder, as a user reads it.
+                let base = file.parent().unwrap_or(Path::new(""));
+                Some(base.join(f.get_ref()))
+            });
             vertices.push(Vertex {
                 name: name.to_string(),
                 landmark: v.landmark.as_ref().map(|l| l.get_ref().clone()),
+                illustrations,
             });
         }
         if raw.ilg.vertices.is_empty() {

@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::graph::VertexId;
 
+pub mod given;
 pub mod maze;
 pub mod region;
 pub mod remote;

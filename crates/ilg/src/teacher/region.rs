@@ -71,6 +71,9 @@ pub struct BoxTeacher {
     regions: Vec<Option<Region>>,
     seed: u64,
     explore: Option<Explorer>,
+    /// A user's own illustrations per vertex (`illustrations = "FILE"`), used instead of
+    /// exploring.
+    given: Vec<Option<Vec<Vec<f64>>>>,
 }
 
 impl std::fmt::Debug for BoxTeacher {
@@ -80,6 +83,14 @@ impl std::fmt::Debug for BoxTeacher {
             .field("regions", &self.regions)
             .field("seed", &self.seed)
             .field("explores", &self.explore.is_some())
+            .field(
+                "given",
+                &self
+                    .given
+                    .iter()
+                    .map(|g| g.as_ref().map(Vec::len))
+                    .collect::<Vec<_>>(),
+            )
             .finish()
     }
 }
@@ -153,12 +164,22 @@ impl BoxTeacher {
     /// A teacher of the vertices `names`, whose landmarks are `regions` (boxes), drawing
     /// illustrations from `seed`.
     pub fn new(names: Vec<String>, regions: Vec<Option<Region>>, seed: u64) -> Self {
+        let given = vec![None; names.len()];
         BoxTeacher {
             names,
             regions,
             seed,
             explore: None,
+            given,
         }
+    }
+
+    /// The same teacher illustrating vertex `v` with `observations` (a user's own, checked by
+    /// the caller): each request gets `count` of them, drawn without replacement by the
+    /// request's seed.
+    pub fn with_given(mut self, v: VertexId, observations: Vec<Vec<f64>>) -> Self {
+        self.given[v] = Some(observations);
+        self
     }
 
     /// The same teacher illustrating with real observations of `env`, found by rollouts of
@@ -211,6 +232,23 @@ impl Teacher for BoxTeacher {
             });
         };
         let mut rng = ChaCha8Rng::seed_from_u64(request_seed(self.seed, v, path));
+        if let Some(given) = &self.given[v] {
+            if given.len() < count {
+                return Err(TeacherError::Unknown {
+                    vertex: self.names[v].clone(),
+                    reason: format!(
+                        "{count} illustrations asked for; its illustrations file has {}",
+                        given.len()
+                    ),
+                });
+            }
+            let mut order: Vec<usize> = (0..given.len()).collect();
+            for i in 0..count {
+                let j = rng.random_range(i..order.len());
+                order.swap(i, j);
+            }
+            return Ok(order[..count].iter().map(|&i| given[i].clone()).collect());
+        }
         if let Some(x) = &mut self.explore {
             // Twice as many rollouts as asked, so that even the choice among them is random.
             let want = count.saturating_mul(2);
@@ -236,6 +274,14 @@ impl Teacher for BoxTeacher {
             }
             found.truncate(count);
             return Ok(found);
+        }
+        if low.iter().chain(high).any(|b| !b.is_finite()) {
+            return Err(TeacherError::Unknown {
+                vertex: self.names[v].clone(),
+                reason: "its box has an infinite bound, so it cannot be illustrated by points \
+                         drawn in it; give the teacher an env to explore"
+                    .into(),
+            });
         }
         Ok((0..count)
             .map(|_| {
