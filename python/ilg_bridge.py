@@ -14,6 +14,9 @@ Requests ("id" names an instance):
                                                       "terminated": b, "truncated": b}
   {"op": "set", "id": k, "attr": "state", "value": [...]}   sets env.unwrapped.<attr>
       (a float array) and returns {"obs": [...]} if the env has _get_obs, else {}
+  {"op": "observe", "id": k, "state": [...]}     -> {"obs": [...]}: puts the env in `state` and
+      reads its observation: a MuJoCo env's qpos then qvel (set_state), else the unwrapped
+      env's `state` attribute (classic control, e.g. Pendulum's [theta, theta_dot])
   {"op": "close", "id": k}                        -> {}
 Any failure answers {"error": "..."} and the process keeps serving. Floats are written with
 repr, which round-trips float64 exactly.
@@ -103,6 +106,27 @@ def main():
                 u = env.unwrapped
                 setattr(u, req["attr"], np.asarray(req["value"], dtype=np.float64))
                 rep = {"obs": flat_obs(env.observation_space, u._get_obs())} if hasattr(u, "_get_obs") else {}
+            elif op == "observe":
+                env = envs[k]
+                u = env.unwrapped
+                state = np.asarray(req["state"], dtype=np.float64)
+                if hasattr(u, "model") and hasattr(u, "set_state"):
+                    nq, nv = u.model.nq, u.model.nv
+                    if state.shape != (nq + nv,):
+                        raise ValueError(
+                            f"a state of {state.size} values; this MuJoCo env's is qpos ({nq}) then qvel ({nv})"
+                        )
+                    u.set_state(state[:nq], state[nq:])
+                elif hasattr(u, "state"):
+                    old = np.asarray(u.state, dtype=np.float64)
+                    if old.shape != state.shape:
+                        raise ValueError(f"a state of {state.size} values; this env's `state` has {old.size}")
+                    u.state = state
+                else:
+                    raise ValueError("this env cannot be put in a state (no MuJoCo set_state, no `state`)")
+                if not hasattr(u, "_get_obs"):
+                    raise ValueError("this env cannot say the observation of a state (no _get_obs)")
+                rep = {"obs": flat_obs(env.observation_space, u._get_obs())}
             elif op == "close":
                 envs.pop(k).close()
                 rep = {}

@@ -4,7 +4,11 @@
 //! planner's estimation rollouts need). Requests and answers are JSON lines; floats cross
 //! exactly (Python writes `repr`, serde_json reads with `float_roundtrip`).
 //!
-//! The interpreter is `$ILG_PYTHON` if set, else `python3`; it needs `gymnasium` and `numpy`.
+//! The interpreter is `$ILG_PYTHON` if set, else `scripts/setup-gym`'s `target/gym-venv` if it
+//! exists, else `python3`; it needs `gymnasium` and `numpy` (and whatever package registers
+//! the env: an id `module:Env-v0` imports `module` first, e.g.
+//! `gymnasium_robotics:PointMaze_UMaze-v3`). A Dict observation space is flattened in its own
+//! key order ([`GymEnv::obs_keys`]).
 
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
@@ -38,7 +42,7 @@ pub struct GymSpec {
 pub enum GymError {
     /// The interpreter could not be started.
     #[error(
-        "cannot start the Gymnasium bridge with `{python}`: {cause} (set ILG_PYTHON to a Python with gymnasium and numpy)"
+        "cannot start the Gymnasium bridge with `{python}`: {cause} (run scripts/setup-gym, or set ILG_PYTHON to a Python with gymnasium and numpy)"
     )]
     Spawn {
         /// The interpreter.
@@ -99,9 +103,26 @@ fn read_lines(stdout: ChildStdout, tx: Sender<std::io::Result<String>>) {
     }
 }
 
+/// The bridge's Python: `$ILG_PYTHON`, else the venv `scripts/setup-gym` makes
+/// (`target/gym-venv`, found among this executable's ancestor folders, as `target/release/ilg`
+/// sits in `target`), else `python3`.
+fn bridge_python() -> String {
+    if let Ok(p) = std::env::var("ILG_PYTHON") {
+        return p;
+    }
+    let exe = std::env::current_exe().ok();
+    for dir in exe.iter().flat_map(|e| e.ancestors().skip(1).take(3)) {
+        let p = dir.join("gym-venv/bin/python");
+        if p.is_file() {
+            return p.to_string_lossy().into_owned();
+        }
+    }
+    "python3".into()
+}
+
 impl Bridge {
     fn spawn() -> Result<Self, GymError> {
-        let python = std::env::var("ILG_PYTHON").unwrap_or_else(|_| "python3".into());
+        let python = bridge_python();
         let mut child = Command::new(&python)
             .args(["-u", "-c", SCRIPT])
             .stdin(Stdio::piped())
@@ -234,9 +255,9 @@ impl GymEnv {
     pub fn new(spec: GymSpec) -> Result<Self, GymError> {
         Self::make(Arc::new(Mutex::new(Bridge::spawn()?)), spec).map_err(|e| match e {
             // A bridge that dies on its first request most likely lacks its packages.
-            GymError::Gone(m) => {
-                GymError::Gone(format!("{m}; is gymnasium installed for ILG_PYTHON?"))
-            }
+            GymError::Gone(m) => GymError::Gone(format!(
+                "{m}; is gymnasium installed for it? (scripts/setup-gym makes a venv with it)"
+            )),
             e => e,
         })
     }
@@ -358,6 +379,17 @@ impl GymEnv {
         obs: &mut [f64],
     ) -> Result<(), GymError> {
         let rep = self.call(json!({"op": "set", "id": self.id, "attr": attr, "value": value}))?;
+        let o: Observed = parse(&self.spec.id, rep)?;
+        self.write_obs(&o.obs, obs)
+    }
+}
+
+impl GymEnv {
+    /// Puts the env in `state` and writes the observation there (a MuJoCo env's qpos then
+    /// qvel, else the unwrapped env's `state`, e.g. Pendulum's [θ, θ̇]): illustrations given as
+    /// states. The env must have been reset once.
+    pub fn observe_state(&mut self, state: &[f64], obs: &mut [f64]) -> Result<(), GymError> {
+        let rep = self.call(json!({"op": "observe", "id": self.id, "state": state}))?;
         let o: Observed = parse(&self.spec.id, rep)?;
         self.write_obs(&o.obs, obs)
     }

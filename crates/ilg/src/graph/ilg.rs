@@ -23,6 +23,10 @@ pub struct Vertex {
     /// the task file's folder), which the simulated box teacher hands out instead of exploring.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub illustrations: Option<std::path::PathBuf>,
+    /// The file holds env states, not observations (`illustration_states = "FILE"`): the
+    /// teacher puts the env in each and hands out the observation there.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub illustrations_are_states: bool,
 }
 
 /// A directed edge: a sub-task from one landmark to the next.

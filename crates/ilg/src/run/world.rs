@@ -303,7 +303,11 @@ impl World {
             vertex: name.to_string(),
             message,
         };
-        let rows = given::load(file, self.env.obs_dim()).map_err(|e| fail(e.to_string()))?;
+        let rows = if task.ilg.vertices[v].illustrations_are_states {
+            self.observe_states(file).map_err(fail)?
+        } else {
+            given::load(file, Some(self.env.obs_dim())).map_err(|e| fail(e.to_string()))?
+        };
         if let Some(region) = &self.regions[v]
             && let Some(i) = rows.iter().position(|r| !region.contains(r, &[]))
         {
@@ -320,7 +324,7 @@ impl World {
                 _ => String::new(),
             };
             return Err(fail(format!(
-                "{}: observation {} is outside the landmark{outside}",
+                "{}: row {} is outside the landmark{outside}",
                 file.display(),
                 i + 1
             )));
@@ -334,6 +338,27 @@ impl World {
             )));
         }
         Ok(rows)
+    }
+
+    /// The observations of the env states in `file` (`illustration_states`), each read by
+    /// putting an instance of the env in the state.
+    fn observe_states(&self, file: &std::path::Path) -> Result<Vec<Vec<f64>>, String> {
+        let states = given::load(file, None).map_err(|e| e.to_string())?;
+        let AnyEnv::Gym(g) = &self.env else {
+            return Err("only a Gymnasium env can be put in a state".into());
+        };
+        let mut env = g.try_clone().map_err(|e| e.to_string())?;
+        let mut obs = vec![0.0; env.obs_dim()];
+        env.try_reset(0, &mut obs).map_err(|e| e.to_string())?;
+        states
+            .iter()
+            .enumerate()
+            .map(|(i, s)| {
+                env.observe_state(s, &mut obs)
+                    .map(|()| obs.clone())
+                    .map_err(|e| format!("{}: row {}: {e}", file.display(), i + 1))
+            })
+            .collect()
     }
 
     /// `episodes` evaluation rollouts over the task's evaluation horizon from the fixed

@@ -152,6 +152,7 @@ struct VertexRaw {
     name: Spanned<String>,
     landmark: Option<Spanned<Landmark>>,
     illustrations: Option<Spanned<String>>,
+    illustration_states: Option<Spanned<String>>,
 }
 
 #[derive(Deserialize)]
@@ -266,7 +267,17 @@ impl Task {
                 continue;
             }
             index.insert(name, vertices.len());
-            let illustrations = v.illustrations.as_ref().and_then(|f| {
+            if let (Some(_), Some(st)) = (&v.illustrations, &v.illustration_states) {
+                errors.push(at(
+                    Some(st.span()),
+                    format!(
+                        "vertex \"{name}\" has both `illustrations` and `illustration_states`: give one"
+                    ),
+                ));
+            }
+            let illustrations_are_states = v.illustration_states.is_some();
+            let given = v.illustrations.as_ref().or(v.illustration_states.as_ref());
+            let illustrations = given.and_then(|f| {
                 let why =
                     illustrations_file_error(f.get_ref(), raw.env.as_ref().map(|e| e.get_ref()));
                 if let Some(msg) = why {
@@ -284,6 +295,7 @@ impl Task {
                 name: name.to_string(),
                 landmark: v.landmark.as_ref().map(|l| l.get_ref().clone()),
                 illustrations,
+                illustrations_are_states,
             });
         }
         if raw.ilg.vertices.is_empty() {

@@ -1,4 +1,5 @@
-//! A user's own illustrations of a landmark (`illustrations = "FILE"` on a vertex): observations
+//! A user's own illustrations of a landmark: observations (`illustrations = "FILE"` on a
+//! vertex) or env states the bridge turns into observations (`illustration_states = "FILE"`),
 //! read from a CSV, JSON-lines or NumPy `.npy` file, each checked against the observation size
 //! and the landmark's region before a run starts.
 //!
@@ -25,9 +26,9 @@ pub struct GivenError {
     pub message: String,
 }
 
-/// The observations in `path`, each of `obs_dim` finite values; the error names the file and
-/// the row.
-pub fn load(path: &Path, obs_dim: usize) -> Result<Vec<Vec<f64>>, GivenError> {
+/// The rows in `path`, each of `dim` finite values (or, with `dim` None, as many as the first
+/// row); the error names the file and the row.
+pub fn load(path: &Path, dim: Option<usize>) -> Result<Vec<Vec<f64>>, GivenError> {
     let fail = |message: String| GivenError {
         file: path.display().to_string(),
         message,
@@ -59,17 +60,21 @@ pub fn load(path: &Path, obs_dim: usize) -> Result<Vec<Vec<f64>>, GivenError> {
     if rows.is_empty() {
         return Err(fail("no observations in it".into()));
     }
+    let (dim, what) = match dim {
+        Some(d) => (d, "the env's observation has"),
+        None => (rows[0].len(), "the first row has"),
+    };
     for (i, r) in rows.iter().enumerate() {
-        if r.len() != obs_dim {
+        if r.len() != dim {
             return Err(fail(format!(
-                "observation {} has {} values; the env's observation has {obs_dim}",
+                "row {} has {} values; {what} {dim}",
                 i + 1,
                 r.len()
             )));
         }
         if let Some(j) = r.iter().position(|x| !x.is_finite()) {
             return Err(fail(format!(
-                "observation {} component {j} is {}, not a finite number",
+                "row {} component {j} is {}, not a finite number",
                 i + 1,
                 r[j]
             )));
@@ -212,7 +217,8 @@ mod tests {
             .collect();
         let npy4 = file("b.NPY", &npy("<f4", "(2, 3)", &f4));
         for p in [csv, jsonl, npy8, npy4] {
-            assert_eq!(load(&p, 3).unwrap(), want, "{}", p.display());
+            assert_eq!(load(&p, Some(3)).unwrap(), want, "{}", p.display());
+            assert_eq!(load(&p, None).unwrap(), want, "{}", p.display());
         }
     }
 
@@ -229,7 +235,7 @@ mod tests {
             (
                 "inf.csv",
                 b"1,2,3\n1,inf,3\n",
-                &["observation 2 component 1", "finite"],
+                &["row 2 component 1", "finite"],
             ),
             ("empty.jsonl", b"\n\n", &["no observations"]),
             (
@@ -242,7 +248,7 @@ mod tests {
         ];
         for (name, bytes, wants) in cases {
             let p = file(name, bytes);
-            let e = load(&p, 3).unwrap_err().to_string();
+            let e = load(&p, Some(3)).unwrap_err().to_string();
             assert!(e.contains(name), "{e}");
             for w in wants {
                 assert!(e.contains(w), "{name}: {e}");
@@ -252,7 +258,9 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("/no/such/obs.csv"), "{e}");
-        let e = load(&std::env::temp_dir(), 3).unwrap_err().to_string();
+        let e = load(&std::env::temp_dir(), Some(3))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("not a regular file"), "{e}");
     }
 }

@@ -262,3 +262,329 @@ fn box_illustrations_are_real_observations_inside_the_box() {
         "{e}"
     );
 }
+
+/// Can the bridge's Python import Gymnasium-Robotics (for its Dict-observation PointMaze)?
+/// `.ci/run` installs it, and with `ILG_REQUIRE_GYM` set its absence is a failure.
+fn robotics_available() -> bool {
+    if !available() {
+        return false;
+    }
+    let python = std::env::var("ILG_PYTHON").unwrap_or_else(|_| "python3".into());
+    let ok = std::process::Command::new(&python)
+        .args(["-c", "import gymnasium_robotics, mujoco"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !ok {
+        assert!(
+            std::env::var_os("ILG_REQUIRE_GYM").is_none(),
+            "ILG_REQUIRE_GYM is set but `{python}` cannot import gymnasium_robotics and mujoco"
+        );
+        eprintln!("skipped: `{python}` cannot import gymnasium_robotics (set ILG_PYTHON)");
+    }
+    ok
+}
+
+const POINT_MAZE: &str = "gymnasium_robotics:PointMaze_UMaze-v3";
+
+/// A Dict observation (PointMaze: achieved_goal, desired_goal, observation) is flattened in
+/// the space's key order, and the layout says where each key is.
+#[test]
+fn dict_observations_are_flattened_in_key_order() {
+    if !robotics_available() {
+        return;
+    }
+    let mut env = GymEnv::new(GymSpec {
+        id: POINT_MAZE.into(),
+        kwargs: Default::default(),
+        rescale_actions: false,
+    })
+    .unwrap();
+    let keys: Vec<(&str, usize)> = env
+        .obs_keys()
+        .iter()
+        .map(|(k, n)| (k.as_str(), *n))
+        .collect();
+    assert_eq!(
+        keys,
+        [
+            ("achieved_goal", 2),
+            ("desired_goal", 2),
+            ("observation", 4)
+        ]
+    );
+    assert_eq!(env.obs_dim(), 8);
+    let mut obs = [0.0; 8];
+    env.reset(3, &mut obs);
+    for t in 0..20 {
+        // achieved_goal is the ball's position, the first two components of `observation`.
+        assert_eq!(obs[0..2], obs[4..6], "step {t}: {obs:?}");
+        env.step(&[0.7, -0.3], &mut obs);
+    }
+    assert!(obs[6].abs() + obs[7].abs() > 0.0, "it moved: {obs:?}");
+    // Pendulum's observation is a Box: no keys.
+    assert!(pendulum().obs_keys().is_empty());
+}
+
+/// A one-edge PointMaze task whose landmark is `landmark` (TOML).
+fn point_maze_task(landmark: &str, extra: &str) -> String {
+    format!(
+        "name = \"UMazeCorner\"\n\
+         [env.gymnasium]\nid = \"{POINT_MAZE}\"\n\
+         [ilg]\nsource = \"S\"\n\
+         [[ilg.vertex]]\nname = \"S\"\n\
+         [[ilg.vertex]]\nname = \"G\"\nlandmark = {landmark}\n{extra}\n\
+         [[ilg.edge]]\nfrom = \"S\"\nto = \"G\"\n\
+         [planner]\nepisode_length = 100\n"
+    )
+}
+
+/// Bounds by key land where the Dict layout puts the key, the rest unbounded; an unknown key,
+/// a wrong size, or keys on a Box observation are errors naming the vertex and the cause.
+#[test]
+fn boxes_by_key_follow_the_dict_layout() {
+    if !robotics_available() {
+        return;
+    }
+    use ilg::run::world::World;
+    use ilg::spec::Task;
+    use ilg::teacher::region::Region;
+    let parse = |src: &str| Task::parse(std::path::Path::new("t.toml"), src).unwrap();
+    let task = parse(&point_maze_task(
+        "{ box = { keys = { achieved_goal = { low = [0.5, -1.5], high = [1.5, -0.5] } } } }",
+        "",
+    ));
+    let world = World::new(&task).unwrap();
+    let inf = f64::INFINITY;
+    assert_eq!(
+        world.regions[1],
+        Some(Region::Box {
+            low: [vec![0.5, -1.5], vec![-inf; 6]].concat(),
+            high: [vec![1.5, -0.5], vec![inf; 6]].concat(),
+        })
+    );
+    let err = |landmark: &str| match World::new(&parse(&point_maze_task(landmark, ""))) {
+        Ok(_) => panic!("{landmark} was accepted"),
+        Err(e) => e.to_string(),
+    };
+    let e = err("{ box = { keys = { position = { low = [0.0], high = [1.0] } } } }");
+    assert!(
+        e.contains("\"G\"")
+            && e.contains("`position`")
+            && e.contains("achieved_goal, desired_goal, observation"),
+        "{e}"
+    );
+    let e = err("{ box = { keys = { observation = { low = [0.0], high = [1.0] } } } }");
+    assert!(e.contains("`observation` has 4 components"), "{e}");
+    let pendulum = std::fs::read_to_string(
+        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../../examples/pendulum-upright.toml"),
+    )
+    .unwrap()
+    .replace(
+        "{ box = { low = [0.95, -0.32, -1.0], high = [1.0, 0.32, 1.0] } }",
+        "{ box = { keys = { theta = { low = [0.0], high = [1.0] } } } }",
+    );
+    match World::new(&parse(&pendulum)) {
+        Ok(_) => panic!("keys on a Box observation were accepted"),
+        Err(e) => assert!(
+            e.to_string().contains("need a Dict observation space"),
+            "{e}"
+        ),
+    }
+}
+
+/// `illustrations = "FILE"`: the teacher hands out the file's observations (the same for the
+/// same request, only rows of the file), the run keeps a copy and resumes without the original;
+/// a row outside the box, too few rows or a wrong length stop the run before it starts, naming
+/// the vertex, the file and the row.
+#[test]
+fn an_illustrations_file_is_what_the_teacher_hands_out() {
+    if !available() {
+        return;
+    }
+    use ilg::run::Run;
+    use ilg::teacher::Teacher;
+    let dir = std::env::temp_dir().join(format!("ilg-gym-given-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    std::fs::create_dir_all(&dir).unwrap();
+    // Twelve upright observations: cos θ, sin θ, θ̇ with |θ| ≤ 0.3.
+    let rows: Vec<[f64; 3]> = (0..12)
+        .map(|i| {
+            let th = -0.3 + 0.05 * i as f64;
+            [th.cos(), th.sin(), 0.1 * (i as f64 - 6.0)]
+        })
+        .collect();
+    let csv: String = rows
+        .iter()
+        .map(|r| format!("{},{},{}\n", r[0], r[1], r[2]))
+        .collect();
+    std::fs::write(dir.join("upright.csv"), format!("cos,sin,dtheta\n{csv}")).unwrap();
+    let text = std::fs::read_to_string(
+        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../../examples/pendulum-upright.toml"),
+    )
+    .unwrap()
+    .replace(
+        "name = \"upright\"",
+        "name = \"upright\"\nillustrations = \"upright.csv\"",
+    );
+    let task_path = dir.join("task.toml");
+    std::fs::write(&task_path, &text).unwrap();
+    let task = ilg::spec::Task::resolve(task_path.to_str().unwrap()).unwrap();
+    assert_eq!(
+        task.ilg.vertices[1].illustrations,
+        Some(dir.join("upright.csv"))
+    );
+
+    let world = ilg::run::world::World::new(&task).unwrap();
+    let mut t = world.teacher(&task, 9).unwrap();
+    let got = t.request_illustration(1, &[0], 10).unwrap();
+    assert_eq!(got.len(), 10);
+    for o in &got {
+        assert!(
+            rows.iter().any(|r| r[..] == o[..]),
+            "{o:?} is not a row of the file"
+        );
+    }
+    let mut distinct = got.clone();
+    distinct.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    distinct.dedup();
+    assert_eq!(distinct.len(), 10, "drawn without replacement");
+    assert_eq!(
+        world
+            .teacher(&task, 9)
+            .unwrap()
+            .request_illustration(1, &[0], 10)
+            .unwrap(),
+        got
+    );
+
+    // A run keeps its own copy: it resumes after the original is gone.
+    let run_dir = dir.join("run");
+    {
+        let mut run = pendulum_like_run(&task, &text, &run_dir);
+        assert!(run.step().unwrap().is_some());
+    }
+    assert!(run_dir.join("illustrations/v1.csv").is_file());
+    std::fs::remove_file(dir.join("upright.csv")).unwrap();
+    let mut resumed = Run::open(&run_dir).unwrap();
+    assert!(resumed.step().unwrap().is_some());
+
+    let bad = |body: &str, wants: &[&str]| {
+        std::fs::write(dir.join("upright.csv"), body).unwrap();
+        let task = ilg::spec::Task::resolve(task_path.to_str().unwrap()).unwrap();
+        let world = ilg::run::world::World::new(&task).unwrap();
+        let e = match world.teacher(&task, 9) {
+            Ok(_) => panic!("{body:?} was accepted"),
+            Err(e) => e.to_string(),
+        };
+        for w in wants.iter().chain(&["\"upright\"", "upright.csv"]) {
+            assert!(e.contains(w), "{e}");
+        }
+    };
+    bad(&csv.replace("\n", ",0\n"), &["row 1 has 4 values", "has 3"]);
+    bad(
+        &format!("{csv}-1,0,0\n"),
+        &["row 13 is outside", "component 0 is -1"],
+    );
+    bad(
+        &csv.lines().take(4).collect::<Vec<_>>().join("\n"),
+        &["4 observations", "asks for 10"],
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// A run of `task` (text `text`) with tiny settings in `dir`.
+fn pendulum_like_run(task: &ilg::spec::Task, text: &str, dir: &std::path::Path) -> ilg::run::Run {
+    use ilg::run::{Run, RunInfo};
+    let mut task = task.clone();
+    for o in [
+        "planner.interval_length=400",
+        "planner.budget_steps=2000",
+        "planner.estimation_queries=2",
+        "learner.hidden=16",
+        "learner.batch_size=16",
+        "learner.random_steps=100",
+    ] {
+        task.apply_override(o).unwrap();
+    }
+    let info = RunInfo {
+        header: ilg::run::RunHeader {
+            version: "test".into(),
+            command: vec![],
+            seed: 4,
+            task: task.name.clone(),
+            eval_episodes: 2,
+        },
+        overrides: vec![],
+        planner: task.planner.clone(),
+        learner: task.learner.clone(),
+        kernels: String::new(),
+        teacher: "simulated".into(),
+    };
+    Run::create(task, text, info, dir).unwrap()
+}
+
+/// `illustration_states = "FILE"`: each row is an env state (Pendulum's [θ, θ̇]); the teacher
+/// hands out the observation the env gives in it. A state of the wrong size is an error naming
+/// the file and the row.
+#[test]
+fn illustration_states_become_the_envs_observations() {
+    if !available() {
+        return;
+    }
+    use ilg::teacher::Teacher;
+    let dir = std::env::temp_dir().join(format!("ilg-gym-states-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    std::fs::create_dir_all(&dir).unwrap();
+    let states: Vec<[f64; 2]> = (0..10)
+        .map(|i| [0.03 * i as f64 - 0.15, 0.1 * i as f64 - 0.5])
+        .collect();
+    let jsonl: String = states
+        .iter()
+        .map(|s| format!("[{}, {}]\n", s[0], s[1]))
+        .collect();
+    std::fs::write(dir.join("upright.jsonl"), &jsonl).unwrap();
+    let text = std::fs::read_to_string(
+        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../../examples/pendulum-upright.toml"),
+    )
+    .unwrap()
+    .replace(
+        "name = \"upright\"",
+        "name = \"upright\"\nillustration_states = \"upright.jsonl\"",
+    );
+    let task_path = dir.join("task.toml");
+    std::fs::write(&task_path, &text).unwrap();
+    let task = ilg::spec::Task::resolve(task_path.to_str().unwrap()).unwrap();
+    assert!(task.ilg.vertices[1].illustrations_are_states);
+    let world = ilg::run::world::World::new(&task).unwrap();
+    let got = world
+        .teacher(&task, 2)
+        .unwrap()
+        .request_illustration(1, &[0], 10)
+        .unwrap();
+    for o in &got {
+        // Pendulum's observation is float32: [cos θ, sin θ, θ̇].
+        let s = states
+            .iter()
+            .find(|s| (s[1] - o[2]).abs() < 1e-6)
+            .unwrap_or_else(|| panic!("{o:?} is no state's observation"));
+        assert!(
+            (o[0] - s[0].cos()).abs() < 1e-6 && (o[1] - s[0].sin()).abs() < 1e-6,
+            "{o:?} vs {s:?}"
+        );
+    }
+    std::fs::write(dir.join("upright.jsonl"), "[0.1, 0.2, 0.3]\n").unwrap();
+    let task = ilg::spec::Task::resolve(task_path.to_str().unwrap()).unwrap();
+    let world = ilg::run::world::World::new(&task).unwrap();
+    let e = match world.teacher(&task, 2) {
+        Ok(_) => panic!("a state of 3 values was accepted"),
+        Err(e) => e.to_string(),
+    };
+    assert!(
+        e.contains("upright.jsonl: row 1") && e.contains("`state` has 2"),
+        "{e}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -261,6 +261,69 @@ fn gymnasium_boxes_are_checked() {
     assert_one(&src, line_of(&src, "box"), &["\"A\"", "point-maze"]);
     let good = with("{ box = { low = [0.9, -0.3, -1.0], high = [1.0, 0.3, 1.0] } }");
     Task::parse(Path::new("good.toml"), &good).unwrap();
+    // Infinite bounds are allowed, an empty side is not.
+    let good = with("{ box = { low = [0.9, -inf, -1.0], high = [1.0, inf, 1.0] } }");
+    Task::parse(Path::new("good.toml"), &good).unwrap();
+    let src = with("{ box = { low = [inf], high = [inf] } }");
+    assert_one(
+        &src,
+        line_of(&src, "box"),
+        &["\"A\"", "component 0", "low ≤ high"],
+    );
+    // Bounds by key: either keys or low/high, each key's bounds checked.
+    let good =
+        with("{ box = { keys = { achieved_goal = { low = [0.0, 0.0], high = [1.0, 1.0] } } } }");
+    Task::parse(Path::new("good.toml"), &good).unwrap();
+    let src = with(
+        "{ box = { low = [0.0], high = [1.0], keys = { a = { low = [0.0], high = [1.0] } } } }",
+    );
+    assert_one(&src, line_of(&src, "box"), &["\"A\"", "not both"]);
+    let src = with("{ box = { keys = { a = { low = [2.0], high = [1.0] } } } }");
+    assert_one(
+        &src,
+        line_of(&src, "box"),
+        &["\"A\"", "key `a`", "low ≤ high"],
+    );
+    let src = with("{ box = { keys = { a = { low = [0.0], hi = [1.0] } } } }");
+    assert_one(&src, line_of(&src, "box"), &["hi"]);
+}
+
+#[test]
+fn illustrations_files_are_checked() {
+    let gym = "\n[env.gymnasium]\nid = \"Pendulum-v1\"\n";
+    let with = |file: &str, env: &str| {
+        format!(
+            "{}{env}",
+            GOOD.replace(
+                "name = \"A\"",
+                &format!("name = \"A\"\nillustrations = \"{file}\"")
+            )
+        )
+    };
+    let t = Task::parse(Path::new("tasks/good.toml"), &with("ill/a.jsonl", gym)).unwrap();
+    let a = t.ilg.vertices.iter().find(|v| v.name == "A").unwrap();
+    assert_eq!(
+        a.illustrations.as_deref(),
+        Some(Path::new("tasks/ill/a.jsonl"))
+    );
+    let src = with("a.txt", gym);
+    assert_one(
+        &src,
+        line_of(&src, "a.txt"),
+        &["\"A\"", ".csv, .jsonl or .npy"],
+    );
+    let maze = "\n[env.point-maze]\nlayout = { diagonal = 3 }\nstart = { room = [2, 0] }\n";
+    let src = with("a.csv", maze);
+    assert_one(
+        &src,
+        line_of(&src, "a.csv"),
+        &["\"A\"", "Gymnasium box teacher"],
+    );
+    let src = with("a.csv", gym).replace(
+        "illustrations = \"a.csv\"",
+        "illustrations = \"a.csv\"\nillustration_states = \"s.csv\"",
+    );
+    assert_one(&src, line_of(&src, "s.csv"), &["\"A\"", "give one"]);
 }
 
 #[test]
