@@ -228,7 +228,7 @@ mod tests {
             (
                 "ragged.csv",
                 b"1,2,3\n4,5\n",
-                &["observation 2 has 2 values", "has 3"],
+                &["row 2 has 2 values", "has 3"],
             ),
             ("words.csv", b"a,b,c\n1,2,3\nx,2,3\n", &["line 3"]),
             ("nan.jsonl", b"[1, 2, 3]\n[1, NaN, 3]\n", &["line 2"]),
@@ -254,7 +254,11 @@ mod tests {
                 assert!(e.contains(w), "{name}: {e}");
             }
         }
-        let e = load(Path::new("/no/such/obs.csv"), 3)
+        let e = load(&file("short.csv", b"1,2,3\n4,5\n"), None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("row 2 has 2 values; the first row has 3"), "{e}");
+        let e = load(Path::new("/no/such/obs.csv"), Some(3))
             .unwrap_err()
             .to_string();
         assert!(e.contains("/no/such/obs.csv"), "{e}");
