@@ -2301,3 +2301,55 @@ fn baseline_diffusion_trains_resumes_and_tables() {
     assert!(!gym.exists());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `ilg check` of a Gymnasium task makes the env: it prints the observation's layout (a Dict's
+/// keys in order), reads the illustrations files, and a box of the wrong size is an error.
+#[test]
+fn check_of_a_gymnasium_task_shows_the_observation_and_reads_illustrations() {
+    if !gym_available() {
+        eprintln!("skipped: no gymnasium (set ILG_PYTHON)");
+        return;
+    }
+    let out = ilg(&["check", "examples/gym/reacher-tip.toml"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(text.contains("observation  10 values (a Box)"), "{text}");
+    let out = ilg(&["check", "examples/gym/point-maze-medium-via.toml"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{text}{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for line in [
+        "a Dict flattened in this order",
+        "achieved_goal          2  components 0..2",
+        "observation            4  components 4..8",
+    ] {
+        assert!(text.contains(line), "{line:?} in {text}");
+    }
+    let dir = std::env::temp_dir().join(format!("ilg-cli-check-gym-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bad = std::fs::read_to_string(root().join("examples/gym/reacher-tip.toml"))
+        .unwrap()
+        .replace(
+            "illustration_states = \"reacher-at-target.jsonl\"",
+            "illustrations = \"tip.csv\"",
+        );
+    std::fs::write(dir.join("t.toml"), bad).unwrap();
+    std::fs::write(dir.join("tip.csv"), "1,2,3\n").unwrap();
+    let out = ilg(&["check", dir.join("t.toml").to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("\"tip-at-target\"")
+            && err.contains("tip.csv")
+            && err.contains("row 1 has 3 values"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -1,0 +1,26 @@
+"""Writes reacher-at-target.jsonl: Reacher-v5 states (qpos then qvel, 8 values) with the
+fingertip exactly on the target and the arm at rest, for `illustration_states` in
+reacher-tip.toml. Targets are drawn as Reacher-v5 draws them (uniform in the 0.2-radius disk);
+the joint angles come from the two-link inverse kinematics (link lengths 0.1 and 0.11, the
+model's), elbow up or down at random. Deterministic: `python make_reacher_states.py`.
+"""
+
+import json
+import math
+import random
+
+L1, L2 = 0.1, 0.11
+rng = random.Random(0)
+rows = []
+while len(rows) < 200:
+    tx, ty = rng.uniform(-0.2, 0.2), rng.uniform(-0.2, 0.2)
+    r = math.hypot(tx, ty)
+    if r >= 0.2 or r <= abs(L2 - L1) + 1e-3:
+        continue
+    c = (r * r - L1 * L1 - L2 * L2) / (2 * L1 * L2)
+    q1 = math.acos(max(-1.0, min(1.0, c))) * rng.choice([-1.0, 1.0])
+    q0 = math.atan2(ty, tx) - math.atan2(L2 * math.sin(q1), L1 + L2 * math.cos(q1))
+    rows.append([q0, q1, tx, ty, 0.0, 0.0, 0.0, 0.0])
+with open("reacher-at-target.jsonl", "w") as f:
+    for row in rows:
+        f.write(json.dumps(row) + "\n")
