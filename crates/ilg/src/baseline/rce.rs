@@ -60,7 +60,8 @@ pub fn end_to_end_task(
     let mut doc: toml::Table = toml::from_str(text).map_err(|e| err(e.to_string()))?;
     let vertex = |v: usize| -> Result<toml::Value, BaselineError> {
         let name = task.ilg.name(v);
-        doc.get("ilg")
+        let mut x = doc
+            .get("ilg")
             .and_then(|i| i.get("vertex"))
             .and_then(|vs| vs.as_array())
             .and_then(|vs| {
@@ -68,7 +69,19 @@ pub fn end_to_end_task(
                     .find(|x| x.get("name").and_then(|n| n.as_str()) == Some(name))
             })
             .cloned()
-            .ok_or_else(|| err(format!("vertex \"{name}\" is not in the task file's [ilg]")))
+            .ok_or_else(|| err(format!("vertex \"{name}\" is not in the task file's [ilg]")))?;
+        // An illustrations file as the task resolved it (relative to its own file), since the
+        // derived task lives elsewhere.
+        if let (Some(f), Some(t)) = (&task.ilg.vertices[v].illustrations, x.as_table_mut()) {
+            let key = if task.ilg.vertices[v].illustrations_are_states {
+                "illustration_states"
+            } else {
+                "illustrations"
+            };
+            let abs = std::path::absolute(f).unwrap_or_else(|_| f.clone());
+            t.insert(key.into(), abs.to_string_lossy().into_owned().into());
+        }
+        Ok(x)
     };
     let (sv, gv) = (vertex(s)?, vertex(g)?);
     let (sn, gn) = (task.ilg.name(s).to_string(), task.ilg.name(g).to_string());

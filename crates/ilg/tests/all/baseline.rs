@@ -99,6 +99,29 @@ fn bc_settings_are_checked_by_name() {
     assert!(c.validate().unwrap_err().to_string().contains("bc.demos"));
 }
 
+/// The final landmark's illustrations file stays the task's own (resolved against the task
+/// file's folder) in the derived task, which is parsed from elsewhere.
+#[test]
+fn rce_end_to_end_keeps_the_final_landmarks_illustrations_file() {
+    use ilg::baseline::rce::{RceVariant, end_to_end_task};
+    let text = std::fs::read_to_string(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../examples/gym/reacher-tip.toml"),
+    )
+    .unwrap();
+    let task = Task::parse(Path::new("/data/tasks/reacher.toml"), &text).unwrap();
+    let want = Path::new("/data/tasks/reacher-at-target.jsonl");
+    assert_eq!(task.ilg.vertices[1].illustrations.as_deref(), Some(want));
+    let derived = end_to_end_task(&task, &text, 10, RceVariant::Plain).unwrap();
+    let t = Task::parse(Path::new("/elsewhere/derived.toml"), &derived).unwrap();
+    let g = t.ilg.finals[0];
+    assert_eq!(
+        t.ilg.vertices[g].illustrations.as_deref(),
+        Some(want),
+        "{derived}"
+    );
+    assert!(t.ilg.vertices[g].illustrations_are_states);
+}
+
 #[test]
 fn rce_end_to_end_is_the_one_edge_ilg_source_to_final() {
     use ilg::baseline::rce::{RceVariant, end_to_end_task};
