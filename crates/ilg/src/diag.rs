@@ -5,6 +5,27 @@ use std::fmt;
 use std::ops::Range;
 use std::path::{Path, PathBuf};
 
+/// The bytes of the regular file at `path` (not a FIFO or a device, which could block forever)
+/// of at most `max_bytes`; the error says what is wrong, for the caller to prefix with the file.
+/// Task files, sweep files and illustrations files are read through it.
+pub fn read_bounded(path: &Path, max_bytes: u64, what: &str) -> Result<Vec<u8>, String> {
+    let meta = std::fs::metadata(path).map_err(|e| e.to_string())?;
+    if !meta.is_file() {
+        return Err("not a regular file".into());
+    }
+    if meta.len() > max_bytes {
+        return Err(format!(
+            "{} bytes, more than the {max_bytes} {what} may have",
+            meta.len()
+        ));
+    }
+    let bytes = std::fs::read(path).map_err(|e| e.to_string())?;
+    if bytes.len() as u64 > max_bytes {
+        return Err("grew past the size limit while being read".into());
+    }
+    Ok(bytes)
+}
+
 /// One problem found in a task file.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Diagnostic {

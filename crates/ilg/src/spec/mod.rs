@@ -104,20 +104,7 @@ pub const MAX_FILE_BYTES: u64 = 16 << 20;
 /// could block forever) of at most [`MAX_FILE_BYTES`], in UTF-8. The error names the file.
 pub fn read_task_text(path: &Path) -> Result<String, String> {
     let fail = |what: String| format!("cannot read {}: {what}", path.display());
-    let meta = std::fs::metadata(path).map_err(|e| fail(e.to_string()))?;
-    if !meta.is_file() {
-        return Err(fail("not a regular file".into()));
-    }
-    if meta.len() > MAX_FILE_BYTES {
-        return Err(fail(format!(
-            "{} bytes, more than the {MAX_FILE_BYTES} a task file may have",
-            meta.len()
-        )));
-    }
-    let bytes = std::fs::read(path).map_err(|e| fail(e.to_string()))?;
-    if bytes.len() as u64 > MAX_FILE_BYTES {
-        return Err(fail("grew past the size limit while being read".into()));
-    }
+    let bytes = crate::diag::read_bounded(path, MAX_FILE_BYTES, "a task file").map_err(fail)?;
     String::from_utf8(bytes).map_err(|e| fail(format!("not UTF-8 ({e})")))
 }
 

@@ -33,17 +33,8 @@ pub fn load(path: &Path, dim: Option<usize>) -> Result<Vec<Vec<f64>>, GivenError
         file: path.display().to_string(),
         message,
     };
-    let meta = std::fs::metadata(path).map_err(|e| fail(e.to_string()))?;
-    if !meta.is_file() {
-        return Err(fail("not a regular file".into()));
-    }
-    if meta.len() > MAX_FILE_BYTES {
-        return Err(fail(format!(
-            "{} bytes, more than the {MAX_FILE_BYTES} allowed",
-            meta.len()
-        )));
-    }
-    let bytes = std::fs::read(path).map_err(|e| fail(e.to_string()))?;
+    let bytes =
+        crate::diag::read_bounded(path, MAX_FILE_BYTES, "an illustrations file").map_err(fail)?;
     let ext = path
         .extension()
         .map(|e| e.to_string_lossy().to_ascii_lowercase())

@@ -10,17 +10,24 @@ use ilg::env::gym::{GymEnv, GymError, GymSpec};
 use serde::Deserialize;
 
 fn available() -> bool {
+    python_imports(&["gymnasium", "numpy"])
+}
+
+/// Can the bridge's Python (`$ILG_PYTHON`, else `python3`) import `modules`? If not, the test
+/// says it skipped, unless `ILG_REQUIRE_GYM` is set (`.ci/run`), when that is a failure.
+fn python_imports(modules: &[&str]) -> bool {
     let python = std::env::var("ILG_PYTHON").unwrap_or_else(|_| "python3".into());
+    let names = modules.join(", ");
     let ok = std::process::Command::new(&python)
-        .args(["-c", "import gymnasium, numpy"])
+        .args(["-c", &format!("import {names}")])
         .output()
         .is_ok_and(|o| o.status.success());
     if !ok {
         assert!(
             std::env::var_os("ILG_REQUIRE_GYM").is_none(),
-            "ILG_REQUIRE_GYM is set but `{python}` cannot import gymnasium and numpy"
+            "ILG_REQUIRE_GYM is set but `{python}` cannot import {names}"
         );
-        eprintln!("skipped: `{python}` cannot import gymnasium and numpy (set ILG_PYTHON)");
+        eprintln!("skipped: `{python}` cannot import {names} (set ILG_PYTHON)");
     }
     ok
 }
@@ -143,21 +150,34 @@ fn bridge_failures_name_the_env_and_the_cause() {
 
 /// `examples/pendulum-upright.toml` with tiny settings, as a run in `dir`.
 fn pendulum_run(dir: &std::path::Path) -> ilg::run::Run {
-    use ilg::run::{Run, RunInfo};
-    use ilg::spec::Task;
     let path = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("../../examples/pendulum-upright.toml");
     let text = std::fs::read_to_string(&path).unwrap();
-    let mut task = Task::parse(&path, &text).unwrap();
+    let task = ilg::spec::Task::parse(&path, &text).unwrap();
+    tiny_run(&task, &text, dir, &[600, 3600, 3, 200], 3)
+}
+
+/// A run of `task` (file text `text`) in `dir`, seed 4, 16 units, with `[interval_length,
+/// budget_steps, estimation_queries, random_steps]` and `eval_episodes`.
+fn tiny_run(
+    task: &ilg::spec::Task,
+    text: &str,
+    dir: &std::path::Path,
+    settings: &[u64; 4],
+    eval_episodes: usize,
+) -> ilg::run::Run {
+    use ilg::run::{Run, RunInfo};
+    let mut task = task.clone();
+    let [interval, budget, queries, random] = settings;
     for o in [
-        "planner.interval_length=600",
-        "planner.budget_steps=3600",
-        "planner.estimation_queries=3",
-        "learner.hidden=16",
-        "learner.batch_size=16",
-        "learner.random_steps=200",
+        format!("planner.interval_length={interval}"),
+        format!("planner.budget_steps={budget}"),
+        format!("planner.estimation_queries={queries}"),
+        "learner.hidden=16".into(),
+        "learner.batch_size=16".into(),
+        format!("learner.random_steps={random}"),
     ] {
-        task.apply_override(o).unwrap();
+        task.apply_override(&o).unwrap();
     }
     let info = RunInfo {
         header: ilg::run::RunHeader {
@@ -165,7 +185,7 @@ fn pendulum_run(dir: &std::path::Path) -> ilg::run::Run {
             command: vec![],
             seed: 4,
             task: task.name.clone(),
-            eval_episodes: 3,
+            eval_episodes,
         },
         overrides: vec![],
         planner: task.planner.clone(),
@@ -173,7 +193,7 @@ fn pendulum_run(dir: &std::path::Path) -> ilg::run::Run {
         kernels: String::new(),
         teacher: "simulated".into(),
     };
-    Run::create(task, &text, info, dir).unwrap()
+    Run::create(task, text, info, dir).unwrap()
 }
 
 #[test]
@@ -266,22 +286,7 @@ fn box_illustrations_are_real_observations_inside_the_box() {
 /// Can the bridge's Python import Gymnasium-Robotics (for its Dict-observation PointMaze)?
 /// `.ci/run` installs it, and with `ILG_REQUIRE_GYM` set its absence is a failure.
 fn robotics_available() -> bool {
-    if !available() {
-        return false;
-    }
-    let python = std::env::var("ILG_PYTHON").unwrap_or_else(|_| "python3".into());
-    let ok = std::process::Command::new(&python)
-        .args(["-c", "import gymnasium_robotics, mujoco"])
-        .output()
-        .is_ok_and(|o| o.status.success());
-    if !ok {
-        assert!(
-            std::env::var_os("ILG_REQUIRE_GYM").is_none(),
-            "ILG_REQUIRE_GYM is set but `{python}` cannot import gymnasium_robotics and mujoco"
-        );
-        eprintln!("skipped: `{python}` cannot import gymnasium_robotics (set ILG_PYTHON)");
-    }
-    ok
+    available() && python_imports(&["gymnasium_robotics", "mujoco"])
 }
 
 const POINT_MAZE: &str = "gymnasium_robotics:PointMaze_UMaze-v3";
@@ -393,6 +398,33 @@ fn boxes_by_key_follow_the_dict_layout() {
     }
 }
 
+/// A fresh temporary folder (named after `name`) holding `file` with `body` and a copy of
+/// `examples/pendulum-upright.toml` whose "upright" vertex has `key = "file"`: the folder, the
+/// task file and its text.
+fn pendulum_task_with(
+    name: &str,
+    key: &str,
+    file: &str,
+    body: &str,
+) -> (std::path::PathBuf, std::path::PathBuf, String) {
+    let dir = std::env::temp_dir().join(format!("ilg-gym-{name}-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join(file), body).unwrap();
+    let text = std::fs::read_to_string(
+        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../../examples/pendulum-upright.toml"),
+    )
+    .unwrap()
+    .replace(
+        "name = \"upright\"",
+        &format!("name = \"upright\"\n{key} = \"{file}\""),
+    );
+    let task_path = dir.join("task.toml");
+    std::fs::write(&task_path, &text).unwrap();
+    (dir, task_path, text)
+}
+
 /// `illustrations = "FILE"`: the teacher hands out the file's observations (the same for the
 /// same request, only rows of the file), the run keeps a copy and resumes without the original;
 /// a row outside the box, too few rows or a wrong length stop the run before it starts, naming
@@ -404,9 +436,6 @@ fn an_illustrations_file_is_what_the_teacher_hands_out() {
     }
     use ilg::run::Run;
     use ilg::teacher::Teacher;
-    let dir = std::env::temp_dir().join(format!("ilg-gym-given-{}", std::process::id()));
-    std::fs::remove_dir_all(&dir).ok();
-    std::fs::create_dir_all(&dir).unwrap();
     // Twelve upright observations: cos θ, sin θ, θ̇ with |θ| ≤ 0.3.
     let rows: Vec<[f64; 3]> = (0..12)
         .map(|i| {
@@ -418,18 +447,12 @@ fn an_illustrations_file_is_what_the_teacher_hands_out() {
         .iter()
         .map(|r| format!("{},{},{}\n", r[0], r[1], r[2]))
         .collect();
-    std::fs::write(dir.join("upright.csv"), format!("cos,sin,dtheta\n{csv}")).unwrap();
-    let text = std::fs::read_to_string(
-        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("../../examples/pendulum-upright.toml"),
-    )
-    .unwrap()
-    .replace(
-        "name = \"upright\"",
-        "name = \"upright\"\nillustrations = \"upright.csv\"",
+    let (dir, task_path, text) = pendulum_task_with(
+        "given",
+        "illustrations",
+        "upright.csv",
+        &format!("cos,sin,dtheta\n{csv}"),
     );
-    let task_path = dir.join("task.toml");
-    std::fs::write(&task_path, &text).unwrap();
     let task = ilg::spec::Task::resolve(task_path.to_str().unwrap()).unwrap();
     assert_eq!(
         task.ilg.vertices[1].illustrations,
@@ -462,7 +485,7 @@ fn an_illustrations_file_is_what_the_teacher_hands_out() {
     // A run keeps its own copy: it resumes after the original is gone.
     let run_dir = dir.join("run");
     {
-        let mut run = pendulum_like_run(&task, &text, &run_dir);
+        let mut run = tiny_run(&task, &text, &run_dir, &[400, 2000, 2, 100], 2);
         assert!(run.step().unwrap().is_some());
     }
     assert!(run_dir.join("illustrations/v1.csv").is_file());
@@ -494,37 +517,6 @@ fn an_illustrations_file_is_what_the_teacher_hands_out() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
-/// A run of `task` (text `text`) with tiny settings in `dir`.
-fn pendulum_like_run(task: &ilg::spec::Task, text: &str, dir: &std::path::Path) -> ilg::run::Run {
-    use ilg::run::{Run, RunInfo};
-    let mut task = task.clone();
-    for o in [
-        "planner.interval_length=400",
-        "planner.budget_steps=2000",
-        "planner.estimation_queries=2",
-        "learner.hidden=16",
-        "learner.batch_size=16",
-        "learner.random_steps=100",
-    ] {
-        task.apply_override(o).unwrap();
-    }
-    let info = RunInfo {
-        header: ilg::run::RunHeader {
-            version: "test".into(),
-            command: vec![],
-            seed: 4,
-            task: task.name.clone(),
-            eval_episodes: 2,
-        },
-        overrides: vec![],
-        planner: task.planner.clone(),
-        learner: task.learner.clone(),
-        kernels: String::new(),
-        teacher: "simulated".into(),
-    };
-    Run::create(task, text, info, dir).unwrap()
-}
-
 /// `illustration_states = "FILE"`: each row is an env state (Pendulum's [θ, θ̇]); the teacher
 /// hands out the observation the env gives in it. A state of the wrong size is an error naming
 /// the file and the row.
@@ -534,9 +526,6 @@ fn illustration_states_become_the_envs_observations() {
         return;
     }
     use ilg::teacher::Teacher;
-    let dir = std::env::temp_dir().join(format!("ilg-gym-states-{}", std::process::id()));
-    std::fs::remove_dir_all(&dir).ok();
-    std::fs::create_dir_all(&dir).unwrap();
     let states: Vec<[f64; 2]> = (0..10)
         .map(|i| [0.03 * i as f64 - 0.15, 0.1 * i as f64 - 0.5])
         .collect();
@@ -544,18 +533,8 @@ fn illustration_states_become_the_envs_observations() {
         .iter()
         .map(|s| format!("[{}, {}]\n", s[0], s[1]))
         .collect();
-    std::fs::write(dir.join("upright.jsonl"), &jsonl).unwrap();
-    let text = std::fs::read_to_string(
-        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("../../examples/pendulum-upright.toml"),
-    )
-    .unwrap()
-    .replace(
-        "name = \"upright\"",
-        "name = \"upright\"\nillustration_states = \"upright.jsonl\"",
-    );
-    let task_path = dir.join("task.toml");
-    std::fs::write(&task_path, &text).unwrap();
+    let (dir, task_path, _) =
+        pendulum_task_with("states", "illustration_states", "upright.jsonl", &jsonl);
     let task = ilg::spec::Task::resolve(task_path.to_str().unwrap()).unwrap();
     assert!(task.ilg.vertices[1].illustrations_are_states);
     let world = ilg::run::world::World::new(&task).unwrap();
