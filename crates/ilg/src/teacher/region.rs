@@ -243,11 +243,8 @@ impl Teacher for BoxTeacher {
                 });
             }
             let mut order: Vec<usize> = (0..given.len()).collect();
-            for i in 0..count {
-                let j = rng.random_range(i..order.len());
-                order.swap(i, j);
-            }
-            return Ok(order[..count].iter().map(|&i| given[i].clone()).collect());
+            draw_without_replacement(&mut order, count, &mut rng);
+            return Ok(order.iter().map(|&i| given[i].clone()).collect());
         }
         if let Some(x) = &mut self.explore {
             // Twice as many rollouts as asked, so that even the choice among them is random.
@@ -267,12 +264,7 @@ impl Teacher for BoxTeacher {
                     ),
                 });
             }
-            // `count` of them, uniformly without replacement.
-            for i in 0..count {
-                let j = rng.random_range(i..found.len());
-                found.swap(i, j);
-            }
-            found.truncate(count);
+            draw_without_replacement(&mut found, count, &mut rng);
             return Ok(found);
         }
         if low.iter().chain(high).any(|b| !b.is_finite()) {
@@ -297,6 +289,16 @@ impl Teacher for BoxTeacher {
         let r = self.region(v)?;
         Ok(judge(rollout, |o, t| r.contains(o, t)))
     }
+}
+
+/// Keeps `count` of `items` (≤ its length), drawn uniformly without replacement (a partial
+/// Fisher-Yates shuffle), in the order drawn.
+fn draw_without_replacement<T>(items: &mut Vec<T>, count: usize, rng: &mut ChaCha8Rng) {
+    for i in 0..count {
+        let j = rng.random_range(i..items.len());
+        items.swap(i, j);
+    }
+    items.truncate(count);
 }
 
 /// The teacher of a run.

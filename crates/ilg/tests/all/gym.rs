@@ -380,12 +380,7 @@ fn boxes_by_key_follow_the_dict_layout() {
     );
     let e = err("{ box = { keys = { observation = { low = [0.0], high = [1.0] } } } }");
     assert!(e.contains("`observation` has 4 components"), "{e}");
-    let pendulum = std::fs::read_to_string(
-        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("../../examples/pendulum-upright.toml"),
-    )
-    .unwrap()
-    .replace(
+    let pendulum = pendulum_example_text().replace(
         "{ box = { low = [0.95, -0.32, -1.0], high = [1.0, 0.32, 1.0] } }",
         "{ box = { keys = { theta = { low = [0.0], high = [1.0] } } } }",
     );
@@ -396,6 +391,15 @@ fn boxes_by_key_follow_the_dict_layout() {
             "{e}"
         ),
     }
+}
+
+/// The text of `examples/pendulum-upright.toml`.
+fn pendulum_example_text() -> String {
+    std::fs::read_to_string(
+        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../../examples/pendulum-upright.toml"),
+    )
+    .unwrap()
 }
 
 /// A fresh temporary folder (named after `name`) holding `file` with `body` and a copy of
@@ -411,12 +415,7 @@ fn pendulum_task_with(
     std::fs::remove_dir_all(&dir).ok();
     std::fs::create_dir_all(&dir).unwrap();
     std::fs::write(dir.join(file), body).unwrap();
-    let text = std::fs::read_to_string(
-        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("../../examples/pendulum-upright.toml"),
-    )
-    .unwrap()
-    .replace(
+    let text = pendulum_example_text().replace(
         "name = \"upright\"",
         &format!("name = \"upright\"\n{key} = \"{file}\""),
     );
