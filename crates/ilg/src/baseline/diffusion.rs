@@ -36,7 +36,7 @@ use crate::learn::ddpm::Schedule;
 use crate::learn::denormal::FlushDenormals;
 use crate::learn::gemm::Workspace;
 use crate::learn::unet::{Unet, UnetCache, UnetShape};
-use crate::planner::Policy;
+use crate::planner::{Policy, retain_rows};
 use crate::run::RunError;
 use crate::spec::overrides::{self, OverrideError};
 
@@ -842,6 +842,26 @@ impl Policy for DiffusionPolicy {
         s.t = 0;
     }
 
+    fn retain(&self, keep: &[bool]) {
+        let mut s = self.state.borrow_mut();
+        if keep.len() != s.n || s.t == 0 {
+            // Nothing remembered for these rows yet (or not these rows): the next call starts
+            // afresh with whatever rows it gets.
+            s.n = keep.iter().filter(|&&k| k).count();
+            s.t = 0;
+            return;
+        }
+        let (to, ta, ad) = (
+            self.cfg.obs_horizon,
+            self.cfg.action_horizon,
+            self.net.shape.act_dim,
+        );
+        let od = s.hist.len() / (s.n * to).max(1);
+        retain_rows(&mut s.hist, keep, to * od);
+        retain_rows(&mut s.plan, keep, ta * ad);
+        s.n = keep.iter().filter(|&&k| k).count();
+    }
+
     fn act_batch(&self, obs: &[f64], n: usize, actions: &mut [f64]) {
         if n == 0 {
             return;
@@ -1067,5 +1087,54 @@ mod toy {
             up > n / 5 && down > n / 5 && between < n / 10,
             "+0.5: {up}, −0.5: {down}, near 0: {between} of {n} (validation error {first_val} → {val})"
         );
+    }
+
+    #[test]
+    fn rows_that_end_leave_the_others_plans_and_histories_as_they_were() {
+        let cfg = DiffusionConfig {
+            down_dims: vec![8, 16],
+            step_embed: 8,
+            groups: 4,
+            kernel: 3,
+            sampler: Sampler::Ddim,
+            sampling_steps: 2,
+            precision: Precision::F32,
+            ..DiffusionConfig::default()
+        };
+        let (to, ta) = (cfg.obs_horizon, cfg.action_horizon);
+        assert!(
+            to >= 2 && ta >= 3,
+            "the test looks inside one chunk and one history"
+        );
+        let data = Episodes {
+            train: two_modes(8, 8),
+            val: two_modes(2, 8),
+            failed: 0,
+        };
+        let l = DiffusionLearner::new(cfg, data, 1, 1, 7).unwrap();
+        let (all, some) = (l.policy(3), l.policy(3));
+        let n = 3;
+        let obs = |t: usize| -> Vec<f64> { (0..n).map(|k| 0.1 * (k + t) as f64).collect() };
+        let (mut a, mut b) = (vec![0.0; n], vec![0.0; n]);
+        all.begin(n);
+        some.begin(n);
+        for t in 0..2 {
+            all.act_batch(&obs(t), n, &mut a);
+            some.act_batch(&obs(t), n, &mut b);
+            assert_eq!(a, b);
+        }
+        // Row 1 ends within the first action chunk: rows 0 and 2 go on with their own plans.
+        some.retain(&[true, false, true]);
+        all.act_batch(&obs(2), n, &mut a);
+        let kept: Vec<f64> = [0, 2].iter().map(|&k| obs(2)[k]).collect();
+        let mut c = vec![0.0; 2];
+        some.act_batch(&kept, 2, &mut c);
+        assert_eq!(c, [a[0], a[2]]);
+        let (sa, ss) = (all.state.borrow(), some.state.borrow());
+        assert_eq!(ss.n, 2);
+        let od = 1;
+        let row = |h: &[f32], k: usize| h[k * to * od..(k + 1) * to * od].to_vec();
+        assert_eq!(row(&ss.hist, 0), row(&sa.hist, 0));
+        assert_eq!(row(&ss.hist, 1), row(&sa.hist, 2));
     }
 }

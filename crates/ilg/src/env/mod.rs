@@ -125,6 +125,15 @@ impl<E: Env> VecEnv<E> {
     pub fn act_dim(&self) -> usize {
         self.envs[0].act_dim()
     }
+    /// Keeps env k only if `keep[k]` (in order); at least one must be kept.
+    pub fn retain(&mut self, keep: &[bool]) {
+        assert!(keep.iter().any(|&k| k), "a VecEnv needs at least one env");
+        let mut k = 0;
+        self.envs.retain(|_| {
+            k += 1;
+            keep.get(k - 1).copied().unwrap_or(false)
+        });
+    }
     /// Resets env k with `seeds[k]`; observations into `obs` (len × obs_dim).
     pub fn reset(&mut self, seeds: &[u64], obs: &mut [f64]) {
         let od = self.obs_dim();

@@ -14,7 +14,7 @@ mod trace;
 
 pub use config::{Estimation, PlannerConfig, Sprt};
 pub use env_runner::{EdgeLearner, EnvRunner, IntervalJob, LearnError, ProgressFn};
-pub use policy::{PathPolicy, Policy};
+pub use policy::{PathPolicy, Policy, retain_rows};
 pub use select::{PlannerState, Selection};
 pub use simulate::{Script, ScriptRunner};
 pub use trace::{IntervalRecord, TraceView};

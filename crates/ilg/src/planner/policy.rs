@@ -23,6 +23,24 @@ pub trait Policy {
     /// Policy's observation history and action chunks) forgets the previous ones. Memoryless
     /// policies ignore it.
     fn begin(&self, _n: usize) {}
+
+    /// Of the `keep.len()` episodes running in lockstep, those with `keep[k]` false have ended
+    /// (an evaluation dropped them from its batch); the others go on, in order, as rows
+    /// 0, 1, …. A policy with memory keeps only their rows; memoryless policies ignore it.
+    fn retain(&self, _keep: &[bool]) {}
+}
+
+/// Keeps the rows `k` of `rows` (each `width` long) with `keep[k]`, in order; rows past
+/// `keep.len()` are dropped.
+pub fn retain_rows<T: Copy>(rows: &mut Vec<T>, keep: &[bool], width: usize) {
+    let mut to = 0;
+    for (k, _) in keep.iter().enumerate().filter(|&(_, &y)| y) {
+        if to != k {
+            rows.copy_within(k * width..(k + 1) * width, to * width);
+        }
+        to += 1;
+    }
+    rows.truncate(to * width);
 }
 
 /// A path policy: edge policies run one after another, each for its horizon (Algorithm 3).
@@ -88,6 +106,13 @@ impl<P: Policy> PathPolicy<P> {
     pub fn begin(&self, n: usize) {
         for (p, _) in &self.segments {
             p.begin(n);
+        }
+    }
+
+    /// Episodes with `keep[k]` false have ended: every segment's policy drops their rows.
+    pub fn retain(&self, keep: &[bool]) {
+        for (p, _) in &self.segments {
+            p.retain(keep);
         }
     }
 

@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::env::{Env, Outcome, VecEnv};
 use crate::graph::VertexId;
-use crate::planner::{PathPolicy, Policy};
+use crate::planner::{PathPolicy, Policy, retain_rows};
 
 /// What an evaluation measured.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -58,6 +58,14 @@ pub fn evaluate_path<E: Env + Clone, P: Policy>(
     } = plan;
     let mut success = 0usize;
     let mut reached = vec![0usize; path.len()];
+    let p = path.len();
+    // What a rollout leaves behind: whether it reached a final, and each path landmark.
+    let mut tally = |done: bool, hit: &[bool]| {
+        success += done as usize;
+        for (r, &h) in reached.iter_mut().zip(hit) {
+            *r += h as usize;
+        }
+    };
     let mut start = 0;
     while start < episodes {
         let n = EVAL_BATCH.min(episodes - start);
@@ -70,7 +78,7 @@ pub fn evaluate_path<E: Env + Clone, P: Policy>(
         let mut out = vec![Outcome::default(); n];
         envs.reset(&seeds, &mut obs);
         policy.begin(n);
-        let mut hit = vec![false; n * path.len()];
+        let mut hit = vec![false; n * p];
         let mut done = vec![false; n];
         let mut stopped = vec![false; n];
         let look =
@@ -80,10 +88,7 @@ pub fn evaluate_path<E: Env + Clone, P: Policy>(
                         continue;
                     }
                     let s = &truth[k * td..(k + 1) * td];
-                    for (h, &v) in hit[k * path.len()..(k + 1) * path.len()]
-                        .iter_mut()
-                        .zip(path)
-                    {
+                    for (h, &v) in hit[k * p..(k + 1) * p].iter_mut().zip(path) {
                         *h |= inside(v, o, s);
                     }
                     done[k] |= finals.iter().any(|&f| inside(f, o, s));
@@ -91,18 +96,34 @@ pub fn evaluate_path<E: Env + Clone, P: Policy>(
             };
         envs.truth(&mut truth);
         look(&obs, &truth, &stopped, &mut hit, &mut done);
-        let p = path.len();
         // Nothing can change any more for a rollout that has terminated, or that has reached a
-        // final and every landmark of the path: once all are so, the batch's remaining steps
-        // are skipped (the result is exactly that of running them).
-        let settled = |k: usize, stopped: &[bool], done: &[bool], hit: &[bool]| {
-            stopped[k] || (done[k] && hit[k * p..(k + 1) * p].iter().all(|&h| h))
-        };
+        // final and every landmark of the path: it leaves the batch (its tally is final), and
+        // the others go on without it; the result is exactly that of running it to the end
+        // (for a policy whose actions for one row do not depend on the other rows).
+        let mut m = n;
         for t in 0..horizon {
-            if (0..n).all(|k| settled(k, &stopped, &done, &hit)) {
-                break;
+            let keep: Vec<bool> = (0..m)
+                .map(|k| !(stopped[k] || (done[k] && hit[k * p..(k + 1) * p].iter().all(|&h| h))))
+                .collect();
+            if keep.contains(&false) {
+                for k in (0..m).filter(|&k| !keep[k]) {
+                    tally(done[k], &hit[k * p..(k + 1) * p]);
+                }
+                m = keep.iter().filter(|&&k| k).count();
+                if m == 0 {
+                    break;
+                }
+                envs.retain(&keep);
+                policy.retain(&keep);
+                retain_rows(&mut obs, &keep, od);
+                retain_rows(&mut hit, &keep, p);
+                retain_rows(&mut done, &keep, 1);
+                retain_rows(&mut stopped, &keep, 1);
+                act.truncate(m * ad);
+                truth.truncate(m * td);
+                out.truncate(m);
             }
-            policy.act_batch(t, &obs, n, &mut act);
+            policy.act_batch(t, &obs, m, &mut act);
             envs.step(&act, &mut obs, &mut out);
             envs.truth(&mut truth);
             look(&obs, &truth, &stopped, &mut hit, &mut done);
@@ -110,14 +131,8 @@ pub fn evaluate_path<E: Env + Clone, P: Policy>(
                 *s |= o.terminated;
             }
         }
-        success += done.iter().filter(|&&d| d).count();
-        for k in 0..n {
-            for (r, h) in reached
-                .iter_mut()
-                .zip(&hit[k * path.len()..(k + 1) * path.len()])
-            {
-                *r += *h as usize;
-            }
+        for k in 0..m {
+            tally(done[k], &hit[k * p..(k + 1) * p]);
         }
         start += n;
     }

@@ -299,36 +299,62 @@ fn plain_rce_spends_its_budget_without_a_query_and_resumes_to_the_same_result() 
     }
 }
 
-/// Heads right at full speed: reaches S, M and G of TINY in a straight line. Counts its calls.
+/// Heads right at full speed from starts below the corridor's centre line (reaching S, M and G
+/// of TINY in a straight line), and acts with `inner` elsewhere. Counts the rows it acts for.
 #[derive(Clone)]
-struct Right {
+struct RightBelow<P> {
+    inner: P,
     calls: std::rc::Rc<std::cell::Cell<usize>>,
 }
 
-impl ilg::planner::Policy for Right {
-    fn act(&self, _obs: &[f64], a: &mut [f64]) {
-        self.calls.set(self.calls.get() + 1);
-        a[0] = 1.0;
-        a[1] = 0.0;
+impl<P: ilg::planner::Policy> ilg::planner::Policy for RightBelow<P> {
+    fn act(&self, obs: &[f64], a: &mut [f64]) {
+        self.act_batch(obs, 1, a);
+    }
+
+    fn act_batch(&self, obs: &[f64], n: usize, actions: &mut [f64]) {
+        self.calls.set(self.calls.get() + n);
+        if n == 1 {
+            self.inner.act(obs, actions);
+        } else {
+            self.inner.act_batch(obs, n, actions);
+        }
+        for (o, a) in obs
+            .chunks_exact(obs.len() / n)
+            .zip(actions.chunks_exact_mut(2))
+        {
+            if o[1] < 0.0 {
+                a.copy_from_slice(&[1.0, 0.0]);
+            }
+        }
     }
 }
 
 #[test]
-fn an_evaluation_that_stops_once_every_rollout_is_settled_gives_the_full_result() {
+fn an_evaluation_drops_each_settled_rollout_and_gives_the_full_result() {
     use ilg::env::Env;
+    use ilg::learn::edge::RcePolicy;
+    use ilg::learn::mlp::Mlp;
     use ilg::planner::PathPolicy;
     use ilg::run::eval::{EvalPlan, evaluate_path};
+    use rand::SeedableRng;
     let task = Task::parse(Path::new("tiny.toml"), TINY).unwrap();
     let mt = ilg::run::maze_task::MazeTask::new(&task).unwrap();
     let inside = |v: usize, obs: &[f64], _: &[f64]| mt.disks[v].is_some_and(|d| d.contains(obs));
     let calls = std::rc::Rc::new(std::cell::Cell::new(0));
+    // Half the starts head straight to G and settle early; the others follow an untrained
+    // actor network, run to the horizon, and are batched in shrinking batches: their actions
+    // must not depend on which other rows share the batch.
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    let net = RcePolicy::new(Mlp::new(&[4, 32, 32, 4], &mut rng));
     let policy = PathPolicy::default().then(
-        Right {
+        RightBelow {
+            inner: net,
             calls: calls.clone(),
         },
         50,
     );
-    let (episodes, horizon) = (7, 400);
+    let (episodes, horizon) = (24, 300);
     let plan = EvalPlan {
         episodes,
         horizon,
@@ -342,6 +368,7 @@ fn an_evaluation_that_stops_once_every_rollout_is_settled_gives_the_full_result(
         &inside,
         plan,
     );
+    let batched = calls.replace(0);
     // The same rollouts one by one over the whole horizon.
     let mut env = mt.env.clone();
     let (mut obs, mut a) = (vec![0.0; env.obs_dim()], vec![0.0; env.act_dim()]);
@@ -363,7 +390,10 @@ fn an_evaluation_that_stops_once_every_rollout_is_settled_gives_the_full_result(
             *r += *h as usize;
         }
     }
-    assert_eq!(wins, episodes, "the straight run reaches G");
+    assert!(
+        0 < wins && wins < episodes,
+        "{wins} of {episodes} reach G: the test needs both kinds"
+    );
     assert_eq!(got.success_rate, wins as f64 / episodes as f64);
     let want: Vec<_> = mt
         .route
@@ -373,12 +403,12 @@ fn an_evaluation_that_stops_once_every_rollout_is_settled_gives_the_full_result(
         .collect();
     assert_eq!(got.reach, want);
     assert_eq!(got.horizon, horizon);
-    // The batch stopped early: it made fewer policy calls than the reference's 7 × 400, since
-    // every rollout had reached G and every landmark well before step 400.
-    let reference = episodes * horizon;
+    // Every rollout that reached G left the batch early: the batch acted for fewer rows than
+    // the one-by-one reference, by at least 100 steps per winner (G is ~35 steps away).
+    assert_eq!(calls.get(), episodes * horizon);
     assert!(
-        calls.get() < 2 * reference,
-        "{} calls for the batch and the reference",
-        calls.get()
+        batched + 100 * wins <= episodes * horizon,
+        "{batched} rows acted for in the batch, {} one by one",
+        episodes * horizon
     );
 }
