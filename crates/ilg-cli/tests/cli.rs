@@ -2318,6 +2318,11 @@ fn check_of_a_gymnasium_task_shows_the_observation_and_reads_illustrations() {
         String::from_utf8_lossy(&out.stderr)
     );
     assert!(text.contains("observation  10 values (a Box)"), "{text}");
+    assert!(
+        text.contains("illustrations  tip-at-target: 200 env states in ")
+            && text.contains("each request draws 200 of them"),
+        "{text}"
+    );
     let out = ilg(&["check", "examples/gym/point-maze-medium-via.toml"]);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(

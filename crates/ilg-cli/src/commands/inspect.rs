@@ -15,6 +15,7 @@ use ilg::run::Run;
 use ilg::run::maze_task::MazeTask;
 use ilg::run::world::{TaskError, World};
 use ilg::spec::{LoadError, Task};
+use ilg::teacher::region::AnyTeacher;
 
 /// `ilg check`.
 pub fn check(task: &str) -> Result<ExitCode> {
@@ -28,10 +29,10 @@ pub fn check(task: &str) -> Result<ExitCode> {
         Some(EnvSpec::Gymnasium(_)) => match World::new(&t) {
             Ok(world) => {
                 // Illustrations files are read and checked by the teacher.
-                world
+                let teacher = world
                     .teacher(&t, 0)
                     .with_context(|| format!("checking {task}'s illustrations files"))?;
-                Some(observation_layout(&world.env))
+                Some(observation_layout(&world.env) + &illustration_files(&t, &teacher))
             }
             Err(TaskError::Gym(e @ (GymError::Spawn { .. } | GymError::Gone(_)))) => {
                 eprintln!("warning: the env was not made, so its observation is not checked: {e}");
@@ -46,6 +47,32 @@ pub fn check(task: &str) -> Result<ExitCode> {
         print!("{l}");
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `  illustrations …` lines: each vertex's own file, how many observations it gave and how
+/// many a request draws (`planner.illustration_count`).
+fn illustration_files(t: &Task, teacher: &AnyTeacher) -> String {
+    let AnyTeacher::Box(b) = teacher else {
+        return String::new();
+    };
+    let want = t.planner.illustration_count;
+    let mut s = String::new();
+    for (v, vertex) in t.ilg.vertices.iter().enumerate() {
+        let (Some(file), Some(rows)) = (&vertex.illustrations, b.given_count(v)) else {
+            continue;
+        };
+        let what = if vertex.illustrations_are_states {
+            "env states"
+        } else {
+            "observations"
+        };
+        s += &format!(
+            "  illustrations  {}: {rows} {what} in {}; each request draws {want} of them (planner.illustration_count)\n",
+            vertex.name,
+            file.display()
+        );
+    }
+    s
 }
 
 /// `  observation …` lines: the size, and for a Dict space each key's components.

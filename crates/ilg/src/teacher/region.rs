@@ -182,6 +182,11 @@ impl BoxTeacher {
         self
     }
 
+    /// How many observations vertex `v`'s own illustrations file gave (`None`: it has none).
+    pub fn given_count(&self, v: VertexId) -> Option<usize> {
+        self.given.get(v)?.as_ref().map(Vec::len)
+    }
+
     /// The same teacher illustrating with real observations of `env`, found by rollouts of
     /// random actions `horizon` steps long (at most [`EXPLORE_BUDGET`] env steps a request).
     pub fn exploring(mut self, env: AnyEnv, horizon: usize) -> Self {
