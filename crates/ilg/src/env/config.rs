@@ -29,12 +29,22 @@ pub struct GymTaskSpec {
     /// RCE actor is tanh-squashed).
     #[serde(default = "GymTaskSpec::default_rescale")]
     pub rescale_actions: bool,
+    /// Env steps of random-action exploration the simulated teacher may spend finding one
+    /// landmark's illustrations (a landmark without an illustrations file); a landmark far down
+    /// a path, which random rollouts reach rarely, may need more (at most 100M).
+    #[serde(default = "GymTaskSpec::default_explore_steps")]
+    pub explore_steps: u64,
 }
 
 impl GymTaskSpec {
     fn default_rescale() -> bool {
         true
     }
+    fn default_explore_steps() -> u64 {
+        crate::teacher::region::EXPLORE_BUDGET
+    }
+    /// The largest `explore_steps`.
+    pub const MAX_EXPLORE_STEPS: u64 = 100_000_000;
 }
 
 /// Settings of a point-mass maze.

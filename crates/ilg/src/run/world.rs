@@ -61,6 +61,12 @@ pub enum TaskError {
     /// `[env.gymnasium] kwargs` that JSON cannot carry.
     #[error("[env.gymnasium] kwargs: {0}")]
     Kwargs(String),
+    /// `explore_steps` out of range.
+    #[error(
+        "[env.gymnasium] explore_steps = {0}: must be between 1 and {max}",
+        max = crate::env::config::GymTaskSpec::MAX_EXPLORE_STEPS
+    )]
+    ExploreSteps(u64),
     /// A vertex's illustrations file that cannot be used.
     #[error("the illustrations of vertex \"{vertex}\": {message}")]
     Illustrations {
@@ -179,6 +185,11 @@ impl World {
                     .ilg
                     .shortest_path_to_final()
                     .ok_or(TaskError::NoFinal)?;
+                if !(1..=crate::env::config::GymTaskSpec::MAX_EXPLORE_STEPS)
+                    .contains(&g.explore_steps)
+                {
+                    return Err(TaskError::ExploreSteps(g.explore_steps));
+                }
                 let kwargs = serde_json::to_value(&g.kwargs)
                     .map_err(|e| TaskError::Kwargs(e.to_string()))?;
                 let Value::Object(kwargs) = kwargs else {
@@ -280,6 +291,9 @@ impl World {
                     seed,
                 )
                 .exploring(self.env.clone(), self.horizon);
+                if let Some(EnvSpec::Gymnasium(g)) = &task.env {
+                    t = t.explore_budget(g.explore_steps);
+                }
                 for (v, vertex) in task.ilg.vertices.iter().enumerate() {
                     if let Some(file) = &vertex.illustrations {
                         t = t.with_given(v, self.given_illustrations(task, v, file)?);

@@ -261,8 +261,9 @@ impl Teacher for BoxTeacher {
                     vertex: self.names[v].clone(),
                     reason: format!(
                         "{} env steps of random actions (after passing {}) found {} of the {count} \
-                         observations asked for inside its box; widen the box or give a landmark \
-                         that random exploration reaches",
+                         observations asked for inside its box; widen the box, give a landmark \
+                         that random exploration reaches or an illustrations file, or raise \
+                         [env.gymnasium] explore_steps",
                         steps,
                         route.join(" → "),
                         found.len()

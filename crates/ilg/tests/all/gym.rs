@@ -283,6 +283,44 @@ fn box_illustrations_are_real_observations_inside_the_box() {
     );
 }
 
+/// `[env.gymnasium] explore_steps` caps the simulated teacher's exploration (and out of range
+/// it is an error before any env is made).
+#[test]
+fn explore_steps_bound_the_teachers_search() {
+    let with = |steps: &str| {
+        let text = pendulum_example_text().replace(
+            "rescale_actions = true",
+            &format!("rescale_actions = true\nexplore_steps = {steps}"),
+        );
+        ilg::spec::Task::parse(std::path::Path::new("p.toml"), &text).unwrap()
+    };
+    for bad in ["0", "100_000_001"] {
+        match ilg::run::world::World::new(&with(bad)) {
+            Ok(_) => panic!("explore_steps = {bad} was accepted"),
+            Err(e) => assert!(
+                e.to_string().contains("[env.gymnasium] explore_steps"),
+                "{e}"
+            ),
+        }
+    }
+    if !available() {
+        return;
+    }
+    use ilg::teacher::Teacher;
+    let task = with("30");
+    let world = ilg::run::world::World::new(&task).unwrap();
+    let e = world
+        .teacher(&task, 0)
+        .unwrap()
+        .request_illustration(1, &[0], 10)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("30 env steps of random actions") && e.contains("explore_steps"),
+        "{e}"
+    );
+}
+
 /// Can the bridge's Python import Gymnasium-Robotics (for its Dict-observation PointMaze)?
 /// `.ci/run` installs it, and with `ILG_REQUIRE_GYM` set its absence is a failure.
 fn robotics_available() -> bool {
