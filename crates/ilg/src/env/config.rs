@@ -41,8 +41,10 @@ impl GymTaskSpec {
         true
     }
     fn default_explore_steps() -> u64 {
-        crate::teacher::region::EXPLORE_BUDGET
+        Self::DEFAULT_EXPLORE_STEPS
     }
+    /// `explore_steps` when a task does not set it.
+    pub const DEFAULT_EXPLORE_STEPS: u64 = 100_000;
     /// The largest `explore_steps`.
     pub const MAX_EXPLORE_STEPS: u64 = 100_000_000;
 }

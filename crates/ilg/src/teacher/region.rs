@@ -96,7 +96,7 @@ impl std::fmt::Debug for BoxTeacher {
 }
 
 /// Env steps of random-action exploration one illustration request may spend.
-pub const EXPLORE_BUDGET: u64 = 100_000;
+pub const EXPLORE_BUDGET: u64 = crate::env::config::GymTaskSpec::DEFAULT_EXPLORE_STEPS;
 
 /// Where a box teacher finds real observations: rollouts of uniformly random actions in
 /// [−1, 1] from the env's own resets, each as long as the whole route.
