@@ -1041,13 +1041,24 @@ mod toy {
             .collect()
     }
 
+    /// A U-Net of `width`·(1, 2) channels (groups of 4, kernel 3), DDIM with `sampling_steps`,
+    /// f32: small enough for a unit test.
+    fn tiny(width: usize, sampling_steps: usize) -> DiffusionConfig {
+        DiffusionConfig {
+            down_dims: vec![width, 2 * width],
+            step_embed: width,
+            groups: 4,
+            kernel: 3,
+            sampler: Sampler::Ddim,
+            sampling_steps,
+            precision: Precision::F32,
+            ..DiffusionConfig::default()
+        }
+    }
+
     #[test]
     fn a_tiny_diffusion_model_samples_both_modes_of_a_bimodal_action() {
         let cfg = DiffusionConfig {
-            down_dims: vec![16, 32],
-            step_embed: 16,
-            groups: 4,
-            kernel: 3,
             horizon: 4,
             obs_horizon: 1,
             action_horizon: 2,
@@ -1055,10 +1066,7 @@ mod toy {
             epochs: 30,
             warmup_steps: 20,
             lr: 1e-3,
-            sampler: Sampler::Ddim,
-            sampling_steps: 10,
-            precision: Precision::F32,
-            ..DiffusionConfig::default()
+            ..tiny(16, 10)
         };
         let data = Episodes {
             train: two_modes(200, 8),
@@ -1091,16 +1099,7 @@ mod toy {
 
     #[test]
     fn rows_that_end_leave_the_others_plans_and_histories_as_they_were() {
-        let cfg = DiffusionConfig {
-            down_dims: vec![8, 16],
-            step_embed: 8,
-            groups: 4,
-            kernel: 3,
-            sampler: Sampler::Ddim,
-            sampling_steps: 2,
-            precision: Precision::F32,
-            ..DiffusionConfig::default()
-        };
+        let cfg = tiny(8, 2);
         let (to, ta) = (cfg.obs_horizon, cfg.action_horizon);
         assert!(
             to >= 2 && ta >= 3,
