@@ -844,10 +844,11 @@ impl Policy for DiffusionPolicy {
 
     fn retain(&self, keep: &[bool]) {
         let mut s = self.state.borrow_mut();
+        let left = keep.iter().filter(|&&k| k).count();
         if keep.len() != s.n || s.t == 0 {
             // Nothing remembered for these rows yet (or not these rows): the next call starts
             // afresh with whatever rows it gets.
-            s.n = keep.iter().filter(|&&k| k).count();
+            s.n = left;
             s.t = 0;
             return;
         }
@@ -859,7 +860,7 @@ impl Policy for DiffusionPolicy {
         let od = s.hist.len() / (s.n * to).max(1);
         retain_rows(&mut s.hist, keep, to * od);
         retain_rows(&mut s.plan, keep, ta * ad);
-        s.n = keep.iter().filter(|&&k| k).count();
+        s.n = left;
     }
 
     fn act_batch(&self, obs: &[f64], n: usize, actions: &mut [f64]) {

@@ -404,7 +404,7 @@ fn an_evaluation_drops_each_settled_rollout_and_gives_the_full_result() {
     assert_eq!(got.reach, want);
     assert_eq!(got.horizon, horizon);
     // Every rollout that reached G left the batch early: the batch acted for fewer rows than
-    // the one-by-one reference, by at least 100 steps per winner (G is ~35 steps away).
+    // the one-by-one reference, by at least 100 steps per winner (the winners reach G at steps 46–50 of 300).
     assert_eq!(calls.get(), episodes * horizon);
     assert!(
         batched + 100 * wins <= episodes * horizon,
