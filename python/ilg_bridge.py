@@ -15,8 +15,10 @@ Requests ("id" names an instance):
   {"op": "set", "id": k, "attr": "state", "value": [...]}   sets env.unwrapped.<attr>
       (a float array) and returns {"obs": [...]} if the env has _get_obs, else {}
   {"op": "observe", "id": k, "state": [...]}     -> {"obs": [...]}: puts the env in `state` and
-      reads its observation: a MuJoCo env's qpos then qvel (set_state), else the unwrapped
-      env's `state` attribute (classic control, e.g. Pendulum's [theta, theta_dot])
+      reads its observation: a MuJoCo env's qpos then qvel (set_state; for Gymnasium-Robotics'
+      mazes those of the ball or ant they wrap, the goal staying as the last reset drew it),
+      else the unwrapped env's `state` attribute (classic control, e.g. Pendulum's
+      [theta, theta_dot])
   {"op": "close", "id": k}                        -> {}
 Any failure answers {"error": "..."} and the process keeps serving. Floats are written with
 repr, which round-trips float64 exactly.
@@ -57,6 +59,43 @@ def flat_obs(space, obs):
             out += flat_obs(sub, obs[key])
         return out
     return flat(obs)
+
+
+def mujoco_part(u):
+    """The MuJoCo env holding u's physical state: u itself, or the one it wraps as an attribute
+    (Gymnasium-Robotics' mazes: PointMaze's point_env, AntMaze's ant_env); None if neither."""
+    def is_sim(x):
+        return hasattr(x, "model") and hasattr(x, "set_state") and hasattr(x, "_get_obs")
+
+    if is_sim(u):
+        return u
+    return next((x for x in vars(u).values() if is_sim(x)), None)
+
+
+def observe(u, state):
+    """Puts the unwrapped env u in `state` and returns its observation (see "observe" above)."""
+    state = np.asarray(state, dtype=np.float64)
+    sim = mujoco_part(u)
+    if sim is not None:
+        nq, nv = sim.model.nq, sim.model.nv
+        if state.shape != (nq + nv,):
+            raise ValueError(f"a state of {state.size} values; this MuJoCo env's is qpos ({nq}) then qvel ({nv})")
+        sim.set_state(state[:nq], state[nq:])
+        if sim is u:
+            return u._get_obs()
+        # A wrapper builds its observation from the inner env's: PointMaze's
+        # _get_obs(point_obs), where the ball's _get_obs returns (point_obs, info).
+        inner = sim._get_obs()
+        return u._get_obs(inner[0] if isinstance(inner, tuple) else inner)
+    if hasattr(u, "state"):
+        old = np.asarray(u.state, dtype=np.float64)
+        if old.shape != state.shape:
+            raise ValueError(f"a state of {state.size} values; this env's `state` has {old.size}")
+        u.state = state
+        if not hasattr(u, "_get_obs"):
+            raise ValueError("this env cannot say the observation of a state (no _get_obs)")
+        return u._get_obs()
+    raise ValueError("this env cannot be put in a state (no MuJoCo set_state, no `state`)")
 
 
 def main():
@@ -108,25 +147,7 @@ def main():
                 rep = {"obs": flat_obs(env.observation_space, u._get_obs())} if hasattr(u, "_get_obs") else {}
             elif op == "observe":
                 env = envs[k]
-                u = env.unwrapped
-                state = np.asarray(req["state"], dtype=np.float64)
-                if hasattr(u, "model") and hasattr(u, "set_state"):
-                    nq, nv = u.model.nq, u.model.nv
-                    if state.shape != (nq + nv,):
-                        raise ValueError(
-                            f"a state of {state.size} values; this MuJoCo env's is qpos ({nq}) then qvel ({nv})"
-                        )
-                    u.set_state(state[:nq], state[nq:])
-                elif hasattr(u, "state"):
-                    old = np.asarray(u.state, dtype=np.float64)
-                    if old.shape != state.shape:
-                        raise ValueError(f"a state of {state.size} values; this env's `state` has {old.size}")
-                    u.state = state
-                else:
-                    raise ValueError("this env cannot be put in a state (no MuJoCo set_state, no `state`)")
-                if not hasattr(u, "_get_obs"):
-                    raise ValueError("this env cannot say the observation of a state (no _get_obs)")
-                rep = {"obs": flat_obs(env.observation_space, u._get_obs())}
+                rep = {"obs": flat_obs(env.observation_space, observe(env.unwrapped, req["state"]))}
             elif op == "close":
                 envs.pop(k).close()
                 rep = {}

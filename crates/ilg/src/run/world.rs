@@ -355,7 +355,8 @@ impl World {
     }
 
     /// The observations of the env states in `file` (`illustration_states`), each read by
-    /// putting an instance of the env in the state.
+    /// resetting an instance of the env (seed: the row's index, so a goal env's goal varies as
+    /// its resets draw it) and putting it in the state.
     fn observe_states(&self, file: &std::path::Path) -> Result<Vec<Vec<f64>>, String> {
         let states = given::load(file, None).map_err(|e| e.to_string())?;
         let AnyEnv::Gym(g) = &self.env else {
@@ -363,12 +364,12 @@ impl World {
         };
         let mut env = g.try_clone().map_err(|e| e.to_string())?;
         let mut obs = vec![0.0; env.obs_dim()];
-        env.try_reset(0, &mut obs).map_err(|e| e.to_string())?;
         states
             .iter()
             .enumerate()
             .map(|(i, s)| {
-                env.observe_state(s, &mut obs)
+                env.try_reset(i as u64, &mut obs)
+                    .and_then(|()| env.observe_state(s, &mut obs))
                     .map(|()| obs.clone())
                     .map_err(|e| format!("{}: row {}: {e}", file.display(), i + 1))
             })

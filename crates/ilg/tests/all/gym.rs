@@ -604,3 +604,72 @@ fn illustration_states_become_the_envs_observations() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `illustration_states` on a Gymnasium-Robotics maze: each row is the ball's qpos then qvel
+/// (the PointMaze env wraps the MuJoCo ball); the observation read back has the ball where the
+/// row put it (`achieved_goal` and `observation`), and a goal as a reset draws it, which varies
+/// from row to row (the U-maze's goal cell is drawn at each reset).
+#[test]
+fn point_maze_states_become_observations_with_the_goals_resets_draw() {
+    if !robotics_available() {
+        return;
+    }
+    use ilg::teacher::Teacher;
+    // Cell (1, 1) of the U-maze has its centre at x = -1, y = 1.
+    let states: Vec<[f64; 4]> = (0..12)
+        .map(|i| {
+            let f = i as f64 / 11.0;
+            [-1.2 + 0.4 * f, 0.8 + 0.3 * f, 0.5 - f, 0.2 * f]
+        })
+        .collect();
+    let jsonl: String = states.iter().map(|s| format!("{s:?}\n")).collect();
+    let dir = std::env::temp_dir().join(format!("ilg-gym-pmstates-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("corner.jsonl"), jsonl).unwrap();
+    let task_path = dir.join("task.toml");
+    std::fs::write(
+        &task_path,
+        point_maze_task(
+            "{ box = { keys = { achieved_goal = { low = [-1.4, 0.6], high = [-0.6, 1.4] } } } }",
+            "illustration_states = \"corner.jsonl\"",
+        ),
+    )
+    .unwrap();
+    let task = ilg::spec::Task::resolve(task_path.to_str().unwrap()).unwrap();
+    let world = ilg::run::world::World::new(&task).unwrap();
+    let got = world
+        .teacher(&task, 4)
+        .unwrap()
+        .request_illustration(1, &[0], 10)
+        .unwrap();
+    assert_eq!(got.len(), 10);
+    for o in &got {
+        // [achieved_goal (2), desired_goal (2), observation: x, y, vx, vy]
+        let s = states
+            .iter()
+            .find(|s| s[..] == o[4..8])
+            .unwrap_or_else(|| panic!("{o:?} is no row's ball"));
+        assert_eq!(o[0..2], s[0..2], "{o:?}");
+    }
+    let mut goals: Vec<[f64; 2]> = got.iter().map(|o| [o[2], o[3]]).collect();
+    goals.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    goals.dedup();
+    assert!(goals.len() > 1, "every row has the goal {goals:?}");
+
+    // The ball's state is 4 values; 2 are an error naming the file and the row.
+    std::fs::write(dir.join("corner.jsonl"), "[-1.0, 1.0]\n").unwrap();
+    let task = ilg::spec::Task::resolve(task_path.to_str().unwrap()).unwrap();
+    let e = match ilg::run::world::World::new(&task)
+        .unwrap()
+        .teacher(&task, 4)
+    {
+        Ok(_) => panic!("a state of 2 values was accepted"),
+        Err(e) => e.to_string(),
+    };
+    assert!(
+        e.contains("corner.jsonl: row 1") && e.contains("qpos (2) then qvel (2)"),
+        "{e}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
