@@ -262,8 +262,8 @@ impl Teacher for BoxTeacher {
                     reason: format!(
                         "{} env steps of random actions (after passing {}) found {} of the {count} \
                          observations asked for inside its box; widen the box, give a landmark \
-                         that random exploration reaches or an illustrations file, or raise \
-                         [env.gymnasium] explore_steps",
+                         that random exploration reaches, an `illustrations` or `illustration_states` \
+                         file, or raise [env.gymnasium] explore_steps",
                         steps,
                         route.join(" → "),
                         found.len()
