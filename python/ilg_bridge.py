@@ -19,6 +19,8 @@ Requests ("id" names an instance):
       mazes those of the ball or ant they wrap, the goal staying as the last reset drew it),
       else the unwrapped env's `state` attribute (classic control, e.g. Pendulum's
       [theta, theta_dot])
+  {"op": "maze", "id": k}                         -> {"map": [[0 or 1, ...], ...], "scaling": s}:
+      a Gymnasium-Robotics maze's grid (1 = wall; its "r", "g", "c" cells are 0) and cell size
   {"op": "close", "id": k}                        -> {}
 Any failure answers {"error": "..."} and the process keeps serving. Floats are written with
 repr, which round-trips float64 exactly.
@@ -148,6 +150,12 @@ def main():
             elif op == "observe":
                 env = envs[k]
                 rep = {"obs": flat_obs(env.observation_space, observe(env.unwrapped, req["state"]))}
+            elif op == "maze":
+                u = envs[k].unwrapped
+                if not hasattr(u, "maze"):
+                    raise ValueError("this env is not a Gymnasium-Robotics maze (no `maze`)")
+                grid = [[1 if c == 1 else 0 for c in row] for row in u.maze.maze_map]
+                rep = {"map": grid, "scaling": float(u.maze.maze_size_scaling)}
             elif op == "close":
                 envs.pop(k).close()
                 rep = {}

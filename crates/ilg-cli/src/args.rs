@@ -62,7 +62,8 @@ pub enum Command {
         #[arg(long, default_value_t = 1000)]
         episodes: usize,
     },
-    /// Draw a maze task as SVG: walls, landmark disks, the ILG's edges, and trajectories.
+    /// Draw a maze task as SVG (built-in or Gymnasium-Robotics; Stack: a strip of frames):
+    /// walls, landmarks, the ILG's edges, and trajectories.
     Render {
         /// A built-in maze task name, a path to a task file, or a run directory (then its
         /// final policy's rollouts are drawn too).
@@ -70,8 +71,9 @@ pub enum Command {
         /// Where to write the SVG.
         #[arg(short, long)]
         output: PathBuf,
-        /// Trajectories to draw: JSON, a list of rollouts, each a list of observations whose
-        /// first two components are (x, y).
+        /// Trajectories to draw: JSON, a list of rollouts, each a list of observations; the
+        /// position (x, y) is their first two components, or a Dict observation's
+        /// `achieved_goal` (Gymnasium-Robotics' mazes).
         #[arg(long)]
         rollouts: Option<PathBuf>,
         /// Also draw this many rollouts of the scripted noisy demonstrator.

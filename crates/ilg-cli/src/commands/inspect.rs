@@ -10,7 +10,7 @@ use ilg::env::any::AnyEnv;
 use ilg::env::config::EnvSpec;
 use ilg::env::gym::GymError;
 use ilg::planner::{Planner, Script, ScriptRunner, TraceView};
-use ilg::report::render::render_svg;
+use ilg::report::render::{MazePicture, render_svg};
 use ilg::run::Run;
 use ilg::run::maze_task::MazeTask;
 use ilg::run::world::{TaskError, World};
@@ -251,6 +251,7 @@ pub(crate) fn render(
         None
     };
     let mut paths: Vec<Vec<[f64; 2]>> = Vec::new();
+    let mut run = None;
     let t = match bc {
         Some((t, p)) => {
             paths.extend(p);
@@ -259,17 +260,48 @@ pub(crate) fn render(
         None if is_run => {
             let r = Run::open(Path::new(task))?;
             paths.extend(r.policy_rollouts(policy_rollouts));
-            r.task
+            let t = r.task.clone();
+            run = Some(r);
+            t
         }
         None => Task::resolve(task)?,
     };
-    if !matches!(t.env, Some(ilg::env::config::EnvSpec::PointMaze(_))) {
-        anyhow::bail!(
-            "ilg render draws point-maze tasks; \"{}\" is not one (ilg plot and ilg graph draw any run)",
+    let (pic, mut mt, xy) = match &t.env {
+        Some(EnvSpec::PointMaze(_)) => {
+            let mt = MazeTask::new(&t)?;
+            (MazePicture::of_maze_task(&mt), Some(mt), 0)
+        }
+        Some(EnvSpec::Gymnasium(g)) => {
+            let built;
+            let world = match &run {
+                Some(r) => r.world(),
+                None => {
+                    built = World::new(&t)?;
+                    &built
+                }
+            };
+            let AnyEnv::Gym(env) = &world.env else {
+                unreachable!("invariant: a Gymnasium task's world holds a Gymnasium env")
+            };
+            let grid = env.maze_grid().with_context(|| {
+                format!(
+                    "ilg render draws mazes; \"{}\" runs {}, which is not a Gymnasium-Robotics \
+                     maze (ilg plot and ilg graph draw any run)",
+                    t.name, g.id
+                )
+            })?;
+            let xy = world.position_offset();
+            (
+                MazePicture::of_gym_maze(&grid, &world.regions, xy),
+                None,
+                xy,
+            )
+        }
+        _ => anyhow::bail!(
+            "ilg render draws maze tasks; \"{}\" is not one (ilg plot and ilg graph draw any run)",
             t.name
-        );
-    }
-    let mut mt = MazeTask::new(&t)?;
+        ),
+    };
     if let Some(file) = rollouts {
         let text = std::fs::read_to_string(file)
             .with_context(|| format!("cannot read rollouts {}", file.display()))?;
@@ -283,22 +315,32 @@ pub(crate) fn render(
             let mut path = Vec::with_capacity(r.len());
             for (t, o) in r.iter().enumerate() {
                 anyhow::ensure!(
-                    o.len() >= 2,
-                    "{}: rollout {k}, step {t} has {} components, need (x, y)",
+                    o.len() >= xy + 2,
+                    "{}: rollout {k}, step {t} has {} components, need (x, y) at {xy}..{}",
                     file.display(),
-                    o.len()
+                    o.len(),
+                    xy + 2
                 );
-                path.push([o[0], o[1]]);
+                path.push([o[xy], o[xy + 1]]);
             }
             paths.push(path);
         }
     }
-    let demo = mt.demonstrator();
-    for seed in 0..demos {
-        let d = demo.run(&mut mt.env, seed, mt.horizon);
-        paths.push(d.obs.iter().map(|o| [o[0], o[1]]).collect());
+    match &mut mt {
+        Some(mt) => {
+            let demo = mt.demonstrator();
+            for seed in 0..demos {
+                let d = demo.run(&mut mt.env, seed, mt.horizon);
+                paths.push(d.obs.iter().map(|o| [o[0], o[1]]).collect());
+            }
+        }
+        None => anyhow::ensure!(
+            demos == 0,
+            "--demos: \"{}\" has no scripted demonstrator (the built-in mazes have)",
+            t.name
+        ),
     }
-    let svg = render_svg(&t, &mt, &paths)?;
+    let svg = render_svg(&t, &pic, &paths)?;
     refuse_run_file(output)?;
     ilg::run::write_atomic(output, svg.as_bytes())?;
     println!("wrote {} ({} trajectories)", output.display(), paths.len());

@@ -259,6 +259,6 @@ pub fn diffusion_run_rollouts(
     let mt = crate::run::maze_task::MazeTask::new(&task).map_err(RunError::World)?;
     let (p, horizon) = load_diffusion_policy(&dir.join("policy.safetensors"))?;
     let policy = PathPolicy::default().then(p, horizon);
-    let paths = crate::run::eval::rollout_positions(&mut mt.env.clone(), &policy, n, EVAL_SEED);
+    let paths = crate::run::eval::rollout_positions(&mut mt.env.clone(), &policy, n, EVAL_SEED, 0);
     Ok(Some((task, paths)))
 }

@@ -346,7 +346,7 @@ pub fn bc_run_rollouts(dir: &Path, n: u64) -> Result<Option<(Task, Vec<Trajector
     let mt = MazeTask::new(&task).map_err(RunError::World)?;
     let (p, horizon) = load_bc_policy(&dir.join("policy.safetensors"))?;
     let policy = PathPolicy::default().then(p, horizon);
-    let paths = crate::run::eval::rollout_positions(&mut mt.env.clone(), &policy, n, EVAL_SEED);
+    let paths = crate::run::eval::rollout_positions(&mut mt.env.clone(), &policy, n, EVAL_SEED, 0);
     Ok(Some((task, paths)))
 }
 

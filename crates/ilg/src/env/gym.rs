@@ -395,6 +395,25 @@ impl GymEnv {
     }
 }
 
+/// A Gymnasium-Robotics maze's layout, as its `maze` attribute holds it.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct MazeGrid {
+    /// The grid, row by row: 1 for a wall cell, 0 for a free one (its "r", "g" and "c"
+    /// cells included).
+    pub map: Vec<Vec<u8>>,
+    /// The side of a cell (`maze_size_scaling`), m.
+    pub scaling: f64,
+}
+
+impl GymEnv {
+    /// The maze of a Gymnasium-Robotics maze env (PointMaze, AntMaze): what `ilg render`
+    /// draws; an error for any other env.
+    pub fn maze_grid(&self) -> Result<MazeGrid, GymError> {
+        let rep = self.call(json!({"op": "maze", "id": self.id}))?;
+        parse(&self.spec.id, rep)
+    }
+}
+
 impl Drop for GymEnv {
     fn drop(&mut self) {
         if let Ok(mut b) = self.bridge.lock() {

@@ -152,24 +152,25 @@ pub fn evaluate_path<E: Env + Clone, P: Policy>(
 /// The (x, y) positions of one rollout.
 pub type Trajectory = Vec<[f64; 2]>;
 
-/// Positions (x, y) of `n` rollouts of `policy` from `env.reset(seed0 + k)` over its horizon,
-/// for pictures.
+/// Positions (x, y) — observation components `xy` and `xy + 1` — of `n` rollouts of `policy`
+/// from `env.reset(seed0 + k)` over its horizon, for pictures.
 pub fn rollout_positions<E: Env, P: Policy>(
     env: &mut E,
     policy: &PathPolicy<P>,
     n: u64,
     seed0: u64,
+    xy: usize,
 ) -> Vec<Trajectory> {
     let (mut obs, mut act) = (vec![0.0; env.obs_dim()], vec![0.0; env.act_dim()]);
     (0..n)
         .map(|k| {
             env.reset(seed0.wrapping_add(k), &mut obs);
             policy.begin(1);
-            let mut path = vec![[obs[0], obs[1]]];
+            let mut path = vec![[obs[xy], obs[xy + 1]]];
             for t in 0..policy.horizon() {
                 policy.act(t, &obs, &mut act);
                 env.step(&act, &mut obs);
-                path.push([obs[0], obs[1]]);
+                path.push([obs[xy], obs[xy + 1]]);
             }
             path
         })

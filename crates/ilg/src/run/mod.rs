@@ -568,12 +568,19 @@ impl Run {
         }))
     }
 
-    /// Positions (x, y) of `n` rollouts of the final path policy, for pictures.
+    /// The run's world: its env, landmark regions, route and horizons.
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// Positions (x, y) of `n` rollouts of the final path policy, for pictures
+    /// ([`World::position_offset`]).
     pub fn policy_rollouts(&self, n: u64) -> Vec<Vec<[f64; 2]>> {
         let Some((_, policy)) = self.final_policy() else {
             return Vec::new();
         };
-        eval::rollout_positions(&mut self.world.env.clone(), policy, n, EVAL_SEED)
+        let xy = self.world.position_offset();
+        eval::rollout_positions(&mut self.world.env.clone(), policy, n, EVAL_SEED, xy)
     }
 
     /// Writes result.json and policy.safetensors; the result carries an evaluation of

@@ -354,6 +354,23 @@ impl World {
         Ok(rows)
     }
 
+    /// Where the agent's position (x, y) starts in the observation, for pictures: a Dict
+    /// observation's `achieved_goal` (Gymnasium-Robotics' goal envs), else 0 (the built-in
+    /// mazes' observation starts with it).
+    pub fn position_offset(&self) -> usize {
+        let AnyEnv::Gym(g) = &self.env else {
+            return 0;
+        };
+        let mut at = 0;
+        for (key, n) in g.obs_keys() {
+            if key == "achieved_goal" && *n >= 2 {
+                return at;
+            }
+            at += n;
+        }
+        0
+    }
+
     /// The observations of the env states in `file` (`illustration_states`), each read by
     /// resetting an instance of the env (seed: the row's index, so a goal env's goal varies as
     /// its resets draw it) and putting it in the state.

@@ -673,3 +673,61 @@ fn point_maze_states_become_observations_with_the_goals_resets_draw() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `ilg render` on a Gymnasium-Robotics maze: the bridge gives the maze's grid and cell size,
+/// box landmarks on `achieved_goal` are drawn as rectangles, and positions are read from
+/// `achieved_goal`; an env that is no maze says so.
+#[test]
+fn gymnasium_robotics_mazes_are_drawn_with_their_box_landmarks() {
+    if !robotics_available() {
+        return;
+    }
+    use ilg::env::any::AnyEnv;
+    use ilg::report::render::{Mark, MazePicture, render_svg};
+    use ilg::run::world::World;
+    let task = ilg::spec::Task::parse(
+        std::path::Path::new("t.toml"),
+        &point_maze_task(
+            "{ box = { keys = { achieved_goal = { low = [-1.4, 0.6], high = [-0.6, 1.4] } } } }",
+            "",
+        ),
+    )
+    .unwrap();
+    let world = World::new(&task).unwrap();
+    let AnyEnv::Gym(env) = &world.env else {
+        panic!("not a Gymnasium env")
+    };
+    let grid = env.maze_grid().unwrap();
+    // Gymnasium-Robotics' U-maze.
+    assert_eq!(
+        grid.map,
+        [
+            vec![1, 1, 1, 1, 1],
+            vec![1, 0, 0, 0, 1],
+            vec![1, 1, 1, 0, 1],
+            vec![1, 0, 0, 0, 1],
+            vec![1, 1, 1, 1, 1],
+        ]
+    );
+    assert_eq!(grid.scaling, 1.0);
+    assert_eq!(world.position_offset(), 0, "achieved_goal comes first");
+    let pic = MazePicture::of_gym_maze(&grid, &world.regions, world.position_offset());
+    assert_eq!(
+        pic.marks,
+        [
+            None,
+            Some(Mark::Rect {
+                low: [-1.4, 0.6],
+                high: [-0.6, 1.4]
+            })
+        ]
+    );
+    let svg = render_svg(&task, &pic, &[vec![[-1.0, 1.0], [0.0, 1.0], [1.0, 1.0]]]).unwrap();
+    // The background, 18 wall cells, the landmark's fill and outline.
+    assert_eq!(svg.matches("<rect").count(), 1 + 18 + 2, "{svg}");
+    assert_eq!(svg.matches("<polyline").count(), 1, "one trajectory");
+    assert!(svg.contains(">\nG\n</text>"), "the landmark's label");
+
+    let e = pendulum().maze_grid().unwrap_err().to_string();
+    assert!(e.contains("not a Gymnasium-Robotics maze"), "{e}");
+}
