@@ -410,7 +410,26 @@ impl GymEnv {
     /// draws; an error for any other env.
     pub fn maze_grid(&self) -> Result<MazeGrid, GymError> {
         let rep = self.call(json!({"op": "maze", "id": self.id}))?;
-        parse(&self.spec.id, rep)
+        let grid: MazeGrid = parse(&self.spec.id, rep)?;
+        let cols = grid.map.first().map_or(0, Vec::len);
+        let fault = |message: String| GymError::Env {
+            env: self.spec.id.clone(),
+            message,
+        };
+        if cols == 0 || grid.map.iter().any(|row| row.len() != cols) {
+            return Err(fault(format!(
+                "the maze's grid is not a rectangle of cells ({} rows of lengths {:?})",
+                grid.map.len(),
+                grid.map.iter().map(Vec::len).collect::<Vec<_>>()
+            )));
+        }
+        if !(grid.scaling > 0.0 && grid.scaling.is_finite()) {
+            return Err(fault(format!(
+                "the maze's cell size is {}, not a positive length",
+                grid.scaling
+            )));
+        }
+        Ok(grid)
     }
 }
 
