@@ -76,6 +76,19 @@ pub fn check_bounds(low: &[f64], high: &[f64]) -> Result<(), String> {
     }
 }
 
+/// Where key `key` lies in a flattened Dict observation whose parts are `obs_keys` (name,
+/// size, in order): its first component and its size; None if there is no such key.
+pub fn key_span(obs_keys: &[(String, usize)], key: &str) -> Option<(usize, usize)> {
+    let mut at = 0;
+    for (k, n) in obs_keys {
+        if k == key {
+            return Some((at, *n));
+        }
+        at += n;
+    }
+    None
+}
+
 /// A `box` landmark's bounds over the whole flattened observation: `low`/`high` as written, or
 /// for bounds by key, each part placed where `obs_keys` (name, size, in order) puts it and
 /// every other component unbounded. The error names the unknown key or the wrong size.
@@ -98,19 +111,15 @@ pub fn resolve_box(
     let dim: usize = obs_keys.iter().map(|(_, n)| n).sum();
     let (mut lo, mut hi) = (vec![f64::NEG_INFINITY; dim], vec![f64::INFINITY; dim]);
     for (key, b) in keys {
-        let mut at = 0;
-        let Some((_, n)) = obs_keys.iter().find(|(k, n)| {
-            at += n;
-            k == key
-        }) else {
+        let Some((start, n)) = key_span(obs_keys, key) else {
             let names: Vec<&str> = obs_keys.iter().map(|(k, _)| k.as_str()).collect();
             return Err(format!(
                 "no observation key `{key}` (the env's keys, in order: {})",
                 names.join(", ")
             ));
         };
-        let start = at - n;
-        if b.low.len() != *n || b.high.len() != *n {
+        let at = start + n;
+        if b.low.len() != n || b.high.len() != n {
             return Err(format!(
                 "key `{key}` has {n} components, its bounds {} and {}",
                 b.low.len(),

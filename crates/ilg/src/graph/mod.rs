@@ -6,4 +6,4 @@ mod ilg;
 mod landmark;
 
 pub use ilg::{DIAMETER_VERTICES, Edge, EdgeId, Ilg, MAX_EDGES, MAX_VERTICES, Vertex, VertexId};
-pub use landmark::{Cube, KeyBounds, Landmark, StackOrder, check_bounds, resolve_box};
+pub use landmark::{Cube, KeyBounds, Landmark, StackOrder, check_bounds, key_span, resolve_box};

@@ -13,7 +13,7 @@ use crate::env::gym::{GymEnv, GymError, GymSpec};
 use crate::env::maze::MapError;
 #[cfg(feature = "stack")]
 use crate::graph::{Cube, StackOrder};
-use crate::graph::{Ilg, Landmark, VertexId, resolve_box};
+use crate::graph::{Ilg, Landmark, VertexId, key_span, resolve_box};
 use crate::spec::Task;
 use crate::teacher::given;
 use crate::teacher::maze::LandmarkError;
@@ -361,14 +361,10 @@ impl World {
         let AnyEnv::Gym(g) = &self.env else {
             return 0;
         };
-        let mut at = 0;
-        for (key, n) in g.obs_keys() {
-            if key == "achieved_goal" && *n >= 2 {
-                return at;
-            }
-            at += n;
+        match key_span(g.obs_keys(), "achieved_goal") {
+            Some((at, n)) if n >= 2 => at,
+            _ => 0,
         }
-        0
     }
 
     /// The observations of the env states in `file` (`illustration_states`), each read by

@@ -462,6 +462,19 @@ fn pendulum_task_with(
     (dir, task_path, text)
 }
 
+/// The error the task file at `task_path` gets when its world makes the teacher (`what` names
+/// the input that should have been refused).
+fn teacher_error(task_path: &std::path::Path, what: &str) -> String {
+    let task = ilg::spec::Task::resolve(task_path.to_str().unwrap()).unwrap();
+    match ilg::run::world::World::new(&task)
+        .unwrap()
+        .teacher(&task, 2)
+    {
+        Ok(_) => panic!("{what} was accepted"),
+        Err(e) => e.to_string(),
+    }
+}
+
 /// `illustrations = "FILE"`: the teacher hands out the file's observations (the same for the
 /// same request, only rows of the file), the run keeps a copy and resumes without the original;
 /// a row outside the box, too few rows or a wrong length stop the run before it starts, naming
@@ -532,12 +545,7 @@ fn an_illustrations_file_is_what_the_teacher_hands_out() {
 
     let bad = |body: &str, wants: &[&str]| {
         std::fs::write(dir.join("upright.csv"), body).unwrap();
-        let task = ilg::spec::Task::resolve(task_path.to_str().unwrap()).unwrap();
-        let world = ilg::run::world::World::new(&task).unwrap();
-        let e = match world.teacher(&task, 9) {
-            Ok(_) => panic!("{body:?} was accepted"),
-            Err(e) => e.to_string(),
-        };
+        let e = teacher_error(&task_path, &format!("{body:?}"));
         for w in wants.iter().chain(&["\"upright\"", "upright.csv"]) {
             assert!(e.contains(w), "{e}");
         }
@@ -592,12 +600,7 @@ fn illustration_states_become_the_envs_observations() {
         );
     }
     std::fs::write(dir.join("upright.jsonl"), "[0.1, 0.2, 0.3]\n").unwrap();
-    let task = ilg::spec::Task::resolve(task_path.to_str().unwrap()).unwrap();
-    let world = ilg::run::world::World::new(&task).unwrap();
-    let e = match world.teacher(&task, 2) {
-        Ok(_) => panic!("a state of 3 values was accepted"),
-        Err(e) => e.to_string(),
-    };
+    let e = teacher_error(&task_path, "a state of 3 values");
     assert!(
         e.contains("upright.jsonl: row 1") && e.contains("`state` has 2"),
         "{e}"
@@ -659,14 +662,7 @@ fn point_maze_states_become_observations_with_the_goals_resets_draw() {
 
     // The ball's state is 4 values; 2 are an error naming the file and the row.
     std::fs::write(dir.join("corner.jsonl"), "[-1.0, 1.0]\n").unwrap();
-    let task = ilg::spec::Task::resolve(task_path.to_str().unwrap()).unwrap();
-    let e = match ilg::run::world::World::new(&task)
-        .unwrap()
-        .teacher(&task, 4)
-    {
-        Ok(_) => panic!("a state of 2 values was accepted"),
-        Err(e) => e.to_string(),
-    };
+    let e = teacher_error(&task_path, "a state of 2 values");
     assert!(
         e.contains("corner.jsonl: row 1") && e.contains("qpos (2) then qvel (2)"),
         "{e}"
