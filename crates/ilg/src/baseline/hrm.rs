@@ -19,7 +19,7 @@ use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
 
 use crate::env::Env;
-use crate::env::maze::{Disk, PointMaze};
+use crate::env::cubes::{EEF_POS, Truth};
 use crate::graph::{EdgeId, Ilg, VertexId};
 use crate::learn::adam::Adam;
 use crate::learn::bf16::Precision;
@@ -28,7 +28,7 @@ use crate::learn::denormal::FlushDenormals;
 use crate::learn::gemm::Workspace;
 use crate::learn::mlp::{Mlp, MlpCache};
 use crate::learn::replay::Replay;
-use crate::run::maze_task::MazeTask;
+use crate::teacher::region::Region;
 
 /// HRM's settings; the defaults are the paper's where it gives them.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -216,7 +216,25 @@ impl HrmConfig {
     }
 }
 
-/// The ILG as a reward machine over a maze: landmark disks per vertex.
+/// How an RM transition's dense reward is read off a step (`docs/baselines.md`, HRM).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Dense {
+    /// exp(−‖(obs[0], obs[1]) − centre‖), in (0, 1]: into a maze landmark disk (the fork's
+    /// `IlgVertexRewardFunction`).
+    Centre([f64; 2]),
+    /// robosuite Stack's reaching-and-grasping term for cube c ([`Truth::reach_reward`]): into
+    /// a grasp landmark.
+    Reach(usize),
+    /// robosuite Stack's lifting-and-aligning term for cube c ([`Truth::lift_reward`]): into a
+    /// stack landmark with c on top.
+    Lift(usize),
+}
+
+/// The ILG as a reward machine: one state per vertex, one transition per edge, taken when the
+/// step is in the target's landmark (the simulated teacher's regions), with a dense reward per
+/// transition. A step is read once, as its labels ([`RewardMachine::label`]): a 0/1 flag per
+/// vertex (in its landmark or not), then each transition's dense reward; the replay stores
+/// them beside the observation, so every option's counterfactual reward comes from them.
 #[derive(Debug, Clone)]
 pub struct RewardMachine {
     /// Edges (u, v).
@@ -225,27 +243,53 @@ pub struct RewardMachine {
     pub out: Vec<Vec<EdgeId>>,
     /// Final vertices.
     pub finals: Vec<VertexId>,
-    /// Landmark disk per vertex.
-    pub disks: Vec<Option<Disk>>,
+    /// Landmark per vertex.
+    pub regions: Vec<Option<Region>>,
+    /// Dense reward per edge.
+    pub dense: Vec<Dense>,
     /// The start state.
     pub source: VertexId,
 }
 
 impl RewardMachine {
-    /// The reward machine of `ilg` with landmark disks `disks`.
-    pub fn new(ilg: &Ilg, disks: Vec<Option<Disk>>) -> Self {
+    /// The reward machine of `ilg` with landmarks `regions`: every edge's target needs a
+    /// landmark with a dense reward (a point-maze disk, a Stack grasp or stack landmark).
+    pub fn new(ilg: &Ilg, regions: Vec<Option<Region>>) -> Result<Self, super::BaselineError> {
         let edges: Vec<(VertexId, VertexId)> = ilg.edges.iter().map(|e| (e.from, e.to)).collect();
         let mut out = vec![Vec::new(); ilg.len()];
-        for (k, &(u, _)) in edges.iter().enumerate() {
+        let mut dense = Vec::with_capacity(edges.len());
+        for (k, &(u, v)) in edges.iter().enumerate() {
             out[u].push(k);
+            let missing = |why| super::BaselineError::NoLandmark {
+                vertex: ilg.name(v).to_string(),
+                why,
+            };
+            dense.push(match &regions[v] {
+                None => return Err(missing("HRM needs one per RM state")),
+                Some(Region::Disk(d)) => Dense::Centre(d.center),
+                Some(Region::Grasp { cube, .. }) => Dense::Reach(*cube),
+                Some(Region::Stacked { top: Some(c) }) => Dense::Lift(*c),
+                // Either order: the cube the edge's source grasped goes on top (A if none).
+                Some(Region::Stacked { top: None }) => Dense::Lift(match &regions[u] {
+                    Some(Region::Grasp { cube, .. }) => *cube,
+                    _ => 0,
+                }),
+                Some(Region::Box { .. }) => {
+                    return Err(missing(
+                        "HRM needs a dense reward per RM transition: a point-maze disk or a \
+                         Stack grasp or stack landmark (a box landmark has none)",
+                    ));
+                }
+            });
         }
-        RewardMachine {
+        Ok(RewardMachine {
             edges,
             out,
             finals: ilg.finals.clone(),
-            disks,
+            regions,
+            dense,
             source: ilg.source,
-        }
+        })
     }
 
     /// Vertices.
@@ -258,20 +302,52 @@ impl RewardMachine {
         self.out.is_empty()
     }
 
-    fn inside(&self, v: VertexId, obs: &[f32]) -> bool {
-        self.disks[v].is_some_and(|d| {
-            let (dx, dy) = (obs[0] as f64 - d.center[0], obs[1] as f64 - d.center[1]);
-            dx * dx + dy * dy <= d.radius * d.radius
-        })
+    /// Length of a step's labels: one flag per vertex, one dense reward per edge.
+    pub fn label_dim(&self) -> usize {
+        self.len() + self.edges.len()
     }
 
-    /// The RM state after observing `obs` in state `u`: the target of the first outgoing
-    /// edge whose landmark holds `obs`, else `u`.
-    pub fn next(&self, u: VertexId, obs: &[f32]) -> VertexId {
+    /// Writes the labels of the step with observation `obs` and true state `truth` into `out`
+    /// (`label_dim` values).
+    pub fn label(&self, obs: &[f64], truth: &[f64], out: &mut [f64]) {
+        let n = self.len();
+        for (v, l) in out[..n].iter_mut().enumerate() {
+            let inside = self.regions[v]
+                .as_ref()
+                .is_some_and(|r| r.contains(obs, truth));
+            *l = f64::from(u8::from(inside));
+        }
+        let stack = || {
+            (truth.len() == Truth::DIM).then(|| {
+                let (s, _) = EEF_POS;
+                (Truth::read(truth), [obs[s], obs[s + 1], obs[s + 2]])
+            })
+        };
+        for (l, d) in out[n..].iter_mut().zip(&self.dense) {
+            let r = match *d {
+                Dense::Centre(c) => {
+                    let (dx, dy) = (obs[0] - c[0], obs[1] - c[1]);
+                    (-(dx * dx + dy * dy).sqrt()).exp()
+                }
+                Dense::Reach(c) => stack().map_or(0.0, |(t, eef)| t.reach_reward(c, eef)),
+                Dense::Lift(c) => stack().map_or(0.0, |(t, _)| t.lift_reward(c)),
+            };
+            // Stored as the replay stores it.
+            *l = r as f32 as f64;
+        }
+    }
+
+    fn inside(&self, v: VertexId, labels: &[f32]) -> bool {
+        labels[v] > 0.5
+    }
+
+    /// The RM state after a step with `labels` in state `u`: the target of the first outgoing
+    /// edge whose landmark holds it, else `u`.
+    pub fn next(&self, u: VertexId, labels: &[f32]) -> VertexId {
         self.out[u]
             .iter()
             .map(|&e| self.edges[e].1)
-            .find(|&v| self.inside(v, obs))
+            .find(|&v| self.inside(v, labels))
             .unwrap_or(u)
     }
 
@@ -280,24 +356,24 @@ impl RewardMachine {
         self.finals.contains(&u)
     }
 
-    /// The RM's dense reward for arriving at `obs` while heading along edge `e`: exp(−distance
-    /// to the target landmark's centre), in (0, 1] (the fork's `IlgVertexRewardFunction`).
-    pub fn dense_reward(&self, e: EdgeId, obs: &[f32]) -> f32 {
-        let v = self.edges[e].1;
-        let c = self.disks[v]
-            .expect("invariant: RM targets have disks")
-            .center;
-        let (dx, dy) = (obs[0] as f64 - c[0], obs[1] as f64 - c[1]);
-        (-(dx * dx + dy * dy).sqrt()).exp() as f32
+    /// Has a step with `labels` reached a final landmark?
+    pub fn won(&self, labels: &[f32]) -> bool {
+        self.finals.iter().any(|&f| self.inside(f, labels))
     }
 
-    /// Option `e`'s reward and termination for arriving at `obs`: the dense reward, plus
-    /// `bonus` on entering the target landmark; it ends when the RM state would change.
-    fn option_reward(&self, e: EdgeId, obs: &[f32], bonus: f32) -> (f32, bool) {
+    /// The RM's dense reward along edge `e` for a step with `labels`.
+    pub fn dense_reward(&self, e: EdgeId, labels: &[f32]) -> f32 {
+        labels[self.len() + e]
+    }
+
+    /// Option `e`'s reward and termination for arriving at a step with `labels`: the dense
+    /// reward, plus `bonus` on entering the target landmark; it ends when the RM state would
+    /// change.
+    fn option_reward(&self, e: EdgeId, labels: &[f32], bonus: f32) -> (f32, bool) {
         let (u, v) = self.edges[e];
-        let arrived = self.inside(v, obs);
-        let left = self.next(u, obs) != u;
-        let r = self.dense_reward(e, obs) + if arrived { bonus } else { 0.0 };
+        let arrived = self.inside(v, labels);
+        let left = self.next(u, labels) != u;
+        let r = self.dense_reward(e, labels) + if arrived { bonus } else { 0.0 };
         (r, arrived || left)
     }
 }
@@ -325,7 +401,8 @@ pub struct HrmAgent {
     pub options: Ddpg,
     /// The meta-controller.
     pub meta: Meta,
-    /// (s, a, s') of every env step.
+    /// (s, a, s') of every env step, each observation followed by its step's labels
+    /// ([`RewardMachine::label`]).
     pub replay: Replay,
     /// Meta transitions: obs = [s, one-hot u], act = [option, duration k], reward = the
     /// discounted return over the option, next_obs = [s', one-hot u'], terminal = final or
@@ -376,7 +453,7 @@ impl HrmAgent {
             cache: MlpCache::default(),
         };
         HrmAgent {
-            replay: Replay::new(od, ad, cfg.replay_capacity),
+            replay: Replay::new(od + rm.label_dim(), ad, cfg.replay_capacity),
             meta_replay: Replay::new(od + n, 2, cfg.meta_replay_capacity),
             cfg,
             rm,
@@ -423,19 +500,18 @@ impl HrmAgent {
     /// `budget_steps`: the option learner acts with a fresh parameter perturbation and trains
     /// `train_steps` times every `train_every` env steps; the meta-controller learns from each
     /// option's outcome.
-    pub fn train_episode(&mut self, env: &mut PointMaze, horizon: usize) {
+    pub fn train_episode<E: Env>(&mut self, env: &mut E, horizon: usize) {
         let (od, ad, ne) = (self.od, self.ad, self.rm.edges.len());
         let seed = self.rng.random::<u64>();
-        let mut o64 = vec![0.0; od];
-        env.reset(seed, &mut o64);
+        let mut look = Look::new(&self.rm, env);
+        let mut row = look.reset(&self.rm, env, seed);
         self.options.perturb(&mut self.rng);
-        let mut obs: Vec<f32> = o64.iter().map(|&x| x as f32).collect();
+        let mut obs: Vec<f32> = row.iter().map(|&x| x as f32).collect();
         let mut u = self.rm.source;
         let noise = (self.cfg.action_noise > 0.0)
             .then(|| Normal::new(0.0, self.cfg.action_noise).expect("invariant: a positive σ"));
         let mut option: Option<(EdgeId, Vec<f32>, VertexId, f32, usize)> = None;
         let (mut a32, mut a64) = (vec![0.0f32; ad], vec![0.0f64; ad]);
-        let mut next64 = vec![0.0; od];
         let mut x = Vec::with_capacity(od + ne);
         self.replay.end_episode();
         for _ in 0..horizon {
@@ -443,10 +519,10 @@ impl HrmAgent {
                 break;
             }
             if option.is_none() {
-                let Some(e) = self.choose_option(&obs, u) else {
+                let Some(e) = self.choose_option(&obs[..od], u) else {
                     break;
                 };
-                option = Some((e, obs.clone(), u, 0.0, 0));
+                option = Some((e, obs[..od].to_vec(), u, 0.0, 0));
             }
             let (e, ..) = *option.as_ref().expect("invariant: set above");
             if self.steps < self.cfg.random_steps {
@@ -455,21 +531,22 @@ impl HrmAgent {
                 }
             } else {
                 x.clear();
-                one_hot(&obs, e, ne, &mut x);
+                one_hot(&obs[..od], e, ne, &mut x);
                 self.options.act_explore(&x, 1, &mut a32);
                 for (a, &m) in a64.iter_mut().zip(&a32) {
                     let n = noise.map_or(0.0, |d| d.sample(&mut self.rng));
                     *a = (m as f64 + n).clamp(-1.0, 1.0);
                 }
             }
-            env.step(&a64, &mut next64);
+            let next_row = look.step(&self.rm, env, &a64);
             self.steps += 1;
-            self.replay.push(&o64, &a64, 0.0, &next64, false);
-            let next: Vec<f32> = next64.iter().map(|&x| x as f32).collect();
-            let u2 = self.rm.next(u, &next);
+            self.replay.push(&row, &a64, 0.0, &next_row, false);
+            let next: Vec<f32> = next_row.iter().map(|&x| x as f32).collect();
+            let labels = &next[od..];
+            let u2 = self.rm.next(u, labels);
             // The meta-controller's reward: the RM's dense reward every step, and the final
             // reward on reaching a final RM state, discounted over the option.
-            let mut r = self.rm.dense_reward(e, &next);
+            let mut r = self.rm.dense_reward(e, labels);
             if u2 != u && self.rm.is_final(u2) {
                 r += self.cfg.final_reward;
             }
@@ -479,9 +556,9 @@ impl HrmAgent {
             if u2 != u {
                 let (e, s0, u0, ret, k) = option.take().expect("invariant: set above");
                 let done = self.rm.is_final(u2) || self.rm.out[u2].is_empty();
-                self.push_meta(&s0, u0, e, ret, k, &next, u2, done);
+                self.push_meta(&s0, u0, e, ret, k, &next[..od], u2, done);
             }
-            o64.copy_from_slice(&next64);
+            row = next_row;
             obs = next;
             u = u2;
             let t = self.steps;
@@ -499,7 +576,7 @@ impl HrmAgent {
         if let Some((e, s0, u0, ret, k)) = option.take()
             && k > 0
         {
-            self.push_meta(&s0, u0, e, ret, k, &obs, u, false);
+            self.push_meta(&s0, u0, e, ret, k, &obs[..od], u, false);
         }
     }
 
@@ -544,10 +621,10 @@ impl HrmAgent {
             let i = self.replay.sample_index(&mut self.rng);
             let e = self.rng.random_range(0..ne);
             let next = self.replay.next_obs(i);
-            let (r, done) = self.rm.option_reward(e, next, self.cfg.option_bonus);
-            one_hot(self.replay.obs(i), e, ne, &mut self.batch.obs);
+            let (r, done) = self.rm.option_reward(e, &next[od..], self.cfg.option_bonus);
+            one_hot(&self.replay.obs(i)[..od], e, ne, &mut self.batch.obs);
             self.batch.act.extend_from_slice(self.replay.action(i));
-            one_hot(next, e, ne, &mut self.batch.next_obs);
+            one_hot(&next[..od], e, ne, &mut self.batch.next_obs);
             self.batch.reward.push(r);
             self.batch.done.push(done as u8 as f32);
         }
@@ -618,47 +695,46 @@ impl HrmAgent {
     /// Any-time whole-task success of the greedy hierarchy (ε = 0, no noise) over `episodes`
     /// rollouts of `horizon` steps from `env.reset(seed0 + k)`; a rollout succeeds when it
     /// enters a final landmark.
-    pub fn evaluate(
+    pub fn evaluate<E: Env + Clone>(
         &mut self,
-        env: &PointMaze,
+        env: &E,
         horizon: usize,
         episodes: usize,
         seed0: u64,
     ) -> f64 {
         let (od, ad, ne) = (self.od, self.ad, self.rm.edges.len());
         let mut env = env.clone();
+        let mut look = Look::new(&self.rm, &env);
         let mut wins = 0;
         let mut x = Vec::with_capacity(od + ne);
-        let (mut o64, mut a64, mut a32) = (vec![0.0; od], vec![0.0; ad], vec![0.0f32; ad]);
+        let (mut a64, mut a32) = (vec![0.0; ad], vec![0.0f32; ad]);
+        let f32s = |row: Vec<f64>| -> Vec<f32> { row.iter().map(|&x| x as f32).collect() };
         for k in 0..episodes {
-            env.reset(seed0.wrapping_add(k as u64), &mut o64);
-            let mut obs: Vec<f32> = o64.iter().map(|&x| x as f32).collect();
+            let mut obs = f32s(look.reset(&self.rm, &mut env, seed0.wrapping_add(k as u64)));
             let mut u = self.rm.source;
             let mut option = None;
-            let mut won = self.rm.finals.iter().any(|&f| self.rm.inside(f, &obs));
+            let mut won = self.rm.won(&obs[od..]);
             for _ in 0..horizon {
                 if won {
                     break;
                 }
                 if option.is_none() {
-                    option = self.greedy_option(&obs, u);
+                    option = self.greedy_option(&obs[..od], u);
                 }
                 let Some(e) = option else { break };
                 x.clear();
-                one_hot(&obs, e, ne, &mut x);
+                one_hot(&obs[..od], e, ne, &mut x);
                 self.options.act(&x, 1, &mut a32);
                 for (a, &m) in a64.iter_mut().zip(&a32) {
                     *a = m as f64;
                 }
-                env.step(&a64, &mut o64);
-                obs.clear();
-                obs.extend(o64.iter().map(|&x| x as f32));
-                let u2 = self.rm.next(u, &obs);
+                obs = f32s(look.step(&self.rm, &mut env, &a64));
+                let u2 = self.rm.next(u, &obs[od..]);
                 if u2 != u {
                     option = None;
                     u = u2;
                 }
-                won = self.rm.finals.iter().any(|&f| self.rm.inside(f, &obs));
+                won = self.rm.won(&obs[od..]);
             }
             wins += won as usize;
         }
@@ -666,27 +742,43 @@ impl HrmAgent {
     }
 }
 
-/// The reward machine of a maze task.
-pub fn maze_reward_machine(
-    task: &crate::spec::Task,
-    mt: &MazeTask,
-) -> Result<RewardMachine, super::BaselineError> {
-    for &(_, v) in task
-        .ilg
-        .edges
-        .iter()
-        .map(|e| (e.from, e.to))
-        .collect::<Vec<_>>()
-        .iter()
-    {
-        if mt.disks[v].is_none() {
-            return Err(super::BaselineError::NoLandmark {
-                vertex: task.ilg.name(v).to_string(),
-                why: "HRM needs one per RM state",
-            });
+/// Steps an env and reads each step as the replay stores it: the observation (rounded to f32,
+/// as the learner sees it), then its labels ([`RewardMachine::label`]).
+struct Look {
+    od: usize,
+    truth: Vec<f64>,
+    row: Vec<f64>,
+}
+
+impl Look {
+    fn new<E: Env>(rm: &RewardMachine, env: &E) -> Self {
+        let od = env.obs_dim();
+        Look {
+            od,
+            truth: vec![0.0; env.truth_dim()],
+            row: vec![0.0; od + rm.label_dim()],
         }
     }
-    Ok(RewardMachine::new(&task.ilg, mt.disks.clone()))
+
+    fn reset<E: Env>(&mut self, rm: &RewardMachine, env: &mut E, seed: u64) -> Vec<f64> {
+        env.reset(seed, &mut self.row[..self.od]);
+        self.read(rm, env)
+    }
+
+    fn step<E: Env>(&mut self, rm: &RewardMachine, env: &mut E, action: &[f64]) -> Vec<f64> {
+        env.step(action, &mut self.row[..self.od]);
+        self.read(rm, env)
+    }
+
+    fn read<E: Env>(&mut self, rm: &RewardMachine, env: &E) -> Vec<f64> {
+        let (obs, labels) = self.row.split_at_mut(self.od);
+        for x in obs.iter_mut() {
+            *x = *x as f32 as f64;
+        }
+        env.truth(&mut self.truth);
+        rm.label(obs, &self.truth, labels);
+        self.row.clone()
+    }
 }
 
 // ---------------------------------------------------------------------------------------
@@ -749,8 +841,21 @@ impl HrmAgent {
         read(format!("{p}.meta"), &mut self.meta.net.params)?;
         read(format!("{p}.meta_target"), &mut self.meta.target.params)?;
         load_adam(l, &format!("{p}.meta_opt"), &mut self.meta.opt)?;
-        self.replay = load_replay(l, &format!("{p}.replay"))?;
-        self.meta_replay = load_replay(l, &format!("{p}.meta_replay"))?;
+        for (name, into) in [
+            ("replay", &mut self.replay),
+            ("meta_replay", &mut self.meta_replay),
+        ] {
+            let r = load_replay(l, &format!("{p}.{name}"))?;
+            if (r.obs_dim, r.act_dim) != (into.obs_dim, into.act_dim) {
+                // An older ilg stored the HRM replay without the labels of each step.
+                return Err(l.invalid(format!(
+                    "{p}.{name} holds rows of {} + {} values where this run needs {} + {} \
+                     (a checkpoint of another task or ilg version): start the run again",
+                    r.obs_dim, r.act_dim, into.obs_dim, into.act_dim
+                )));
+            }
+            *into = r;
+        }
         self.rng = l.meta(&format!("{p}.rng"))?;
         self.steps = l.meta(&format!("{p}.steps"))?;
         self.meta_steps = l.meta(&format!("{p}.meta_steps"))?;

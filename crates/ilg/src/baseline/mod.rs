@@ -353,7 +353,7 @@ pub fn bc_run_rollouts(dir: &Path, n: u64) -> Result<Option<(Task, Vec<Trajector
 // ---------------------------------------------------------------------------------------
 // HRM runs.
 
-use hrm::{HrmAgent, HrmConfig, maze_reward_machine};
+use hrm::{HrmAgent, HrmConfig, RewardMachine};
 
 /// What `ilg baseline hrm` was asked, in run.json.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -419,7 +419,7 @@ pub fn run_hrm(
     let (task, info, _lock) = match start {
         Some((task, text, info)) => {
             info.hrm.validate()?;
-            MazeTask::new(task).map_err(RunError::World)?;
+            RewardMachine::new(&task.ilg, World::new(task).map_err(RunError::World)?.regions)?;
             let lock = run::dir::create(dir, RunKind::Hrm, text, info, &[])?;
             (task.clone(), info.clone(), lock)
         }
@@ -437,12 +437,13 @@ pub fn run_hrm(
         }
     };
     let cfg = &info.hrm;
-    let mt = MazeTask::new(&task).map_err(RunError::World)?;
+    let world = World::new(&task).map_err(RunError::World)?;
     // Episodes train over the whole route (route edges × episode_length, the paper's); every
     // evaluation runs over the task's evaluation horizon, as every method's does.
-    let eval_horizon = task.planner.eval_horizon_for(mt.route.len() - 1);
-    let rm = maze_reward_machine(&task, &mt)?;
-    let mut agent = HrmAgent::new(cfg.clone(), rm, 4, 2, info.header.seed);
+    let eval_horizon = world.eval_horizon;
+    let rm = RewardMachine::new(&task.ilg, world.regions.clone())?;
+    let (od, ad) = (world.env.obs_dim(), world.env.act_dim());
+    let mut agent = HrmAgent::new(cfg.clone(), rm, od, ad, info.header.seed);
     let mut rows: Vec<HrmRow> = Vec::new();
     let mut best = (f64::NEG_INFINITY, 0u64);
     let mut elapsed_before = 0.0;
@@ -456,11 +457,11 @@ pub fn run_hrm(
     }
     let started = Instant::now();
     let wall = |s: &Instant| elapsed_before + s.elapsed().as_secs_f64();
-    let mut env = mt.env.clone();
+    let mut env = world.env.clone();
     while agent.steps < cfg.budget_steps {
         let next = ((agent.steps / cfg.eval_every + 1) * cfg.eval_every).min(cfg.budget_steps);
         while agent.steps < next {
-            agent.train_episode(&mut env, mt.horizon);
+            agent.train_episode(&mut env, world.horizon);
         }
         let o = &agent.options;
         if let Some(net) = [("critic", &o.critic), ("actor", &o.actor)]
@@ -473,7 +474,7 @@ pub fn run_hrm(
                 agent.steps
             )));
         }
-        let success = agent.evaluate(&mt.env, eval_horizon, info.header.eval_episodes, EVAL_SEED);
+        let success = agent.evaluate(&world.env, eval_horizon, info.header.eval_episodes, EVAL_SEED);
         if success > best.0 {
             best = (success, agent.steps);
         }
@@ -498,7 +499,7 @@ pub fn run_hrm(
     // evaluation during training is kept only as a diagnostic (best_step, best_success), since
     // choosing by evaluations would leak the selection into the number.
     let episodes = final_episodes.max(1);
-    let success_rate = agent.evaluate(&mt.env, eval_horizon, episodes, EVAL_SEED);
+    let success_rate = agent.evaluate(&world.env, eval_horizon, episodes, EVAL_SEED);
     let (actor, meta) = agent.snapshot();
     let mut tf = TensorFile::default();
     tf.f32("hrm.options".into(), &actor.params);
@@ -601,12 +602,8 @@ pub fn evaluate_saved_baseline(
             info.hrm
                 .validate()
                 .map_err(|e| RunError::Dir(format!("{}: {e}", run_json.display())))?;
-            let mt = world
-                .maze
-                .as_ref()
-                .ok_or_else(|| RunError::Task("HRM runs on point-maze tasks".into()))?;
-            let rm = maze_reward_machine(&task, mt)?;
-            let (od, ad) = (mt.env.obs_dim(), mt.env.act_dim());
+            let rm = RewardMachine::new(&task.ilg, world.regions.clone())?;
+            let (od, ad) = (world.env.obs_dim(), world.env.act_dim());
             let mut agent = HrmAgent::new(info.hrm.clone(), rm, od, ad, info.header.seed);
             let l = Loaded::read(&policy_path)?;
             let options = od + task.ilg.edges.len();
@@ -625,7 +622,7 @@ pub fn evaluate_saved_baseline(
             EvalResult {
                 episodes,
                 horizon,
-                success_rate: agent.evaluate(&mt.env, horizon, episodes, EVAL_SEED),
+                success_rate: agent.evaluate(&world.env, horizon, episodes, EVAL_SEED),
                 reach: Vec::new(),
             }
         }

@@ -7,6 +7,9 @@ pub use crate::env::config::GraspRule;
 pub const TABLE_TOP: f64 = 0.8;
 /// Half the cubes' side, metres (App. E.1's 0.04 m cubes).
 pub const HALF: f64 = 0.02;
+/// Where a Stack observation holds the end effector's position (robosuite's `robot0_eef_pos`):
+/// (start, length).
+pub const EEF_POS: (usize, usize) = (21, 3);
 
 /// The true state a simulated Stack teacher judges (not shown to the learner).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -40,6 +43,29 @@ impl Truth {
     /// more than a cube height above the table, the cubes touching.
     pub fn stacked(&self, top: usize) -> bool {
         !self.grasped[top] && self.cube[top][2] > TABLE_TOP + 2.0 * HALF && self.touching
+    }
+    /// robosuite Stack's reaching-and-grasping term (the first of `staged_rewards`) for cube
+    /// `c`, the end effector at `eef`: 0.25·(1 − tanh(10·‖eef − cube‖)), plus 0.25 while the
+    /// cube is grasped.
+    pub fn reach_reward(&self, c: usize, eef: [f64; 3]) -> f64 {
+        let d = (0..3)
+            .map(|i| (eef[i] - self.cube[c][i]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        let grasp = if self.grasped[c] { 0.25 } else { 0.0 };
+        (1.0 - (10.0 * d).tanh()) * 0.25 + grasp
+    }
+    /// robosuite Stack's lifting-and-aligning term (the second of `staged_rewards`) for cube `c`
+    /// over the other: 0 unless its centre is more than 0.04 m above the table, else 1 + 0.5·(1
+    /// − tanh(the cubes' horizontal distance)).
+    pub fn lift_reward(&self, c: usize) -> f64 {
+        let (top, other) = (self.cube[c], self.cube[1 - c]);
+        // robosuite's margin is 0.04 m whatever the cube size.
+        if top[2] <= TABLE_TOP + 0.04 {
+            return 0.0;
+        }
+        let d = ((top[0] - other[0]).powi(2) + (top[1] - other[1]).powi(2)).sqrt();
+        1.0 + 0.5 * (1.0 - d.tanh())
     }
     /// Reads [`Truth::write`]'s form.
     pub fn read(v: &[f64]) -> Truth {

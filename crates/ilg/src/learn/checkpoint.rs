@@ -212,7 +212,7 @@ impl Loaded {
         })
     }
 
-    fn invalid(&self, what: String) -> CheckpointError {
+    pub(crate) fn invalid(&self, what: String) -> CheckpointError {
         CheckpointError::Invalid {
             path: self.path.clone(),
             what,

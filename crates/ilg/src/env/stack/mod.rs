@@ -78,7 +78,7 @@ pub mod keys {
     /// Cube B minus cube A.
     pub const A_TO_B: (usize, usize) = (52, 3);
     /// The end effector's position.
-    pub const EEF_POS: (usize, usize) = (21, 3);
+    pub const EEF_POS: (usize, usize) = crate::env::cubes::EEF_POS;
 }
 
 /// Where a Stack run finds the exported model: `ILG_STACK_MODEL`, else next to the MuJoCo
