@@ -21,6 +21,10 @@ robosuite itself for `bench/stack`.
   python ilg_stack.py segment STATES.json OUT.json
                                           per recorded qpos: does robosuite's segmentation
                                           render of the outward camera show cube A / cube B
+  python ilg_stack.py staged STATES.json OUT.json
+                                          per recorded qpos: robosuite's own staged_rewards()
+                                          (reach, lift, stack) with the scene there (HRM's
+                                          dense rewards are checked against them)
   python ilg_stack.py resets N OUT.json   N soft resets of robosuite's env: cube x and yaw, arm
                                           joints (for the reset-distribution test)
   python ilg_stack.py bench STEPS [--outward]
@@ -217,6 +221,19 @@ def segment(states_path, out_path, size=84):
         json.dump({"size": size, "visible": seen}, f)
 
 
+def staged(states_path, out_path):
+    """Per recorded qpos: robosuite's Stack.staged_rewards() after mj_forward there."""
+    env = make_env(seed=0)
+    sim = env.sim
+    rows = []
+    for qpos in load_states(states_path)["qpos"]:
+        sim.data.qpos[:] = qpos
+        sim.forward()
+        rows.append([float(r) for r in env.staged_rewards()])
+    with open(out_path, "w") as f:
+        json.dump({"staged": rows}, f)
+
+
 def resets(n, out_path):
     """The reset distribution robosuite draws: per reset the cubes' x, their yaw, and the arm's
     joints (init_qpos + noise)."""
@@ -292,6 +309,8 @@ def main(argv):
         strip(argv[1], argv[2], argv[3])
     elif len(argv) >= 3 and argv[0] == "segment":
         segment(argv[1], argv[2])
+    elif len(argv) >= 3 and argv[0] == "staged":
+        staged(argv[1], argv[2])
     elif len(argv) >= 3 and argv[0] == "resets":
         resets(int(argv[1]), argv[2])
     elif len(argv) >= 2 and argv[0] == "bench":

@@ -260,12 +260,13 @@ impl RewardMachine {
         let mut dense = Vec::with_capacity(edges.len());
         for (k, &(u, v)) in edges.iter().enumerate() {
             out[u].push(k);
-            let missing = |why| super::BaselineError::NoLandmark {
-                vertex: ilg.name(v).to_string(),
-                why,
-            };
             dense.push(match &regions[v] {
-                None => return Err(missing("HRM needs one per RM state")),
+                None => {
+                    return Err(super::BaselineError::NoLandmark {
+                        vertex: ilg.name(v).to_string(),
+                        why: "HRM needs one per RM state",
+                    });
+                }
                 Some(Region::Disk(d)) => Dense::Centre(d.center),
                 Some(Region::Grasp { cube, .. }) => Dense::Reach(*cube),
                 Some(Region::Stacked { top: Some(c) }) => Dense::Lift(*c),
@@ -275,10 +276,7 @@ impl RewardMachine {
                     _ => 0,
                 }),
                 Some(Region::Box { .. }) => {
-                    return Err(missing(
-                        "HRM needs a dense reward per RM transition: a point-maze disk or a \
-                         Stack grasp or stack landmark (a box landmark has none)",
-                    ));
+                    return Err(super::BaselineError::NoDenseReward(ilg.name(v).to_string()));
                 }
             });
         }

@@ -77,6 +77,12 @@ pub enum BaselineError {
         /// Why the baseline needs it.
         why: &'static str,
     },
+    /// HRM has no dense reward for the RM transition into this vertex's landmark.
+    #[error(
+        "vertex \"{0}\" has a box landmark: HRM needs a dense reward for each RM transition, \
+         which a point-maze disk or a Stack grasp or stack landmark gives and a box does not"
+    )]
+    NoDenseReward(String),
     /// RCE end to end cannot be derived from the task file.
     #[error("RCE end to end: {0}")]
     EndToEnd(String),
@@ -419,7 +425,10 @@ pub fn run_hrm(
     let (task, info, _lock) = match start {
         Some((task, text, info)) => {
             info.hrm.validate()?;
-            RewardMachine::new(&task.ilg, World::new(task).map_err(RunError::World)?.regions)?;
+            RewardMachine::new(
+                &task.ilg,
+                World::new(task).map_err(RunError::World)?.regions,
+            )?;
             let lock = run::dir::create(dir, RunKind::Hrm, text, info, &[])?;
             (task.clone(), info.clone(), lock)
         }
@@ -474,7 +483,12 @@ pub fn run_hrm(
                 agent.steps
             )));
         }
-        let success = agent.evaluate(&world.env, eval_horizon, info.header.eval_episodes, EVAL_SEED);
+        let success = agent.evaluate(
+            &world.env,
+            eval_horizon,
+            info.header.eval_episodes,
+            EVAL_SEED,
+        );
         if success > best.0 {
             best = (success, agent.steps);
         }

@@ -727,3 +727,39 @@ fn gymnasium_robotics_mazes_are_drawn_with_their_box_landmarks() {
     let e = pendulum().maze_grid().unwrap_err().to_string();
     assert!(e.contains("not a Gymnasium-Robotics maze"), "{e}");
 }
+
+/// HRM needs a dense reward per RM transition, which a box landmark does not give: the run
+/// is refused before anything is written, naming the vertex.
+#[test]
+fn hrm_refuses_box_landmarks_naming_the_vertex() {
+    if !available() {
+        return;
+    }
+    let path = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../examples/pendulum-upright.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let task = ilg::spec::Task::parse(&path, &text).unwrap();
+    let info = ilg::baseline::HrmInfo {
+        header: ilg::run::RunHeader {
+            version: "test".into(),
+            command: vec![],
+            seed: 0,
+            task: task.name.clone(),
+            eval_episodes: 1,
+        },
+        hrm: Default::default(),
+    };
+    let dir = std::env::temp_dir().join(format!("ilg-hrm-box-{}", std::process::id()));
+    let err = ilg::baseline::run_hrm(&dir, Some((&task, &text, &info)), 1, &mut |_| true)
+        .expect_err("HRM on a box landmark is refused")
+        .to_string();
+    assert!(
+        err.contains("\"upright\"") || err.contains("upright"),
+        "names the vertex: {err}"
+    );
+    assert!(
+        err.contains("box landmark") && err.contains("dense reward"),
+        "says why: {err}"
+    );
+    assert!(!dir.exists(), "nothing written");
+}

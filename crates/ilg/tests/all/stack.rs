@@ -307,3 +307,109 @@ fn stackchoice_illustrations_follow_the_path() {
         }
     }
 }
+
+/// HRM's dense Stack rewards are robosuite's own `staged_rewards()` terms (reach and grasp,
+/// lift and align, and the stack test they feed): compared on states of noisy pick-and-place
+/// demonstrations, set in robosuite's env and in ours.
+#[test]
+fn hrm_stack_rewards_are_robosuites_staged_rewards() {
+    use rand::SeedableRng;
+    let mut e = env(false);
+    let mut qpos: Vec<Vec<f64>> = Vec::new();
+    let mut obs = vec![0.0; 55];
+    for k in 0..6u64 {
+        e.reset(900 + k, &mut obs);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(k);
+        let mut script = ilg::env::stack::demo::Script::new(0);
+        for t in 0..160 {
+            if t % 4 == 0 {
+                qpos.push(e.data().qpos().to_vec());
+            }
+            let a = ilg::env::stack::demo::noisy(&script.act(&e), 0.1, &mut rng);
+            e.step(&a, &mut obs);
+        }
+    }
+    let dir = std::env::temp_dir();
+    let states = dir.join(format!("ilg-staged-in-{}.json", std::process::id()));
+    let out = dir.join(format!("ilg-staged-out-{}.json", std::process::id()));
+    std::fs::write(&states, serde_json::json!({ "qpos": qpos }).to_string()).unwrap();
+    robosuite(&["staged", states.to_str().unwrap(), out.to_str().unwrap()]);
+    let theirs: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    std::fs::remove_file(&states).ok();
+    std::fs::remove_file(&out).ok();
+    let theirs: Vec<[f64; 3]> = serde_json::from_value(theirs["staged"].clone()).unwrap();
+    assert_eq!(theirs.len(), qpos.len());
+    let (mut grasped, mut lifted, mut stacked) = (0, 0, 0);
+    for (q, r) in qpos.iter().zip(&theirs) {
+        let (t, eef) = e.truth_at(q);
+        let (reach, lift) = (t.reach_reward(0, eef), t.lift_reward(0));
+        let stack = if !t.grasped[0] && lift > 0.0 && t.touching {
+            2.0
+        } else {
+            0.0
+        };
+        assert!(
+            (reach - r[0]).abs() < 1e-9 && (lift - r[1]).abs() < 1e-9 && stack == r[2],
+            "ours (reach, lift, stack) = ({reach}, {lift}, {stack}), robosuite's {r:?}"
+        );
+        grasped += usize::from(r[0] > 0.25);
+        lifted += usize::from(r[1] > 0.0);
+        stacked += usize::from(r[2] > 0.0);
+    }
+    // The states cover every stage: grasped, lifted and stacked, and none of them.
+    assert!(
+        grasped > 5 && lifted > 5 && stacked > 0,
+        "{grasped} {lifted} {stacked}"
+    );
+    assert!(theirs.iter().any(|r| r[0] < 0.25 && r[1] == 0.0));
+}
+
+/// `ilg baseline hrm` on StackAB: the 55-D observations and 7-D actions reach the options, and
+/// every stored step carries its labels (three landmark flags, then robosuite's reach term of
+/// the grasp edge and the lift term of the stack edge).
+#[test]
+fn hrm_runs_on_stack_ab_with_robosuites_staged_rewards() {
+    use ilg::baseline::hrm::HrmConfig;
+    let path = repo().join("tasks/stack-ab.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let task = ilg::spec::Task::parse(&path, &text).unwrap();
+    let info = ilg::baseline::HrmInfo {
+        header: ilg::run::RunHeader {
+            version: "test".into(),
+            command: vec![],
+            seed: 0,
+            task: task.name.clone(),
+            eval_episodes: 1,
+        },
+        hrm: HrmConfig {
+            hidden: 16,
+            meta_hidden: 8,
+            batch_size: 8,
+            budget_steps: 300,
+            eval_every: 150,
+            train_every: 50,
+            train_steps: 2,
+            replay_capacity: 1000,
+            ..HrmConfig::default()
+        },
+    };
+    let dir = std::env::temp_dir().join(format!("ilg-hrm-stack-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    let r = ilg::baseline::run_hrm(&dir, Some((&task, &text, &info)), 2, &mut |_| true)
+        .unwrap()
+        .unwrap();
+    assert_eq!((r.env_steps, r.episodes, r.horizon), (300, 2, 190));
+    let l = ilg::learn::checkpoint::Loaded::read(&dir.join("checkpoint.safetensors")).unwrap();
+    let obs = l.f32("agent.replay.obs").unwrap();
+    let width = 55 + 3 + 2;
+    assert_eq!(obs.len(), 300 * width);
+    for row in obs.chunks_exact(width) {
+        let labels = &row[55..];
+        assert!(labels[..3].iter().all(|&f| f == 0.0 || f == 1.0));
+        // The reach term is in (0, 0.5] everywhere; the cube never leaves the table here.
+        assert!(labels[3] > 0.0 && labels[3] <= 0.5, "{labels:?}");
+        assert_eq!(labels[4], 0.0, "{labels:?}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -411,10 +411,24 @@ impl StackEnv {
 
     /// The teacher's true state now.
     pub fn true_state(&self) -> Truth {
+        self.truth_of(&self.data)
+    }
+
+    /// The true state and the end effector's position with the scene at `qpos` (positions and
+    /// contacts computed by mj_forward, as robosuite's reward after setting qpos would read
+    /// them).
+    pub fn truth_at(&self, qpos: &[f64]) -> (Truth, [f64; 3]) {
+        let mut d = self.data.clone();
+        d.qpos_mut().copy_from_slice(qpos);
+        d.forward();
+        (self.truth_of(&d), d.site_xpos(self.scene.eef_site))
+    }
+
+    fn truth_of(&self, d: &Data) -> Truth {
         let s = &self.scene;
         let mut pad = [[false; 2]; 2];
         let mut touching = false;
-        for (g1, g2) in self.data.contacts() {
+        for (g1, g2) in d.contacts() {
             for (x, y) in [(g1, g2), (g2, g1)] {
                 for (touch, &cube) in pad.iter_mut().zip(&s.cube_geom) {
                     if y == cube {
@@ -428,10 +442,7 @@ impl StackEnv {
             touching |= (g1, g2) == (a, b) || (g1, g2) == (b, a);
         }
         Truth {
-            cube: [
-                self.data.xpos(s.cube_body[0]),
-                self.data.xpos(s.cube_body[1]),
-            ],
+            cube: [d.xpos(s.cube_body[0]), d.xpos(s.cube_body[1])],
             grasped: [pad[0][0] && pad[0][1], pad[1][0] && pad[1][1]],
             touching,
         }
