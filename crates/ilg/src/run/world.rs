@@ -11,7 +11,6 @@ use crate::env::any::AnyEnv;
 use crate::env::config::{EnvSpec, StackSpec};
 use crate::env::gym::{GymEnv, GymError, GymSpec};
 use crate::env::maze::MapError;
-#[cfg(feature = "stack")]
 use crate::graph::{Cube, StackOrder};
 use crate::graph::{Ilg, Landmark, VertexId, key_span, resolve_box};
 use crate::spec::Task;
@@ -118,8 +117,7 @@ pub struct World {
 }
 
 /// Each vertex's grasp or stack landmark as a region of the Stack env's true state.
-#[cfg(feature = "stack")]
-fn stack_regions(ilg: &Ilg, spec: &StackSpec) -> Vec<Option<Region>> {
+pub fn stack_regions(ilg: &Ilg, spec: &StackSpec) -> Vec<Option<Region>> {
     ilg.vertices
         .iter()
         .map(|v| match &v.landmark {
@@ -139,7 +137,6 @@ fn stack_regions(ilg: &Ilg, spec: &StackSpec) -> Vec<Option<Region>> {
         .collect()
 }
 
-#[cfg(feature = "stack")]
 fn cube_index(c: Cube) -> usize {
     match c {
         Cube::A => 0,

@@ -416,3 +416,59 @@ fn two_rooms_hrm(
     };
     (task, text, info)
 }
+
+/// HRM's reward machine of StackChoice-Outwardview: each grasp edge rewards reaching its cube,
+/// each edge into the "either" stack rewards lifting the cube its source vertex grasped.
+#[test]
+fn hrm_on_stack_choice_rewards_the_grasped_cube_on_top() {
+    use ilg::baseline::hrm::{Dense, RewardMachine};
+    use ilg::env::config::EnvSpec;
+    let path =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../tasks/stack-choice-outwardview.toml");
+    let task = Task::parse(&path, &std::fs::read_to_string(&path).unwrap()).unwrap();
+    let Some(EnvSpec::RobosuiteStack(spec)) = &task.env else {
+        panic!("a Stack task")
+    };
+    let regions = ilg::run::world::stack_regions(&task.ilg, spec);
+    let rm = RewardMachine::new(&task.ilg, regions).unwrap();
+    let name = |v: usize| task.ilg.name(v).to_string();
+    let edges: Vec<(String, String, Dense)> = rm
+        .edges
+        .iter()
+        .zip(&rm.dense)
+        .map(|(&(u, v), &d)| (name(u), name(v), d))
+        .collect();
+    let want = [
+        ("start", "grasp A", Dense::Reach(0)),
+        ("start", "grasp B", Dense::Reach(1)),
+        ("grasp A", "stack", Dense::Lift(0)),
+        ("grasp B", "stack", Dense::Lift(1)),
+    ];
+    assert_eq!(edges.len(), want.len());
+    for (got, want) in edges.iter().zip(want) {
+        assert_eq!((got.0.as_str(), got.1.as_str(), got.2), want);
+    }
+    // A step's labels: which landmarks hold (on the true state), then the dense rewards.
+    let truth = {
+        let t = ilg::env::cubes::Truth {
+            cube: [[0.1, 0.0, 0.87], [0.1, 0.0, 0.82]],
+            grasped: [false, false],
+            touching: true,
+        };
+        let mut v = [0.0; ilg::env::cubes::Truth::DIM];
+        t.write(&mut v);
+        v
+    };
+    let mut obs = vec![0.0; 55];
+    obs[21..24].copy_from_slice(&[0.1, 0.0, 0.92]);
+    let mut labels = vec![0.0; rm.label_dim()];
+    rm.label(&obs, &truth, &mut labels);
+    // A on B: A is lifted (its bottom 0.05 m up), the stack holds; neither cube is grasped.
+    assert_eq!(&labels[..4], &[0.0, 1.0, 0.0, 1.0]);
+    let reach_a = 0.25 * (1.0 - (10.0f64 * 0.05).tanh());
+    assert!((labels[4] - reach_a).abs() < 1e-6, "{labels:?}");
+    assert!(
+        (labels[6] - 1.5).abs() < 1e-6 && labels[7] == 0.0,
+        "{labels:?}"
+    );
+}
