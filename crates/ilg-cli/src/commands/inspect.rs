@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use anyhow::{Context, Result};
+use ilg::baseline::Drawn;
 use ilg::env::Env;
 use ilg::env::any::AnyEnv;
 use ilg::env::config::EnvSpec;
@@ -237,25 +238,31 @@ pub(crate) fn render(
         && let Ok(r) = Run::open(Path::new(task))
         && is_stack(&r.task)
     {
-        return stack_render(&r.task.clone(), Some(&r), output);
+        #[cfg(feature = "stack")]
+        let drawn = r.stack_rollout().map(|x| (x, "the final path policy"));
+        #[cfg(not(feature = "stack"))]
+        let drawn = Some(((), ""));
+        anyhow::ensure!(
+            drawn.is_some(),
+            "the run has no final path policy yet: nothing to draw"
+        );
+        return stack_render(&r.task.clone(), drawn, output);
     }
-    let bc = if is_run {
-        match ilg::baseline::bc_run_rollouts(Path::new(task), policy_rollouts)? {
-            Some(found) => Some(found),
-            None => ilg::baseline::diffusion_run::diffusion_run_rollouts(
-                Path::new(task),
-                policy_rollouts,
-            )?,
-        }
+    let baseline = if is_run {
+        ilg::baseline::baseline_rollouts(Path::new(task), policy_rollouts)?
     } else {
         None
     };
     let mut paths: Vec<Vec<[f64; 2]>> = Vec::new();
     let mut run = None;
-    let t = match bc {
-        Some((t, p)) => {
+    let t = match baseline {
+        Some((t, Drawn::Positions(p))) => {
             paths.extend(p);
             t
+        }
+        #[cfg(feature = "stack")]
+        Some((t, Drawn::Stack(r))) => {
+            return stack_render(&t, Some((r, "the run's saved policy")), output);
         }
         None if is_run => {
             let r = Run::open(Path::new(task))?;
@@ -348,7 +355,7 @@ pub(crate) fn render(
 }
 
 #[cfg(not(feature = "stack"))]
-fn stack_render(t: &Task, _run: Option<&Run>, _output: &Path) -> Result<ExitCode> {
+fn stack_render(t: &Task, _drawn: Option<((), &str)>, _output: &Path) -> Result<ExitCode> {
     anyhow::bail!(
         "\"{}\" is a Stack task, and this ilg was built without Stack support: run scripts/setup-stack, then use target/release/ilg",
         t.name
@@ -359,20 +366,20 @@ fn stack_render(t: &Task, _run: Option<&Run>, _output: &Path) -> Result<ExitCode
 /// labelled with its step and the landmarks that hold there: a run's final policy, or for a
 /// task the scripted demonstrator.
 #[cfg(feature = "stack")]
-fn stack_render(t: &Task, run: Option<&Run>, output: &Path) -> Result<ExitCode> {
+fn stack_render(
+    t: &Task,
+    drawn: Option<(ilg::env::stack::StackRollout, &str)>,
+    output: &Path,
+) -> Result<ExitCode> {
     use ilg::run::world::World;
     let world = World::new(t)?;
     let ilg::env::any::AnyEnv::Stack(env) = &world.env else {
         unreachable!("invariant: a Stack task's world holds the Stack env")
     };
     let mut env = (**env).clone();
-    let (rollout, what) = match run.and_then(Run::stack_rollout) {
-        Some(r) => (r, "the final path policy"),
+    let (rollout, what) = match drawn {
+        Some(d) => d,
         None => {
-            anyhow::ensure!(
-                run.is_none(),
-                "the run has no final path policy yet: nothing to draw"
-            );
             let top = world.route[1..]
                 .iter()
                 .find_map(|&v| match world.regions[v] {

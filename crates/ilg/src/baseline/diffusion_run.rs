@@ -17,11 +17,10 @@ use super::diffusion::{DiffusionConfig, DiffusionLearner, DiffusionPolicy};
 use super::{demos, evaluate_on_route, write_rows};
 use crate::env::Env;
 use crate::learn::checkpoint::{Loaded, TensorFile};
-use crate::planner::PathPolicy;
 use crate::run::dir::io;
-use crate::run::eval::{EvalResult, Trajectory};
+use crate::run::eval::EvalResult;
 use crate::run::world::World;
-use crate::run::{self, EVAL_SEED, RunError, RunHeader, RunKind, write_atomic};
+use crate::run::{self, RunError, RunHeader, RunKind, write_atomic};
 use crate::spec::Task;
 
 /// What `ilg baseline diffusion` was asked, in run.json.
@@ -243,22 +242,4 @@ pub fn run_diffusion(
 pub fn load_diffusion_policy(path: &Path) -> Result<(DiffusionPolicy, usize), RunError> {
     let l = Loaded::read(path)?;
     Ok((DiffusionPolicy::load(&l)?, l.meta("dp.horizon")?))
-}
-
-/// A finished Diffusion Policy run directory on a maze: its task and `n` rollouts (x, y) of
-/// its kept network from the evaluation starts, for pictures. `None` if `dir` is not one.
-pub fn diffusion_run_rollouts(
-    dir: &Path,
-    n: u64,
-) -> Result<Option<(Task, Vec<Trajectory>)>, RunError> {
-    let read = |name: &str| std::fs::read_to_string(dir.join(name)).map_err(io(&dir.join(name)));
-    if RunKind::read(dir)?.0 != RunKind::Diffusion {
-        return Ok(None);
-    }
-    let task = Task::parse(&dir.join("task.toml"), &read("task.toml")?)?;
-    let mt = crate::run::maze_task::MazeTask::new(&task).map_err(RunError::World)?;
-    let (p, horizon) = load_diffusion_policy(&dir.join("policy.safetensors"))?;
-    let policy = PathPolicy::default().then(p, horizon);
-    let paths = crate::run::eval::rollout_positions(&mut mt.env.clone(), &policy, n, EVAL_SEED, 0);
-    Ok(Some((task, paths)))
 }

@@ -700,43 +700,59 @@ impl HrmAgent {
         episodes: usize,
         seed0: u64,
     ) -> f64 {
-        let (od, ad, ne) = (self.od, self.ad, self.rm.edges.len());
         let mut env = env.clone();
-        let mut look = Look::new(&self.rm, &env);
-        let mut wins = 0;
+        let wins = (0..episodes)
+            .filter(|&k| self.play(&mut env, horizon, seed0.wrapping_add(k as u64), |_, _| {}))
+            .count();
+        wins as f64 / episodes.max(1) as f64
+    }
+
+    /// One greedy rollout (ε = 0, no noise) of at most `horizon` steps from
+    /// `env.reset(seed)`, calling `each(env, obs)` after the reset and after every step; it ends
+    /// once a final landmark is entered. Whether it was.
+    pub fn play<E: Env>(
+        &mut self,
+        env: &mut E,
+        horizon: usize,
+        seed: u64,
+        mut each: impl FnMut(&E, &[f64]),
+    ) -> bool {
+        let (od, ad, ne) = (self.od, self.ad, self.rm.edges.len());
+        let mut look = Look::new(&self.rm, env);
         let mut x = Vec::with_capacity(od + ne);
         let (mut a64, mut a32) = (vec![0.0; ad], vec![0.0f32; ad]);
-        let f32s = |row: Vec<f64>| -> Vec<f32> { row.iter().map(|&x| x as f32).collect() };
-        for k in 0..episodes {
-            let mut obs = f32s(look.reset(&self.rm, &mut env, seed0.wrapping_add(k as u64)));
-            let mut u = self.rm.source;
-            let mut option = None;
-            let mut won = self.rm.won(&obs[od..]);
-            for _ in 0..horizon {
-                if won {
-                    break;
-                }
-                if option.is_none() {
-                    option = self.greedy_option(&obs[..od], u);
-                }
-                let Some(e) = option else { break };
-                x.clear();
-                one_hot(&obs[..od], e, ne, &mut x);
-                self.options.act(&x, 1, &mut a32);
-                for (a, &m) in a64.iter_mut().zip(&a32) {
-                    *a = m as f64;
-                }
-                obs = f32s(look.step(&self.rm, &mut env, &a64));
-                let u2 = self.rm.next(u, &obs[od..]);
-                if u2 != u {
-                    option = None;
-                    u = u2;
-                }
-                won = self.rm.won(&obs[od..]);
+        let f32s = |row: &[f64]| -> Vec<f32> { row.iter().map(|&x| x as f32).collect() };
+        let row = look.reset(&self.rm, env, seed);
+        each(env, &row[..od]);
+        let mut obs = f32s(&row);
+        let mut u = self.rm.source;
+        let mut option = None;
+        let mut won = self.rm.won(&obs[od..]);
+        for _ in 0..horizon {
+            if won {
+                break;
             }
-            wins += won as usize;
+            if option.is_none() {
+                option = self.greedy_option(&obs[..od], u);
+            }
+            let Some(e) = option else { break };
+            x.clear();
+            one_hot(&obs[..od], e, ne, &mut x);
+            self.options.act(&x, 1, &mut a32);
+            for (a, &m) in a64.iter_mut().zip(&a32) {
+                *a = m as f64;
+            }
+            let row = look.step(&self.rm, env, &a64);
+            each(env, &row[..od]);
+            obs = f32s(&row);
+            let u2 = self.rm.next(u, &obs[od..]);
+            if u2 != u {
+                option = None;
+                u = u2;
+            }
+            won = self.rm.won(&obs[od..]);
         }
-        wins as f64 / episodes.max(1) as f64
+        won
     }
 }
 

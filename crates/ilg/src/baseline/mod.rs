@@ -29,7 +29,6 @@ use crate::learn::checkpoint::{Loaded, TensorFile};
 use crate::planner::PathPolicy;
 use crate::run::dir::io;
 use crate::run::eval::{EvalResult, Trajectory, evaluate_path};
-use crate::run::maze_task::MazeTask;
 use crate::run::world::World;
 use crate::run::{self, EVAL_SEED, LabelledCurve, RunError, RunHeader, RunKind, write_atomic};
 use crate::spec::Task;
@@ -341,21 +340,6 @@ pub fn load_bc_policy(path: &Path) -> Result<(BcPolicy, usize), RunError> {
     Ok((p, l.meta("bc.horizon")?))
 }
 
-/// A finished BC run directory: its task and `n` rollouts (x, y) of its kept network from the
-/// evaluation starts, for pictures. `None` if `dir` is not a BC run.
-pub fn bc_run_rollouts(dir: &Path, n: u64) -> Result<Option<(Task, Vec<Trajectory>)>, RunError> {
-    let read = |name: &str| std::fs::read_to_string(dir.join(name)).map_err(io(&dir.join(name)));
-    if RunKind::read(dir)?.0 != RunKind::Bc {
-        return Ok(None);
-    }
-    let task = Task::parse(&dir.join("task.toml"), &read("task.toml")?)?;
-    let mt = MazeTask::new(&task).map_err(RunError::World)?;
-    let (p, horizon) = load_bc_policy(&dir.join("policy.safetensors"))?;
-    let policy = PathPolicy::default().then(p, horizon);
-    let paths = crate::run::eval::rollout_positions(&mut mt.env.clone(), &policy, n, EVAL_SEED, 0);
-    Ok(Some((task, paths)))
-}
-
 // ---------------------------------------------------------------------------------------
 // HRM runs.
 
@@ -576,14 +560,19 @@ pub fn hrm_curve(dir: &Path) -> Result<LabelledCurve, RunError> {
 // ---------------------------------------------------------------------------------------
 // Evaluating a finished baseline run again.
 
-/// `ilg eval` of a finished BC, Diffusion Policy or HRM run: `episodes` rollouts of its saved
-/// policy (policy.safetensors) under today's protocol (the task's evaluation horizon from the
-/// evaluation starts), so numbers measured under an older protocol can be measured again.
-/// `None` for an ILG-Learn or RCE run (`run::evaluate_saved`).
-pub fn evaluate_saved_baseline(
-    dir: &Path,
-    episodes: usize,
-) -> Result<Option<(Task, EvalResult)>, RunError> {
+/// The saved final policy of a finished BC, Diffusion Policy or HRM run.
+pub enum SavedBaseline {
+    /// BC's kept network.
+    Bc(Box<BcPolicy>),
+    /// Diffusion Policy's kept EMA network.
+    Diffusion(Box<diffusion::DiffusionPolicy>),
+    /// HRM's final hierarchy (options and meta-controller).
+    Hrm(Box<HrmAgent>),
+}
+
+/// A finished BC, Diffusion Policy or HRM run: its task, world and saved policy
+/// (policy.safetensors). `None` for an ILG-Learn or RCE run.
+pub fn open_saved_baseline(dir: &Path) -> Result<Option<(Task, World, SavedBaseline)>, RunError> {
     let (kind, info_text) = RunKind::read(dir)?;
     if kind == RunKind::Ilg {
         return Ok(None);
@@ -599,15 +588,15 @@ pub fn evaluate_saved_baseline(
         )));
     }
     let world = World::new(&task).map_err(RunError::World)?;
-    let eval = match kind {
+    let saved = match kind {
         RunKind::Bc => {
             let (p, _) = load_bc_policy(&policy_path)?;
             check_dims(&policy_path, p.net.input(), p.net.output(), &world)?;
-            evaluate_on_route(&world, &task, &p, episodes)
+            SavedBaseline::Bc(Box::new(p))
         }
         RunKind::Diffusion => {
             let (p, _) = diffusion_run::load_diffusion_policy(&policy_path)?;
-            evaluate_on_route(&world, &task, &p, episodes)
+            SavedBaseline::Diffusion(Box::new(p))
         }
         RunKind::Hrm => {
             let run_json = dir.join("run.json");
@@ -632,6 +621,28 @@ pub fn evaluate_saved_baseline(
                 )));
             }
             agent.set_acting(&actor, &meta);
+            SavedBaseline::Hrm(Box::new(agent))
+        }
+        RunKind::Ilg => unreachable!("invariant: handled above"),
+    };
+    Ok(Some((task, world, saved)))
+}
+
+/// `ilg eval` of a finished BC, Diffusion Policy or HRM run: `episodes` rollouts of its saved
+/// policy (policy.safetensors) under today's protocol (the task's evaluation horizon from the
+/// evaluation starts), so numbers measured under an older protocol can be measured again.
+/// `None` for an ILG-Learn or RCE run (`run::evaluate_saved`).
+pub fn evaluate_saved_baseline(
+    dir: &Path,
+    episodes: usize,
+) -> Result<Option<(Task, EvalResult)>, RunError> {
+    let Some((task, world, saved)) = open_saved_baseline(dir)? else {
+        return Ok(None);
+    };
+    let eval = match saved {
+        SavedBaseline::Bc(p) => evaluate_on_route(&world, &task, &*p, episodes),
+        SavedBaseline::Diffusion(p) => evaluate_on_route(&world, &task, &*p, episodes),
+        SavedBaseline::Hrm(mut agent) => {
             let horizon = world.eval_horizon;
             EvalResult {
                 episodes,
@@ -640,9 +651,84 @@ pub fn evaluate_saved_baseline(
                 reach: Vec::new(),
             }
         }
-        RunKind::Ilg => unreachable!("invariant: handled above"),
     };
     Ok(Some((task, eval)))
+}
+
+/// What `ilg render` draws of a finished baseline run's policy.
+pub enum Drawn {
+    /// (x, y) of each rollout on a maze ([`World::position_offset`]).
+    Positions(Vec<Trajectory>),
+    /// The first rollout's states on Stack.
+    #[cfg(feature = "stack")]
+    Stack(crate::env::stack::StackRollout),
+}
+
+/// Rollouts of a finished BC, Diffusion Policy or HRM run's saved policy from the evaluation
+/// starts over the task's evaluation horizon, for pictures: `n` of them as positions on a maze,
+/// or the first one's states on Stack. `None` for an ILG-Learn or RCE run.
+pub fn baseline_rollouts(dir: &Path, n: u64) -> Result<Option<(Task, Drawn)>, RunError> {
+    let Some((task, world, saved)) = open_saved_baseline(dir)? else {
+        return Ok(None);
+    };
+    let horizon = world.eval_horizon;
+    let drawn = match saved {
+        SavedBaseline::Bc(p) => draw_path(&world, PathPolicy::default().then(*p, horizon), n),
+        SavedBaseline::Diffusion(p) => {
+            draw_path(&world, PathPolicy::default().then(*p, horizon), n)
+        }
+        SavedBaseline::Hrm(mut agent) => match &world.env {
+            #[cfg(feature = "stack")]
+            crate::env::any::AnyEnv::Stack(env) => {
+                let mut env = (**env).clone();
+                let mut r = crate::env::stack::StackRollout::default();
+                agent.play(&mut env, horizon, EVAL_SEED, |e, _| {
+                    r.qpos.push(e.data().qpos().to_vec());
+                    r.truth.push(e.true_state());
+                });
+                Drawn::Stack(r)
+            }
+            env => {
+                let xy = world.position_offset();
+                let mut env = env.clone();
+                let paths = (0..n)
+                    .map(|k| {
+                        let mut path = Vec::new();
+                        agent.play(&mut env, horizon, EVAL_SEED.wrapping_add(k), |_, obs| {
+                            path.push([obs[xy], obs[xy + 1]])
+                        });
+                        path
+                    })
+                    .collect();
+                Drawn::Positions(paths)
+            }
+        },
+    };
+    Ok(Some((task, drawn)))
+}
+
+/// Rollouts of a path policy for pictures, as [`baseline_rollouts`] draws them.
+fn draw_path<P: crate::planner::Policy>(world: &World, policy: PathPolicy<P>, n: u64) -> Drawn {
+    match &world.env {
+        #[cfg(feature = "stack")]
+        crate::env::any::AnyEnv::Stack(env) => {
+            let mut env = (**env).clone();
+            policy.begin(1);
+            Drawn::Stack(env.record(EVAL_SEED, policy.horizon(), |t, _, obs, act| {
+                policy.act(t, obs, act)
+            }))
+        }
+        env => {
+            let xy = world.position_offset();
+            Drawn::Positions(crate::run::eval::rollout_positions(
+                &mut env.clone(),
+                &policy,
+                n,
+                EVAL_SEED,
+                xy,
+            ))
+        }
+    }
 }
 
 /// A saved network of `input` inputs and `output` outputs must fit the task's env.

@@ -472,3 +472,44 @@ fn hrm_on_stack_choice_rewards_the_grasped_cube_on_top() {
         "{labels:?}"
     );
 }
+
+/// `ilg render` of an HRM run: rollouts of the saved hierarchy from the evaluation starts, each
+/// ending at the horizon or once it enters the final landmark (as the evaluation judges it).
+#[test]
+fn hrm_runs_are_drawn_from_their_saved_hierarchy() {
+    use ilg::baseline::hrm::HrmConfig;
+    use ilg::baseline::{Drawn, baseline_rollouts, run_hrm};
+    use ilg::env::Env;
+    let (task, text, info) = two_rooms_hrm(
+        0,
+        2,
+        HrmConfig {
+            hidden: 16,
+            budget_steps: 2000,
+            eval_every: 1000,
+            ..HrmConfig::default()
+        },
+    );
+    let dir = tmp("hrm-drawn");
+    run_hrm(&dir, Some((&task, &text, &info)), 4, &mut |_| true)
+        .unwrap()
+        .unwrap();
+    let Some((t, Drawn::Positions(paths))) = baseline_rollouts(&dir, 3).unwrap() else {
+        panic!("an HRM run is drawn as positions");
+    };
+    assert_eq!((t.name.as_str(), paths.len()), ("TwoRooms", 3));
+    let world = ilg::run::world::World::new(&task).unwrap();
+    let mut env = world.env.clone();
+    let mut obs = vec![0.0; env.obs_dim()];
+    let final_v = task.ilg.finals[0];
+    for (k, p) in paths.iter().enumerate() {
+        env.reset(ilg::run::EVAL_SEED + k as u64, &mut obs);
+        assert_eq!(p[0], [obs[0] as f32 as f64, obs[1] as f32 as f64]);
+        assert!(p.len() >= 2 && p.len() <= world.eval_horizon + 1);
+        let last = p[p.len() - 1];
+        let inside = world.inside(final_v, &[last[0], last[1], 0.0, 0.0], &[]);
+        // A rollout that stopped before the horizon did so because it entered the final.
+        assert!(p.len() == world.eval_horizon + 1 || inside, "path {k}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
