@@ -404,16 +404,7 @@ fn two_rooms_hrm(
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../examples/two-rooms.toml");
     let text = std::fs::read_to_string(&path).unwrap();
     let task = Task::parse(&path, &text).unwrap();
-    let info = ilg::baseline::HrmInfo {
-        header: ilg::run::RunHeader {
-            version: "test".into(),
-            command: vec![],
-            seed,
-            task: task.name.clone(),
-            eval_episodes,
-        },
-        hrm,
-    };
+    let info = crate::hrm_info(&task, seed, eval_episodes, hrm);
     (task, text, info)
 }
 

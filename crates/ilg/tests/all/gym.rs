@@ -739,16 +739,7 @@ fn hrm_refuses_box_landmarks_naming_the_vertex() {
         .join("../../examples/pendulum-upright.toml");
     let text = std::fs::read_to_string(&path).unwrap();
     let task = ilg::spec::Task::parse(&path, &text).unwrap();
-    let info = ilg::baseline::HrmInfo {
-        header: ilg::run::RunHeader {
-            version: "test".into(),
-            command: vec![],
-            seed: 0,
-            task: task.name.clone(),
-            eval_episodes: 1,
-        },
-        hrm: Default::default(),
-    };
+    let info = crate::hrm_info(&task, 0, 1, Default::default());
     let dir = std::env::temp_dir().join(format!("ilg-hrm-box-{}", std::process::id()));
     let err = ilg::baseline::run_hrm(&dir, Some((&task, &text, &info)), 1, &mut |_| true)
         .expect_err("HRM on a box landmark is refused")

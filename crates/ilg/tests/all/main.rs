@@ -24,3 +24,23 @@ pub fn fuzz_seed() -> u64 {
                 .map_or(0, |d| d.as_nanos() as u64)
         })
 }
+
+/// The run.json settings of an HRM test run of `task` (seed `seed`, `eval_episodes` rollouts per
+/// evaluation) with `hrm`.
+pub fn hrm_info(
+    task: &ilg::spec::Task,
+    seed: u64,
+    eval_episodes: usize,
+    hrm: ilg::baseline::hrm::HrmConfig,
+) -> ilg::baseline::HrmInfo {
+    ilg::baseline::HrmInfo {
+        header: ilg::run::RunHeader {
+            version: "test".into(),
+            command: vec![],
+            seed,
+            task: task.name.clone(),
+            eval_episodes,
+        },
+        hrm,
+    }
+}

@@ -62,6 +62,20 @@ fn robosuite(args: &[&str]) {
     );
 }
 
+/// Runs python/ilg_stack.py's `op` (STATES.json OUT.json) on the recorded `qpos` and returns
+/// what it wrote.
+fn robosuite_on_states(op: &str, qpos: &[Vec<f64>]) -> serde_json::Value {
+    let dir = std::env::temp_dir();
+    let states = dir.join(format!("ilg-{op}-in-{}.json", std::process::id()));
+    let out = dir.join(format!("ilg-{op}-out-{}.json", std::process::id()));
+    std::fs::write(&states, serde_json::json!({ "qpos": qpos }).to_string()).unwrap();
+    robosuite(&[op, states.to_str().unwrap(), out.to_str().unwrap()]);
+    let theirs = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    std::fs::remove_file(&states).ok();
+    std::fs::remove_file(&out).ok();
+    theirs
+}
+
 #[test]
 fn the_controller_and_observation_replay_robosuites_episodes() {
     let path = repo().join("crates/ilg/tests/data/stack/stack_fixture_dev.json.gz");
@@ -241,16 +255,8 @@ fn occlusion_agrees_with_robosuites_segmentation_render() {
             e.step(&a, &mut obs);
         }
     }
-    let dir = std::env::temp_dir();
-    let states = dir.join(format!("ilg-seg-in-{}.json", std::process::id()));
-    let seg = dir.join(format!("ilg-seg-out-{}.json", std::process::id()));
-    std::fs::write(&states, serde_json::json!({ "qpos": qpos }).to_string()).unwrap();
-    robosuite(&["segment", states.to_str().unwrap(), seg.to_str().unwrap()]);
-    let theirs: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&seg).unwrap()).unwrap();
-    std::fs::remove_file(&states).ok();
-    std::fs::remove_file(&seg).ok();
-    let theirs: Vec<[bool; 2]> = serde_json::from_value(theirs["visible"].clone()).unwrap();
+    let theirs: Vec<[bool; 2]> =
+        serde_json::from_value(robosuite_on_states("segment", &qpos)["visible"].clone()).unwrap();
     assert_eq!(theirs.len(), ours.len());
     let agree = ours.iter().zip(&theirs).filter(|(a, b)| a == b).count();
     assert_eq!(agree, ours.len(), "{agree} of {} states agree", ours.len());
@@ -329,16 +335,8 @@ fn hrm_stack_rewards_are_robosuites_staged_rewards() {
             e.step(&a, &mut obs);
         }
     }
-    let dir = std::env::temp_dir();
-    let states = dir.join(format!("ilg-staged-in-{}.json", std::process::id()));
-    let out = dir.join(format!("ilg-staged-out-{}.json", std::process::id()));
-    std::fs::write(&states, serde_json::json!({ "qpos": qpos }).to_string()).unwrap();
-    robosuite(&["staged", states.to_str().unwrap(), out.to_str().unwrap()]);
-    let theirs: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
-    std::fs::remove_file(&states).ok();
-    std::fs::remove_file(&out).ok();
-    let theirs: Vec<[f64; 3]> = serde_json::from_value(theirs["staged"].clone()).unwrap();
+    let theirs: Vec<[f64; 3]> =
+        serde_json::from_value(robosuite_on_states("staged", &qpos)["staged"].clone()).unwrap();
     assert_eq!(theirs.len(), qpos.len());
     let (mut grasped, mut lifted, mut stacked) = (0, 0, 0);
     for (q, r) in qpos.iter().zip(&theirs) {
@@ -374,15 +372,11 @@ fn hrm_runs_on_stack_ab_with_robosuites_staged_rewards() {
     let path = repo().join("tasks/stack-ab.toml");
     let text = std::fs::read_to_string(&path).unwrap();
     let task = ilg::spec::Task::parse(&path, &text).unwrap();
-    let info = ilg::baseline::HrmInfo {
-        header: ilg::run::RunHeader {
-            version: "test".into(),
-            command: vec![],
-            seed: 0,
-            task: task.name.clone(),
-            eval_episodes: 1,
-        },
-        hrm: HrmConfig {
+    let info = crate::hrm_info(
+        &task,
+        0,
+        1,
+        HrmConfig {
             hidden: 16,
             meta_hidden: 8,
             batch_size: 8,
@@ -393,7 +387,7 @@ fn hrm_runs_on_stack_ab_with_robosuites_staged_rewards() {
             replay_capacity: 1000,
             ..HrmConfig::default()
         },
-    };
+    );
     let dir = std::env::temp_dir().join(format!("ilg-hrm-stack-{}", std::process::id()));
     std::fs::remove_dir_all(&dir).ok();
     let r = ilg::baseline::run_hrm(&dir, Some((&task, &text, &info)), 2, &mut |_| true)
