@@ -363,8 +363,8 @@ fn stack_render(t: &Task, _drawn: Option<((), &str)>, _output: &Path) -> Result<
 }
 
 /// A Stack rollout as a strip of frames (front camera above, outward camera below), each
-/// labelled with its step and the landmarks that hold there: a run's final policy, or for a
-/// task the scripted demonstrator.
+/// labelled with its step and the landmarks that hold there: `drawn` (a run's final or saved
+/// policy), or else the scripted demonstrator.
 #[cfg(feature = "stack")]
 fn stack_render(
     t: &Task,
