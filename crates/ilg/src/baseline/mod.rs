@@ -406,15 +406,15 @@ pub fn run_hrm(
     final_episodes: usize,
     progress: HrmProgress,
 ) -> Result<Option<HrmResult>, RunError> {
-    let (task, info, _lock) = match start {
+    // The world (a Gymnasium bridge, the Stack model) is built once, and a task HRM cannot run
+    // is refused before the run directory is made.
+    let (task, info, world, rm, _lock) = match start {
         Some((task, text, info)) => {
             info.hrm.validate()?;
-            RewardMachine::new(
-                &task.ilg,
-                World::new(task).map_err(RunError::World)?.regions,
-            )?;
+            let world = World::new(task).map_err(RunError::World)?;
+            let rm = RewardMachine::new(&task.ilg, world.regions.clone())?;
             let lock = run::dir::create(dir, RunKind::Hrm, text, info, &[])?;
-            (task.clone(), info.clone(), lock)
+            (task.clone(), info.clone(), world, rm, lock)
         }
         None => {
             let read =
@@ -426,15 +426,16 @@ pub fn run_hrm(
                 .validate()
                 .map_err(|e| run::dir::edited_run_json(dir, &e))?;
             let task = Task::parse(&dir.join("task.toml"), &read("task.toml")?)?;
-            (task, info, run::dir::lock(dir)?)
+            let lock = run::dir::lock(dir)?;
+            let world = World::new(&task).map_err(RunError::World)?;
+            let rm = RewardMachine::new(&task.ilg, world.regions.clone())?;
+            (task, info, world, rm, lock)
         }
     };
     let cfg = &info.hrm;
-    let world = World::new(&task).map_err(RunError::World)?;
     // Episodes train over the whole route (route edges × episode_length, the paper's); every
     // evaluation runs over the task's evaluation horizon, as every method's does.
     let eval_horizon = world.eval_horizon;
-    let rm = RewardMachine::new(&task.ilg, world.regions.clone())?;
     let (od, ad) = (world.env.obs_dim(), world.env.act_dim());
     let mut agent = HrmAgent::new(cfg.clone(), rm, od, ad, info.header.seed);
     let mut rows: Vec<HrmRow> = Vec::new();
