@@ -4,8 +4,8 @@
 //! a soft reset every 80 steps (what `bench/stack` compares with robosuite), then the same
 //! physics replayed alone (recorded controls through mj_step1/mj_step2: the floor); JSON.
 //!
-//! `stack_steps demo EPISODES` — the scripted demonstrator's any-time success within 200
-//! steps on StackAB (A on B), StackBA (B on A) and StackChoice (either), and the step each
+//! `stack_steps demo EPISODES [--fixed]` — the scripted demonstrator's (varied, or the fixed
+//! script) any-time success within 200 steps on StackAB (A on B), StackBA (B on A) and StackChoice (either), and the step each
 //! reading of the grasp rule first fires on its pick-ups; JSON.
 //!
 //! `stack_steps visible EPISODES OUT.json` — qpos and the outward camera's verdict (cube A /
@@ -14,7 +14,7 @@
 use std::time::Instant;
 
 use ilg::env::Env;
-use ilg::env::config::StackSpec;
+use ilg::env::config::{Demonstrator, StackSpec};
 use ilg::env::cubes::GraspRule;
 use ilg::env::stack::{Scene, StackEnv};
 use ilg::teacher::stack::{DEMO_STEPS, Goal, demonstrate};
@@ -83,8 +83,15 @@ fn speed(steps: usize, outward: bool) {
     );
 }
 
-fn demo(episodes: u64) {
+fn demo(episodes: u64, demonstrator: Demonstrator) {
     let mut e = env(false);
+    e = StackEnv::new(
+        e.scene().clone(),
+        StackSpec {
+            demonstrator,
+            ..e.spec().clone()
+        },
+    );
     let mut report = Vec::new();
     for (name, goals) in [
         ("StackAB", vec![Goal::Stack(0)]),
@@ -180,7 +187,14 @@ fn main() {
                 t0.elapsed().as_secs_f64()
             );
         }
-        Some("demo") => demo(args.get(2).and_then(|s| s.parse().ok()).unwrap_or(200)),
+        Some("demo") => demo(
+            args.get(2).and_then(|s| s.parse().ok()).unwrap_or(200),
+            if args.iter().any(|a| a == "--fixed") {
+                Demonstrator::Fixed
+            } else {
+                Demonstrator::Varied
+            },
+        ),
         Some("visible") => visible(
             args.get(2).and_then(|s| s.parse().ok()).unwrap_or(10),
             args.get(3).map_or("visible.json", String::as_str),

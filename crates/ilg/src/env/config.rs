@@ -127,6 +127,20 @@ pub enum GraspRule {
     Centre,
 }
 
+/// Which scripted demonstrator draws a Stack task's illustrations and demonstrations.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Demonstrator {
+    /// Each demonstration draws its own grip point, approach and lift heights, via point,
+    /// placement and speed (App. E.1: "a variety of grip locations and arm paths"), then
+    /// carries ±0.1 action noise.
+    #[default]
+    Varied,
+    /// One script for every demonstration (the fixtures' recording script), ±0.1 action
+    /// noise only: what this project used before the varied demonstrator.
+    Fixed,
+}
+
 /// Settings of the Stack family (`stack.md`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -147,6 +161,10 @@ pub struct StackSpec {
     /// How the simulated teacher reads a grasp landmark (default: bottom face).
     #[serde(default)]
     pub grasp_rule: GraspRule,
+    /// The scripted demonstrator of the illustrations and the BC / Diffusion Policy
+    /// demonstrations (default: varied).
+    #[serde(default)]
+    pub demonstrator: Demonstrator,
 }
 
 impl Default for StackSpec {
@@ -158,6 +176,7 @@ impl Default for StackSpec {
             min_separation: Self::default_sep(),
             x_range: Self::default_range(),
             grasp_rule: GraspRule::default(),
+            demonstrator: Demonstrator::default(),
         }
     }
 }

@@ -73,7 +73,7 @@ pub fn demonstrate(
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_de30);
     let mut obs = vec![0.0; env.obs_dim()];
     env.reset(seed, &mut obs);
-    let mut script = Script::new(goal.top());
+    let mut script = Script::drawn(goal.top(), env.spec().demonstrator, &mut rng);
     let mut first = None;
     for t in 0..steps {
         let truth = env.true_state();

@@ -488,3 +488,33 @@ fn a_huge_graph_is_bounded() {
         "{e}"
     );
 }
+
+#[test]
+fn stack_demonstrator_is_varied_unless_fixed_is_asked() {
+    use ilg::env::config::{Demonstrator, EnvSpec};
+    let stack = |extra: &str| {
+        GOOD.replace("name = \"A\"", "name = \"A\"\nlandmark = { grasp = \"A\" }")
+            .replace(
+                "name = \"G\"",
+                "name = \"G\"\nlandmark = { stack = \"a-on-b\" }",
+            )
+            + "\n[env.robosuite-stack]\n"
+            + extra
+    };
+    let demonstrator =
+        |src: &str| match Task::parse(Path::new("good.toml"), src).expect("valid").env {
+            Some(EnvSpec::RobosuiteStack(s)) => s.demonstrator,
+            other => panic!("not a Stack env: {other:?}"),
+        };
+    assert_eq!(demonstrator(&stack("")), Demonstrator::Varied);
+    assert_eq!(
+        demonstrator(&stack("demonstrator = \"fixed\"\n")),
+        Demonstrator::Fixed
+    );
+    let src = stack("demonstrator = \"wobbly\"\n");
+    assert_one(
+        &src,
+        line_of(&src, "wobbly"),
+        &["wobbly", "varied", "fixed"],
+    );
+}

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use ilg::env::Env;
-use ilg::env::config::StackSpec;
+use ilg::env::config::{Demonstrator, StackSpec};
 use ilg::env::stack::replay::{Fixture, replay};
 use ilg::env::stack::{Scene, StackEnv};
 use ilg::teacher::stack::{DEMO_STEPS, Goal, demonstrate};
@@ -107,20 +107,89 @@ fn the_controller_and_observation_replay_robosuites_episodes() {
 
 #[test]
 fn the_demonstrator_stacks_both_ways() {
-    let mut e = env(false);
-    for goal in [Goal::Stack(0), Goal::Stack(1)] {
-        let n = 10;
-        let ok = (0..n)
-            .filter(|&k| {
-                let mut any = false;
-                demonstrate(&mut e, goal, 40 + k, DEMO_STEPS, |_, t, _| {
-                    any |= goal.reached(t)
-                });
-                any
-            })
-            .count();
-        assert!(ok >= 9, "{goal:?}: {ok} of {n}");
+    for demonstrator in [Demonstrator::Varied, Demonstrator::Fixed] {
+        let mut e = with_demonstrator(demonstrator);
+        for goal in [Goal::Stack(0), Goal::Stack(1)] {
+            let n = 10;
+            let ok = (0..n)
+                .filter(|&k| {
+                    let mut any = false;
+                    demonstrate(&mut e, goal, 40 + k, DEMO_STEPS, |_, t, _| {
+                        any |= goal.reached(t)
+                    });
+                    any
+                })
+                .count();
+            assert!(ok >= 9, "{demonstrator:?} {goal:?}: {ok} of {n}");
+        }
     }
+}
+
+fn with_demonstrator(demonstrator: Demonstrator) -> StackEnv {
+    let e = env(false);
+    StackEnv::new(
+        e.scene().clone(),
+        StackSpec {
+            demonstrator,
+            ..e.spec().clone()
+        },
+    )
+}
+
+/// Where the gripper holds cube A (gripper minus cube centre) when its bottom is first 2.1 cm
+/// up, and the highest the cube is carried, over `n` demonstrations of grasp A → A on B.
+fn grips_and_lifts(demonstrator: Demonstrator, n: u64) -> (Vec<[f64; 3]>, Vec<f64>) {
+    let mut e = with_demonstrator(demonstrator);
+    let goal = Goal::Stack(0);
+    let (mut grips, mut lifts) = (Vec::new(), Vec::new());
+    for k in 0..n {
+        let (mut grip, mut top) = (None, 0.0f64);
+        demonstrate(&mut e, goal, 300 + k, DEMO_STEPS, |obs, t, _| {
+            if grip.is_none() && Goal::Lift(0).reached(t) {
+                grip = Some([0, 1, 2].map(|i| obs[21 + i] - t.cube[0][i]));
+            }
+            top = top.max(t.cube[0][2]);
+        });
+        grips.extend(grip);
+        lifts.push(top);
+    }
+    (grips, lifts)
+}
+
+fn spread(xs: impl Iterator<Item = f64> + Clone) -> f64 {
+    let (lo, hi) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), x| {
+        (l.min(x), h.max(x))
+    });
+    hi - lo
+}
+
+#[test]
+fn the_varied_demonstrator_grips_and_carries_in_many_ways() {
+    // App. E.1: noise in the scripted policy "so that it covers a variety of grip locations
+    // and arm paths". The fixed script grips the cube's centre and lifts to 15 cm every time
+    // (its ±0.1 action noise moves both by a few millimetres); the varied one draws them.
+    let n = 12;
+    let (fixed_grips, fixed_lifts) = grips_and_lifts(Demonstrator::Fixed, n);
+    let (varied_grips, varied_lifts) = grips_and_lifts(Demonstrator::Varied, n);
+    assert_eq!(fixed_grips.len(), n as usize);
+    assert_eq!(varied_grips.len(), n as usize);
+    // Along x (the fingers' faces) and z; along y the closing fingers centre the cube again.
+    for axis in [0, 2] {
+        let f = spread(fixed_grips.iter().map(|g| g[axis]));
+        let v = spread(varied_grips.iter().map(|g| g[axis]));
+        assert!(
+            v > 0.008 && v > 1.8 * f,
+            "grip axis {axis}: spread {v} varied vs {f} fixed"
+        );
+    }
+    let (f, v) = (
+        spread(fixed_lifts.iter().copied()),
+        spread(varied_lifts.iter().copied()),
+    );
+    assert!(
+        v > 0.04 && v > 3.0 * f,
+        "carried height: spread {v} varied vs {f} fixed"
+    );
 }
 
 #[test]

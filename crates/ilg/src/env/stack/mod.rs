@@ -214,6 +214,10 @@ impl StackEnv {
         }
     }
 
+    /// The task file's settings.
+    pub fn spec(&self) -> &StackSpec {
+        &self.spec
+    }
     /// The scene.
     pub fn scene(&self) -> &Arc<Scene> {
         &self.scene
@@ -348,11 +352,11 @@ impl StackEnv {
         r
     }
 
-    /// [`StackEnv::record`] of the scripted demonstrator putting cube `top` on the other, with
-    /// its ±0.1 action noise drawn from `seed`.
+    /// [`StackEnv::record`] of the scripted demonstrator (the one the settings name) putting
+    /// cube `top` on the other, its plan and ±0.1 action noise drawn from `seed`.
     pub fn record_demo(&mut self, seed: u64, top: usize, steps: usize) -> StackRollout {
-        let mut script = demo::Script::new(top);
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_de30);
+        let mut script = demo::Script::drawn(top, self.spec.demonstrator, &mut rng);
         self.record(seed, steps, |_, env, _, a| {
             a.copy_from_slice(&demo::noisy(&script.act(env), 0.1, &mut rng));
         })
