@@ -202,6 +202,7 @@ fn make_run(dir: &Path) {
             seed: 0,
             task: task.name.clone(),
             eval_episodes: 0,
+            demonstrator: None,
         },
         overrides: vec![],
         planner: task.planner.clone(),

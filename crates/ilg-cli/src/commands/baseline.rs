@@ -60,7 +60,7 @@ fn diffusion(run: BaselineRun, demos: Option<usize>, profile: &str) -> Result<Ex
     }
     set_threads(run.threads)?;
     let info = DiffusionInfo {
-        header: RunHeader::now(run.seed, &t.name, run.eval_episodes.unwrap_or(0)),
+        header: RunHeader::now(run.seed, &t, run.eval_episodes.unwrap_or(0)),
         diffusion: cfg,
     };
     baseline_diffusion(
@@ -168,7 +168,7 @@ fn hrm(run: BaselineRun) -> Result<ExitCode> {
     }
     set_threads(run.threads)?;
     let info = HrmInfo {
-        header: RunHeader::now(run.seed, &t.name, run.eval_episodes.unwrap_or(100)),
+        header: RunHeader::now(run.seed, &t, run.eval_episodes.unwrap_or(100)),
         hrm: cfg,
     };
     let start = Some((&t, text.as_str(), &info));
@@ -218,7 +218,7 @@ fn bc(run: BaselineRun, demos: usize) -> Result<ExitCode> {
     }
     set_threads(run.threads)?;
     let info = BcInfo {
-        header: RunHeader::now(run.seed, &t.name, run.eval_episodes.unwrap_or(100)),
+        header: RunHeader::now(run.seed, &t, run.eval_episodes.unwrap_or(100)),
         bc: cfg,
     };
     baseline_bc(

@@ -228,7 +228,7 @@ pub(crate) fn train_one(path: &Path, text: &str, job: TrainJob) -> Result<ExitCo
         PathBuf::from("runs").join(format!("{}-seed{seed}", t.name.to_lowercase()))
     });
     let info = RunInfo {
-        header: RunHeader::now(seed, &t.name, eval_episodes),
+        header: RunHeader::now(seed, &t, eval_episodes),
         overrides,
         planner: t.planner.clone(),
         learner: t.learner.clone(),

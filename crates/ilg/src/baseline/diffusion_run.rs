@@ -131,7 +131,7 @@ pub fn run_diffusion(
             info.diffusion
                 .validate()
                 .map_err(|e| run::dir::edited_run_json(dir, &e))?;
-            let task = Task::parse(&dir.join("task.toml"), &read("task.toml")?)?;
+            let task = run::dir::read_task(dir)?;
             (task, info, lock)
         }
     };

@@ -199,8 +199,7 @@ pub fn rerun_bc(
     info.bc
         .validate()
         .map_err(|e| run::dir::edited_run_json(dir, &e))?;
-    let task_path = dir.join("task.toml");
-    let task = Task::from_file(&task_path).map_err(|e| RunError::Dir(e.to_string()))?;
+    let task = run::dir::read_task(dir)?;
     let world = World::new(&task).map_err(RunError::World)?;
     train_bc(&world, &task, &info, dir, final_episodes, progress)
 }
@@ -425,7 +424,7 @@ pub fn run_hrm(
             info.hrm
                 .validate()
                 .map_err(|e| run::dir::edited_run_json(dir, &e))?;
-            let task = Task::parse(&dir.join("task.toml"), &read("task.toml")?)?;
+            let task = run::dir::read_task(dir)?;
             let lock = run::dir::lock(dir)?;
             let world = World::new(&task).map_err(RunError::World)?;
             let rm = RewardMachine::new(&task.ilg, world.regions.clone())?;
@@ -578,8 +577,7 @@ pub fn open_saved_baseline(dir: &Path) -> Result<Option<(Task, World, SavedBasel
     if kind == RunKind::Ilg {
         return Ok(None);
     }
-    let read = |name: &str| std::fs::read_to_string(dir.join(name)).map_err(io(&dir.join(name)));
-    let task = Task::parse(&dir.join("task.toml"), &read("task.toml")?)?;
+    let task = run::dir::read_task(dir)?;
     let policy_path = dir.join("policy.safetensors");
     if !policy_path.exists() {
         return Err(RunError::Dir(format!(

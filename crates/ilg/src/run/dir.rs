@@ -5,8 +5,10 @@
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+use crate::env::config::{Demonstrator, EnvSpec};
 use crate::learn::checkpoint::CheckpointError;
 use crate::planner::PlanError;
+use crate::spec::Task;
 
 /// Why a run failed.
 #[derive(Debug, thiserror::Error)]
@@ -124,20 +126,50 @@ pub struct RunHeader {
     pub task: String,
     /// Rollouts of each evaluation during training (0: none).
     pub eval_episodes: usize,
+    /// The scripted demonstrator a Stack run draws its illustrations and demonstrations from.
+    /// Absent in other runs and in Stack runs from before the choice existed, which all drew
+    /// from the fixed script: [`read_task`] keeps them on it when they are resumed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub demonstrator: Option<Demonstrator>,
 }
 
 impl RunHeader {
-    /// The header of a run this process starts: its version and command line, with the run's
-    /// seed, task name and evaluation rollouts.
-    pub fn now(seed: u64, task: &str, eval_episodes: usize) -> Self {
+    /// The header of a run this process starts on `task`: its version and command line, with
+    /// the run's seed, the task's name (and Stack demonstrator) and evaluation rollouts.
+    pub fn now(seed: u64, task: &Task, eval_episodes: usize) -> Self {
         RunHeader {
             version: env!("CARGO_PKG_VERSION").to_string(),
             command: std::env::args().collect(),
             seed,
-            task: task.to_string(),
+            task: task.name.clone(),
             eval_episodes,
+            demonstrator: match &task.env {
+                Some(EnvSpec::RobosuiteStack(s)) => Some(s.demonstrator),
+                _ => None,
+            },
         }
     }
+}
+
+/// The task of the run in `dir`: its task.toml as given, with a Stack env's demonstrator the
+/// one run.json records (the fixed script for a Stack run from before it was recorded, whose
+/// task.toml could not name it), so a resumed run draws its remaining illustrations and
+/// demonstrations as it drew the first.
+pub fn read_task(dir: &Path) -> Result<Task, RunError> {
+    let (_, info) = RunKind::read(dir)?;
+    let header: RunHeader = serde_json::from_str(&info).map_err(|e| {
+        RunError::Dir(format!(
+            "{}: damaged run.json: {e}",
+            dir.join("run.json").display()
+        ))
+    })?;
+    let path = dir.join("task.toml");
+    let text = crate::spec::read_task_text(&path).map_err(RunError::Dir)?;
+    let mut task = Task::parse(&path, &text)?;
+    if let Some(EnvSpec::RobosuiteStack(s)) = &mut task.env {
+        s.demonstrator = header.demonstrator.unwrap_or(Demonstrator::Fixed);
+    }
+    Ok(task)
 }
 
 /// The error of a run.json whose settings fail their checks (a file a user can edit).
@@ -382,6 +414,53 @@ mod tests {
         assert!(
             e.to_string().contains("already exists and is not empty"),
             "{e}"
+        );
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn a_stack_run_keeps_the_demonstrator_it_started_with() {
+        let dir = std::env::temp_dir().join(format!("ilg-demonstrator-{}", std::process::id()));
+        let (path, text) = Task::resolve_text("stack-ab").unwrap();
+        let task = Task::parse(&path, &text).unwrap();
+        let stack = |t: &Task| match &t.env {
+            Some(EnvSpec::RobosuiteStack(s)) => s.demonstrator,
+            other => panic!("not a Stack env: {other:?}"),
+        };
+        assert_eq!(stack(&task), Demonstrator::Varied);
+        let header = RunHeader::now(3, &task, 0);
+        assert_eq!(header.demonstrator, Some(Demonstrator::Varied));
+        let mut old = serde_json::to_value(&header).unwrap();
+        old.as_object_mut().unwrap().remove("demonstrator");
+        let fixed = text.replace("demonstrator = \"varied\"", "demonstrator = \"fixed\"");
+        let fixed_header = RunHeader::now(3, &Task::parse(&path, &fixed).unwrap(), 0);
+        assert_eq!(fixed_header.demonstrator, Some(Demonstrator::Fixed));
+        for (info, task_text, want) in [
+            (
+                serde_json::to_value(&header).unwrap(),
+                text.as_str(),
+                Demonstrator::Varied,
+            ),
+            (
+                serde_json::to_value(&fixed_header).unwrap(),
+                &fixed,
+                Demonstrator::Fixed,
+            ),
+            // A Stack run from before the choice: its task.toml (as given) cannot name it.
+            (old, text.as_str(), Demonstrator::Fixed),
+        ] {
+            std::fs::remove_dir_all(&dir).ok();
+            create(&dir, RunKind::Ilg, task_text, &info, &[]).unwrap();
+            assert_eq!(stack(&read_task(&dir).unwrap()), want, "{info}");
+        }
+        // Other runs record none.
+        let (path, text) = Task::resolve_text("diagonal-maze-3x3").unwrap();
+        let maze = Task::parse(&path, &text).unwrap();
+        assert_eq!(RunHeader::now(3, &maze, 0).demonstrator, None);
+        assert!(
+            !serde_json::to_string(&RunHeader::now(3, &maze, 0))
+                .unwrap()
+                .contains("demonstrator")
         );
         std::fs::remove_dir_all(&dir).ok();
     }

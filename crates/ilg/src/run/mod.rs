@@ -729,15 +729,13 @@ fn illustration_copies(task: &Task) -> Vec<(String, PathBuf)> {
 /// The task and settings of the ILG-Learn run in `dir` (task.toml with run.json's settings,
 /// which pass the task file's checks again: run.json is a file a user can edit).
 fn open_settings(dir: &Path) -> Result<(Task, RunInfo), RunError> {
-    let read = |name: &str| std::fs::read_to_string(dir.join(name)).map_err(io(&dir.join(name)));
     let (kind, info_text) = RunKind::read(dir)?;
     if let Some(note) = baseline_run_note(dir, kind) {
         return Err(RunError::Dir(note));
     }
     let info: RunInfo = serde_json::from_str(&info_text)
         .map_err(|e| RunError::Dir(format!("{}: {e}", dir.join("run.json").display())))?;
-    let text = read("task.toml")?;
-    let mut task = Task::parse(&dir.join("task.toml"), &text)?;
+    let mut task = dir::read_task(dir)?;
     // Illustrations files: the run's own copies, made when it was created.
     for (v, x) in task.ilg.vertices.iter_mut().enumerate() {
         if let Some(f) = &mut x.illustrations {

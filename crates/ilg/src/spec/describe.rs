@@ -1,7 +1,7 @@
 //! The summary `ilg check` prints: vertices, edges, source→final paths, diameter.
 
 use super::Task;
-use crate::env::config::{EnvSpec, MazeLayout};
+use crate::env::config::{Demonstrator, EnvSpec, MazeLayout};
 
 /// How many source→final paths the summary lists by name before it only counts.
 const LISTED_PATHS: usize = 8;
@@ -44,7 +44,14 @@ impl Task {
                 format!("point-maze ({layout}, {s} m per cell{shape})")
             }
             Some(EnvSpec::RobosuiteStack(st)) => {
-                format!("robosuite-stack (outward_view {})", st.outward_view)
+                let demonstrator = match st.demonstrator {
+                    Demonstrator::Varied => "varied",
+                    Demonstrator::Fixed => "fixed",
+                };
+                format!(
+                    "robosuite-stack (outward_view {}, {demonstrator} demonstrator)",
+                    st.outward_view
+                )
             }
             Some(EnvSpec::Gymnasium(g)) => {
                 format!("gymnasium {} (through the Python bridge)", g.id)

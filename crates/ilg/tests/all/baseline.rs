@@ -35,6 +35,7 @@ fn run(seed: u64, dir: &Path) -> (BcResult, String) {
             seed,
             task: task.name.clone(),
             eval_episodes: 0,
+            demonstrator: None,
         },
         bc: small(),
     };
@@ -291,6 +292,7 @@ mod diffusion {
                 seed: 2,
                 task: task.name.clone(),
                 eval_episodes: 0,
+                demonstrator: None,
             },
             diffusion: small(),
         };

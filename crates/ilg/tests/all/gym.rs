@@ -186,6 +186,7 @@ fn tiny_run(
             seed: 4,
             task: task.name.clone(),
             eval_episodes,
+            demonstrator: None,
         },
         overrides: vec![],
         planner: task.planner.clone(),

@@ -40,6 +40,7 @@ pub fn hrm_info(
             seed,
             task: task.name.clone(),
             eval_episodes,
+            demonstrator: None,
         },
         hrm,
     }
