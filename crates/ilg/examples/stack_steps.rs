@@ -4,9 +4,10 @@
 //! a soft reset every 80 steps (what `bench/stack` compares with robosuite), then the same
 //! physics replayed alone (recorded controls through mj_step1/mj_step2: the floor); JSON.
 //!
-//! `stack_steps demo EPISODES [--fixed]` — the scripted demonstrator's (varied, or the fixed
-//! script) any-time success within 200 steps on StackAB (A on B), StackBA (B on A) and StackChoice (either), and the step each
-//! reading of the grasp rule first fires on its pick-ups; JSON.
+//! `stack_steps demo EPISODES [--fixed]` — the scripted demonstrator's (varied, or with
+//! `--fixed` the fixtures' script) any-time success within 200 steps on StackAB (A on B),
+//! StackBA (B on A) and StackChoice (either), and the step each reading of the grasp rule
+//! first fires on its pick-ups; JSON.
 //!
 //! `stack_steps visible EPISODES OUT.json` — qpos and the outward camera's verdict (cube A /
 //! cube B visible) after every step of Outwardview demonstrations, for the occlusion test.
@@ -84,12 +85,12 @@ fn speed(steps: usize, outward: bool) {
 }
 
 fn demo(episodes: u64, demonstrator: Demonstrator) {
-    let mut e = env(false);
-    e = StackEnv::new(
-        e.scene().clone(),
+    let plain = env(false);
+    let mut e = StackEnv::new(
+        plain.scene().clone(),
         StackSpec {
             demonstrator,
-            ..e.spec().clone()
+            ..plain.spec().clone()
         },
     );
     let mut report = Vec::new();

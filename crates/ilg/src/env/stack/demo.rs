@@ -41,7 +41,7 @@ pub struct Plan {
 }
 
 impl Plan {
-    /// The fixtures' script (`stack_fixture_record.py`).
+    /// The fixtures' script (`scripted_action` of the fixtures' `stack_paper.py`).
     pub const FIXED: Plan = Plan {
         approach: 0.08,
         grip: [0.0; 3],
