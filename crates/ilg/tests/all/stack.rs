@@ -173,7 +173,8 @@ fn the_varied_demonstrator_grips_and_carries_in_many_ways() {
     let (varied_grips, varied_lifts) = grips_and_lifts(Demonstrator::Varied, n);
     assert_eq!(fixed_grips.len(), n as usize);
     assert_eq!(varied_grips.len(), n as usize);
-    // Along x (the fingers' faces) and z; along y the closing fingers centre the cube again.
+    // Along x and z. Along y the spread stays small (measured 7.2 mm of the 16 mm drawn, fixed
+    // 3.1 mm): the closing fingers probably re-centre the cube there; not asserted.
     for axis in [0, 2] {
         let f = spread(fixed_grips.iter().map(|g| g[axis]));
         let v = spread(varied_grips.iter().map(|g| g[axis]));
