@@ -988,6 +988,10 @@ fn stack_ab_trains_a_first_interval() {
         let o = ilg(&args);
         assert!(o.status.success(), "{args:?}: {}", text(&o.stderr));
     }
+    let table = text(&ilg(&["table", d]).stdout);
+    assert!(table.contains("demonstrator=varied"), "{table}");
+    let info = std::fs::read_to_string(dir.join("run.json")).unwrap();
+    assert!(info.contains("\"demonstrator\": \"varied\""), "{info}");
     if std::env::var_os("ILG_STACK_NO_GL").is_none() {
         let strip = dir.join("strip.png");
         let o = ilg(&["render", "stack-ab", "-o", strip.to_str().unwrap()]);

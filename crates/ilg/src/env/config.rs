@@ -141,6 +141,16 @@ pub enum Demonstrator {
     Fixed,
 }
 
+impl Demonstrator {
+    /// Its name in a task file.
+    pub fn name(self) -> &'static str {
+        match self {
+            Demonstrator::Varied => "varied",
+            Demonstrator::Fixed => "fixed",
+        }
+    }
+}
+
 /// Settings of the Stack family (`stack.md`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use crate::baseline::diffusion_run::{DiffusionInfo, DiffusionResult};
 use crate::baseline::rce::parse_end_to_end_name;
 use crate::baseline::{BcInfo, BcResult, HrmInfo, HrmResult, HrmRow};
+use crate::env::config::EnvSpec;
 use crate::planner::StopReason;
 use crate::run::{RunError, RunInfo, RunKind, RunResult};
 use crate::spec::overrides::changed_settings;
@@ -105,6 +106,22 @@ fn distinct_illustrations(dir: &Path) -> Result<u64, RunError> {
 
 /// Reads the run directory `dir`.
 pub fn summarise(dir: &Path) -> Result<RunSummary, RunError> {
+    let mut s = summarise_kind(dir)?;
+    // Stack runs of the two demonstrators are different configurations of every method.
+    if let Ok(task) = crate::run::dir::read_task(dir)
+        && let Some(EnvSpec::RobosuiteStack(st)) = &task.env
+    {
+        let d = format!("demonstrator={}", st.demonstrator.name());
+        s.config = if s.config.is_empty() {
+            d
+        } else {
+            format!("{d} {}", s.config)
+        };
+    }
+    Ok(s)
+}
+
+fn summarise_kind(dir: &Path) -> Result<RunSummary, RunError> {
     let (kind, info_text) = RunKind::read(dir)?;
     match kind {
         RunKind::Bc => return summarise_bc(dir, parse(dir, "run.json", &info_text)?),
@@ -368,6 +385,50 @@ pub fn markdown(rows: &[RunSummary]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn stack_runs_of_the_two_demonstrators_are_told_apart() {
+        use crate::env::config::Demonstrator;
+        use crate::run::RunHeader;
+        use crate::spec::Task;
+        let dir = std::env::temp_dir().join(format!("ilg-table-demo-{}", std::process::id()));
+        let (path, text) = Task::resolve_text("stack-ab").unwrap();
+        let fixed = text.replace("demonstrator = \"varied\"", "demonstrator = \"fixed\"");
+        let (maze_path, maze) = Task::resolve_text("diagonal-maze-3x3").unwrap();
+        for (task_path, task_text, recorded, want) in [
+            (
+                &path,
+                &text,
+                Some(Demonstrator::Varied),
+                "demonstrator=varied",
+            ),
+            (
+                &path,
+                &fixed,
+                Some(Demonstrator::Fixed),
+                "demonstrator=fixed",
+            ),
+            // A Stack run from before the choice drew from the fixed script.
+            (&path, &text, None, "demonstrator=fixed"),
+            (&maze_path, &maze, None, ""),
+        ] {
+            let task = Task::parse(task_path, task_text).unwrap();
+            let mut header = RunHeader::now(0, &task, 0);
+            header.demonstrator = recorded;
+            let info = RunInfo {
+                header,
+                overrides: vec![],
+                planner: task.planner.clone(),
+                learner: task.learner.clone(),
+                kernels: String::new(),
+                teacher: "simulated".into(),
+            };
+            std::fs::remove_dir_all(&dir).ok();
+            crate::run::dir::create(&dir, RunKind::Ilg, task_text, &info, &[]).unwrap();
+            assert_eq!(summarise(&dir).unwrap().config, want);
+        }
+        std::fs::remove_dir_all(&dir).ok();
+    }
 
     #[test]
     fn thousands_groups_digits() {

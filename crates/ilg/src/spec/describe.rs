@@ -1,7 +1,7 @@
 //! The summary `ilg check` prints: vertices, edges, source→final paths, diameter.
 
 use super::Task;
-use crate::env::config::{Demonstrator, EnvSpec, MazeLayout};
+use crate::env::config::{EnvSpec, MazeLayout};
 
 /// How many source→final paths the summary lists by name before it only counts.
 const LISTED_PATHS: usize = 8;
@@ -44,13 +44,10 @@ impl Task {
                 format!("point-maze ({layout}, {s} m per cell{shape})")
             }
             Some(EnvSpec::RobosuiteStack(st)) => {
-                let demonstrator = match st.demonstrator {
-                    Demonstrator::Varied => "varied",
-                    Demonstrator::Fixed => "fixed",
-                };
                 format!(
-                    "robosuite-stack (outward_view {}, {demonstrator} demonstrator)",
-                    st.outward_view
+                    "robosuite-stack (outward_view {}, {} demonstrator)",
+                    st.outward_view,
+                    st.demonstrator.name()
                 )
             }
             Some(EnvSpec::Gymnasium(g)) => {
