@@ -196,14 +196,7 @@ fn save_finding(a: &Args, kind: &str, case: u64, files: &[(PathBuf, Vec<u8>)]) {
 fn make_run(dir: &Path) {
     let task = Task::parse(Path::new("near.toml"), NEAR).expect("the fuzzer's task is valid");
     let info = RunInfo {
-        header: ilg::run::RunHeader {
-            version: env!("CARGO_PKG_VERSION").into(),
-            command: vec!["fuzz".into()],
-            seed: 0,
-            task: task.name.clone(),
-            eval_episodes: 0,
-            demonstrator: None,
-        },
+        header: ilg::run::RunHeader::now(0, &task, 0),
         overrides: vec![],
         planner: task.planner.clone(),
         learner: task.learner.clone(),

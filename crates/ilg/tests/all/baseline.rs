@@ -29,14 +29,7 @@ fn run(seed: u64, dir: &Path) -> (BcResult, String) {
     let (path, text) = Task::resolve_text("diagonal-maze-3x3").unwrap();
     let task = Task::parse(&path, &text).unwrap();
     let info = BcInfo {
-        header: ilg::run::RunHeader {
-            version: "test".into(),
-            command: vec![],
-            seed,
-            task: task.name.clone(),
-            eval_episodes: 0,
-            demonstrator: None,
-        },
+        header: ilg::run::RunHeader::now(seed, &task, 0),
         bc: small(),
     };
     let r = run_bc(&task, &text, &info, dir, 200, &mut |_, _| {}).unwrap();
@@ -286,14 +279,7 @@ mod diffusion {
         let text = std::fs::read_to_string(&path).unwrap();
         let task = Task::parse(&path, &text).unwrap();
         let info = DiffusionInfo {
-            header: ilg::run::RunHeader {
-                version: "test".into(),
-                command: vec![],
-                seed: 2,
-                task: task.name.clone(),
-                eval_episodes: 0,
-                demonstrator: None,
-            },
+            header: ilg::run::RunHeader::now(2, &task, 0),
             diffusion: small(),
         };
         let mut progress = |row: &ilg::baseline::diffusion_run::DiffusionRow, _: bool| {

@@ -180,14 +180,7 @@ fn tiny_run(
         task.apply_override(&o).unwrap();
     }
     let info = RunInfo {
-        header: ilg::run::RunHeader {
-            version: "test".into(),
-            command: vec![],
-            seed: 4,
-            task: task.name.clone(),
-            eval_episodes,
-            demonstrator: None,
-        },
+        header: ilg::run::RunHeader::now(4, &task, eval_episodes),
         overrides: vec![],
         planner: task.planner.clone(),
         learner: task.learner.clone(),

@@ -34,14 +34,7 @@ pub fn hrm_info(
     hrm: ilg::baseline::hrm::HrmConfig,
 ) -> ilg::baseline::HrmInfo {
     ilg::baseline::HrmInfo {
-        header: ilg::run::RunHeader {
-            version: "test".into(),
-            command: vec![],
-            seed,
-            task: task.name.clone(),
-            eval_episodes,
-            demonstrator: None,
-        },
+        header: ilg::run::RunHeader::now(seed, task, eval_episodes),
         hrm,
     }
 }

@@ -53,14 +53,7 @@ fn start(dir: &Path) -> Run {
 /// The run.json settings of a test run of `task`, seed 11.
 fn start_info(task: &Task) -> RunInfo {
     RunInfo {
-        header: ilg::run::RunHeader {
-            version: "test".into(),
-            command: vec!["test".into()],
-            seed: 11,
-            task: task.name.clone(),
-            eval_episodes: 5,
-            demonstrator: None,
-        },
+        header: ilg::run::RunHeader::now(11, task, 5),
         overrides: vec![],
         planner: task.planner.clone(),
         learner: task.learner.clone(),
@@ -144,14 +137,7 @@ fn a_new_run_refuses_a_directory_that_holds_a_run() {
     r.step().unwrap();
     let task = Task::parse(Path::new("tiny.toml"), TINY).unwrap();
     let info = RunInfo {
-        header: ilg::run::RunHeader {
-            version: "test".into(),
-            command: vec![],
-            seed: 1,
-            task: task.name.clone(),
-            eval_episodes: 5,
-            demonstrator: None,
-        },
+        header: ilg::run::RunHeader::now(1, &task, 5),
         overrides: vec![],
         planner: task.planner.clone(),
         learner: task.learner.clone(),
@@ -173,14 +159,7 @@ fn a_tiny_two_room_task_trains_to_90_percent_success_within_its_budget() {
     let task = Task::parse(Path::new(path), &text).unwrap();
     let budget = task.planner.budget_steps;
     let info = RunInfo {
-        header: ilg::run::RunHeader {
-            version: "test".into(),
-            command: vec![],
-            seed: 0,
-            task: task.name.clone(),
-            eval_episodes: 100,
-            demonstrator: None,
-        },
+        header: ilg::run::RunHeader::now(0, &task, 100),
         overrides: vec![],
         planner: task.planner.clone(),
         learner: task.learner.clone(),
