@@ -17,7 +17,7 @@ use super::{Rollout, Teacher, TeacherError, Verdict};
 use crate::env::Env;
 use crate::env::cubes::{GraspRule, Truth};
 use crate::env::stack::StackEnv;
-use crate::env::stack::demo::{Script, noisy};
+use crate::env::stack::demo::{self, noisy};
 use crate::graph::VertexId;
 
 /// Steps a demonstration gets (the paper's demonstrations are done by ~150).
@@ -70,10 +70,9 @@ pub fn demonstrate(
     steps: usize,
     mut each: impl FnMut(&[f64], &Truth, Option<&[f64]>),
 ) -> Option<usize> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_de30);
+    let (mut script, mut rng) = demo::start(env, goal.top(), seed);
     let mut obs = vec![0.0; env.obs_dim()];
     env.reset(seed, &mut obs);
-    let mut script = Script::drawn(goal.top(), env.spec().demonstrator, &mut rng);
     let mut first = None;
     for t in 0..steps {
         let truth = env.true_state();

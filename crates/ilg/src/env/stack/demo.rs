@@ -9,7 +9,7 @@
 //! it carries the cube through, where on the bottom cube it places it and how fast it moves.
 //! [`Plan::FIXED`] is the fixtures' script, the one the recorded robosuite episodes ran.
 
-use rand::RngExt;
+use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use super::{ACT_DIM, HALF, StackEnv, TABLE_TOP};
@@ -95,15 +95,6 @@ impl Script {
     /// The fixtures' script putting cube `top` (0 = A, 1 = B) on the other.
     pub fn new(top: usize) -> Self {
         Self::with_plan(top, Plan::FIXED)
-    }
-
-    /// The script `kind` draws for one demonstration putting cube `top` on the other (a
-    /// varied plan takes its numbers from `rng` first; the fixed one draws nothing).
-    pub fn drawn(top: usize, kind: Demonstrator, rng: &mut ChaCha8Rng) -> Self {
-        match kind {
-            Demonstrator::Varied => Self::with_plan(top, Plan::varied(rng)),
-            Demonstrator::Fixed => Self::new(top),
-        }
     }
 
     /// A script putting cube `top` on the other along `plan`.
@@ -193,6 +184,18 @@ impl Script {
         }
         act
     }
+}
+
+/// The script and the action-noise stream of the demonstration from reset seed `seed` that puts
+/// cube `top` on the other, with the demonstrator `env`'s settings name (a varied plan takes its
+/// numbers from the stream first; the fixed script draws nothing).
+pub fn start(env: &StackEnv, top: usize, seed: u64) -> (Script, ChaCha8Rng) {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_de30);
+    let script = match env.spec().demonstrator {
+        Demonstrator::Varied => Script::with_plan(top, Plan::varied(&mut rng)),
+        Demonstrator::Fixed => Script::new(top),
+    };
+    (script, rng)
 }
 
 /// `clean` with uniform ±`noise` on the arm components, clipped to [−1, 1].

@@ -355,8 +355,7 @@ impl StackEnv {
     /// [`StackEnv::record`] of the scripted demonstrator (the one the settings name) putting
     /// cube `top` on the other, its plan and ±0.1 action noise drawn from `seed`.
     pub fn record_demo(&mut self, seed: u64, top: usize, steps: usize) -> StackRollout {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_de30);
-        let mut script = demo::Script::drawn(top, self.spec.demonstrator, &mut rng);
+        let (mut script, mut rng) = demo::start(self, top, seed);
         self.record(seed, steps, |_, env, _, a| {
             a.copy_from_slice(&demo::noisy(&script.act(env), 0.1, &mut rng));
         })
