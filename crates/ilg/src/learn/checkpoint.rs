@@ -387,9 +387,14 @@ pub(crate) fn load_replay(l: &Loaded, p: &str) -> Result<Replay, CheckpointError
     ) = l.meta(&format!("{p}.state"))?;
     let mut r = Replay::new(obs_dim, act_dim, capacity);
     let stored = l.f32(&format!("{p}.reward"))?.len();
-    r.obs = l.f32_len(&format!("{p}.obs"), stored * obs_dim)?;
-    r.act = l.f32_len(&format!("{p}.act"), stored * act_dim)?;
-    r.next_obs = l.f32_len(&format!("{p}.next_obs"), stored * obs_dim)?;
+    let rows = |dim: usize, what: &str| {
+        stored
+            .checked_mul(dim)
+            .ok_or_else(|| l.invalid(format!("replay {p}: {stored} rows of {dim} {what}")))
+    };
+    r.obs = l.f32_len(&format!("{p}.obs"), rows(obs_dim, "observations")?)?;
+    r.act = l.f32_len(&format!("{p}.act"), rows(act_dim, "actions")?)?;
+    r.next_obs = l.f32_len(&format!("{p}.next_obs"), rows(obs_dim, "observations")?)?;
     r.reward = l.f32(&format!("{p}.reward"))?;
     r.terminal = l
         .u8(&format!("{p}.terminal"))?
@@ -433,8 +438,13 @@ impl RceEdgeLearner {
         tf.write(path)
     }
 
-    /// Reads a learner saved by [`RceEdgeLearner::save`], with settings `cfg`.
-    pub fn load(path: &Path, cfg: super::config::RceConfig) -> Result<Self, CheckpointError> {
+    /// Reads a learner saved by [`RceEdgeLearner::save`], with settings `cfg`, for an env of
+    /// `dims` = (observation, action) sizes; a file saved for other sizes is an error.
+    pub fn load(
+        path: &Path,
+        cfg: super::config::RceConfig,
+        dims: (usize, usize),
+    ) -> Result<Self, CheckpointError> {
         let l = Loaded::read(path)?;
         let seed: u64 = l.meta("seed")?;
         let mut learner = RceEdgeLearner::new(cfg, seed);
@@ -442,14 +452,32 @@ impl RceEdgeLearner {
         for e in edges {
             let p = format!("edge{e}");
             let (od, ad): (usize, usize) = l.meta(&format!("{p}.dims"))?;
+            if (od, ad) != dims {
+                return Err(l.invalid(format!(
+                    "edge {e} was learned on {od} observations and {ad} actions, where this \
+                     run's env has {} and {}",
+                    dims.0, dims.1
+                )));
+            }
             let c = &learner.cfg;
             let ac_cfg = super::edge::ac_config(c, od, ad);
             let (steps, updates, debt, n_ex): (u64, u64, f64, usize) =
                 l.meta(&format!("{p}.counters"))?;
-            let ex = l.f32_len(&format!("{p}.examples"), n_ex * od)?;
+            let ex_len = n_ex
+                .checked_mul(od)
+                .ok_or_else(|| l.invalid(format!("edge {e}: {n_ex} examples")))?;
+            let ex = l.f32_len(&format!("{p}.examples"), ex_len)?;
+            let replay = load_replay(&l, &format!("{p}.replay"))?;
+            if (replay.obs_dim, replay.act_dim) != dims {
+                return Err(l.invalid(format!(
+                    "edge {e}'s replay holds rows of {} observations and {} actions, where this \
+                     run's env has {} and {}",
+                    replay.obs_dim, replay.act_dim, dims.0, dims.1
+                )));
+            }
             let st = EdgeState {
                 ac: load_ac(&l, &p, ac_cfg)?,
-                replay: load_replay(&l, &format!("{p}.replay"))?,
+                replay,
                 examples: ex.chunks_exact(od.max(1)).map(<[f32]>::to_vec).collect(),
                 steps,
                 updates,

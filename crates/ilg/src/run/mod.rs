@@ -405,10 +405,13 @@ impl Run {
                 task.ilg.len()
             )));
         }
-        let learner =
-            RceEdgeLearner::load(&ckpt.join("learner.safetensors"), info.learner.clone())?;
-        let pol = Loaded::read(&ckpt.join("policies.safetensors"))?;
         let (od, ad) = (world.env.obs_dim(), world.env.act_dim());
+        let learner = RceEdgeLearner::load(
+            &ckpt.join("learner.safetensors"),
+            info.learner.clone(),
+            (od, ad),
+        )?;
+        let pol = Loaded::read(&ckpt.join("policies.safetensors"))?;
         let mut policies = Vec::with_capacity(state.policy_horizons.len());
         for (v, h) in state.policy_horizons.iter().enumerate() {
             policies.push(match h {

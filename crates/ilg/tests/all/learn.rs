@@ -160,7 +160,8 @@ mod checkpoint {
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("learner.safetensors");
         runner.learner.save(&path).unwrap();
-        let mut loaded = RceEdgeLearner::load(&path, task.learner.clone()).unwrap();
+        // The point mass: 4 observations, 2 actions.
+        let mut loaded = RceEdgeLearner::load(&path, task.learner.clone(), (4, 2)).unwrap();
         let mut original = runner.learner.clone();
         let (a, b) = (
             original.edges.get_mut(&0).unwrap(),
@@ -193,10 +194,21 @@ mod checkpoint {
             b.rng.next_u64(),
             "and the exploration RNG"
         );
+        // A learner saved for another env's sizes is refused before any network is built
+        // (a damaged `dims` once asked for a network too large to allocate: a panic).
+        let err = RceEdgeLearner::load(&path, task.learner.clone(), (55, 7))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("learner.safetensors")
+                && err.contains("edge 0 was learned on 4 observations and 2 actions")
+                && err.contains("55 and 7"),
+            "{err}"
+        );
         // A truncated file is an error naming the file, not a panic.
         let bytes = std::fs::read(&path).unwrap();
         std::fs::write(&path, &bytes[..bytes.len() / 2]).unwrap();
-        let err = RceEdgeLearner::load(&path, task.learner.clone())
+        let err = RceEdgeLearner::load(&path, task.learner.clone(), (4, 2))
             .unwrap_err()
             .to_string();
         assert!(err.contains("learner.safetensors"), "{err}");
