@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # A time-bounded fuzz of what ilg reads: mutated task files (parse, summary, maze building) and
 # mutated run-directory files (run.json, result.json, a checkpoint's state.json and
-# safetensors, policy.safetensors) through opening, evaluating and training a run.
+# safetensors, policy.safetensors) through opening, evaluating and training a run, and mutated
+# files of finished BC, Diffusion Policy and HRM runs through their evaluation and drawing.
 #
 #   bench/fuzz/run.sh [SECONDS_PER_TARGET] [SEED]     (default 60 s each, a new seed each run)
 #

@@ -1,13 +1,14 @@
 //! A time-bounded fuzzer of what `ilg` reads: task files (parse, summary, maze building) and
 //! the files of a run directory (run.json, result.json, a checkpoint's state.json and
 //! safetensors, policy.safetensors) through `Run::open`, an evaluation of what it opened, and
-//! `evaluate_saved`. Checkpoint manifests and result.json's policy checksum are rewritten to
-//! match each mutated file, so the damage reaches the loaders instead of stopping at the
-//! checksum. Every case must end in a value or an error: a panic is a finding (printed, its
+//! `evaluate_saved`; and the files of finished BC, Diffusion Policy and HRM runs (policy.safetensors,
+//! run.json, task.toml, checksums.json) through their evaluation and drawing. Checkpoint
+//! manifests, checksums.json and result.json's policy checksum are rewritten to match each
+//! mutated file, so the damage reaches the loaders instead of stopping at the checksum. Every case must end in a value or an error: a panic is a finding (printed, its
 //! input saved), a case that runs past `--case-limit` seconds is a hang (saved, exit 3).
 //!
-//!   cargo run --release -p ilg --example fuzz -- [--seconds 60] [--seed N] [--target all|tasks|runs]
-//!       [--out DIR]                (bench/fuzz/run.sh runs it under a memory limit)
+//!   cargo run --release -p ilg --example fuzz -- [--seconds 60] [--seed N]
+//!       [--target all|tasks|runs|baselines] [--out DIR]                (bench/fuzz/run.sh runs it under a memory limit)
 //!
 //! Prints one summary line per target and exits 1 if anything panicked.
 
@@ -16,14 +17,11 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-use ilg::fuzz::{copy_dir, match_checksums, mutate_safetensors, mutate_text};
+use ilg::fuzz::{NEAR, copy_dir, match_checksums, mutate_safetensors, mutate_text};
 use ilg::run::{Run, RunInfo};
 use ilg::spec::Task;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-
-/// Two landmarks two cells apart: the run this fuzzer damages reaches its final in a second.
-const NEAR: &str = include_str!("../../../examples/near.toml");
 
 struct Args {
     seconds: f64,
@@ -292,6 +290,51 @@ fn fuzz_runs(a: &Args, budget: Duration, guard: &Guard) -> Tally {
     t
 }
 
+/// Damaged copies of finished BC, Diffusion Policy and HRM runs ([`ilg::fuzz::baseline_runs`]),
+/// each evaluated and drawn from its saved policy.
+fn fuzz_baselines(a: &Args, budget: Duration, guard: &Guard) -> Tally {
+    let mut rng = ChaCha8Rng::seed_from_u64(a.seed ^ 0xba5e);
+    let bases = ilg::fuzz::baseline_runs(&a.out.join("baselines")).expect("the fuzzer's runs");
+    let copy = a.out.join("baseline-case");
+    let until = Instant::now() + budget;
+    let mut t = Tally::default();
+    while Instant::now() < until {
+        let base = &bases[rng.random_range(0..bases.len())];
+        let f = ilg::fuzz::BASELINE_FILES[rng.random_range(0..ilg::fuzz::BASELINE_FILES.len())];
+        std::fs::remove_dir_all(&copy).ok();
+        copy_dir(base, &copy).expect("the fuzzer's directory is writable");
+        let original = std::fs::read(base.join(f)).expect("readable");
+        let damaged = if f.ends_with(".safetensors") {
+            mutate_safetensors(&original, &mut rng)
+        } else {
+            mutate_text(&original, &mut rng)
+        };
+        std::fs::write(copy.join(f), &damaged).expect("writable");
+        match_checksums(&copy, f, &damaged).expect("the copy is writable");
+        t.cases += 1;
+        let what = format!(
+            "baseline case {}: {f} of {} mutated, saved in {}",
+            t.cases,
+            base.display(),
+            copy.display()
+        );
+        let outcome = guard.case(what, || {
+            let ok = ilg::baseline::evaluate_saved_baseline(&copy, 2).is_ok();
+            let _ = ilg::baseline::baseline_rollouts(&copy, 2);
+            ok
+        });
+        match outcome {
+            Some(true) => t.accepted += 1,
+            Some(false) => t.rejected += 1,
+            None => {
+                t.panics += 1;
+                save_finding(a, "baseline", t.cases, &[(copy.join(f), damaged.clone())]);
+            }
+        }
+    }
+    t
+}
+
 fn main() {
     let a = args();
     std::fs::remove_dir_all(&a.out).ok();
@@ -312,15 +355,15 @@ fn main() {
     watchdog(guard.started.clone(), t0, a.case_limit, guard.what.clone());
     // Findings print their own one-line report; the panic messages of the cases go to stderr.
     let mut panics = 0;
-    for target in ["tasks", "runs"] {
+    for target in ["tasks", "runs", "baselines"] {
         if a.target != "all" && a.target != target {
             continue;
         }
         let budget = Duration::from_secs_f64(a.seconds);
-        let t = if target == "tasks" {
-            fuzz_tasks(&a, budget, &guard)
-        } else {
-            fuzz_runs(&a, budget, &guard)
+        let t = match target {
+            "tasks" => fuzz_tasks(&a, budget, &guard),
+            "runs" => fuzz_runs(&a, budget, &guard),
+            _ => fuzz_baselines(&a, budget, &guard),
         };
         panics += t.panics;
         println!(

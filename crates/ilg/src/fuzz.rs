@@ -247,6 +247,77 @@ fn header_of(s: &[u8]) -> Option<(serde_json::Map<String, serde_json::Value>, Ve
     Some((map, s[8 + n..].to_vec()))
 }
 
+/// Two landmarks two cells apart (`examples/near.toml`): runs of it finish in a second or two.
+pub const NEAR: &str = include_str!("../../../examples/near.toml");
+
+/// The files of a finished baseline run that the baseline fuzz damages.
+pub const BASELINE_FILES: [&str; 4] = [
+    crate::run::POLICY_FILE,
+    "run.json",
+    "task.toml",
+    crate::learn::checkpoint::CHECKSUMS,
+];
+
+/// Finished BC, Diffusion Policy and HRM runs of [`NEAR`], tiny and quick, in `root`/bc, dp and
+/// hrm: the runs a baseline fuzz damages.
+pub fn baseline_runs(
+    root: &std::path::Path,
+) -> Result<[std::path::PathBuf; 3], crate::run::RunError> {
+    use crate::baseline::diffusion::DiffusionConfig;
+    use crate::baseline::diffusion_run::{DiffusionInfo, run_diffusion};
+    use crate::baseline::{BcInfo, HrmInfo, bc::BcConfig, hrm::HrmConfig, run_bc, run_hrm};
+    let task = crate::spec::Task::parse(std::path::Path::new("near.toml"), NEAR)
+        .map_err(|e| crate::run::RunError::Dir(e.to_string()))?;
+    let header = || crate::run::RunHeader::now(0, &task, 0);
+    let dirs = [root.join("bc"), root.join("dp"), root.join("hrm")];
+    let bc = BcInfo {
+        header: header(),
+        bc: BcConfig {
+            demos: 5,
+            val_demos: 1,
+            hidden: 16,
+            eval_every: 100,
+            max_steps: 200,
+            ..BcConfig::default()
+        },
+    };
+    run_bc(&task, NEAR, &bc, &dirs[0], 2, &mut |_, _| {})?;
+    let dp = DiffusionInfo {
+        header: header(),
+        diffusion: DiffusionConfig {
+            demos: 5,
+            val_demos: 1,
+            down_dims: vec![8, 16, 16],
+            step_embed: 8,
+            epochs: 1,
+            batch_size: 16,
+            ..DiffusionConfig::default()
+        },
+    };
+    run_diffusion(
+        &dirs[1],
+        Some((&task, NEAR, &dp)),
+        2,
+        &mut |_, _| true,
+        &mut |_| {},
+    )?;
+    let hrm = HrmInfo {
+        header: header(),
+        hrm: HrmConfig {
+            hidden: 8,
+            meta_hidden: 8,
+            batch_size: 8,
+            meta_batch_size: 4,
+            random_steps: 100,
+            budget_steps: 300,
+            eval_every: 300,
+            ..HrmConfig::default()
+        },
+    };
+    run_hrm(&dirs[2], Some((&task, NEAR, &hrm)), 2, &mut |_| true)?;
+    Ok(dirs)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -795,6 +795,11 @@ impl DiffusionPolicy {
         }
     }
 
+    /// The (observation, action) widths this policy takes and gives.
+    pub fn dims(&self) -> (usize, usize) {
+        (self.obs_norm.scale.len(), self.net.shape.act_dim)
+    }
+
     /// Replaces the network's parameters (another snapshot of the same network).
     pub fn set_params(&mut self, params: &[f32]) {
         self.net.params.copy_from_slice(params);
@@ -821,11 +826,32 @@ impl DiffusionPolicy {
         let net = Unet::with_params(&shape, l.f32("dp.net")?).ok_or_else(|| {
             RunError::Dir("policy file: dp.net does not fit dp.shape".to_string())
         })?;
+        let (obs_norm, act_norm): (Limits, Limits) =
+            (l.meta("dp.obs_norm")?, l.meta("dp.act_norm")?);
+        let od = obs_norm.scale.len();
+        if obs_norm.offset.len() != od
+            || act_norm.scale.len() != shape.act_dim
+            || act_norm.offset.len() != shape.act_dim
+            || od.checked_mul(cfg.obs_horizon) != Some(shape.cond_dim)
+        {
+            return Err(RunError::Dir(format!(
+                "policy file: dp.obs_norm ({} and {} values) and dp.act_norm ({} and {}) do not \
+                 fit dp.shape ({} actions, a condition of {} = {} observation steps × the \
+                 observation width)",
+                obs_norm.scale.len(),
+                obs_norm.offset.len(),
+                act_norm.scale.len(),
+                act_norm.offset.len(),
+                shape.act_dim,
+                shape.cond_dim,
+                cfg.obs_horizon
+            )));
+        }
         Ok(DiffusionPolicy::new(
             net,
             cfg,
-            l.meta("dp.obs_norm")?,
-            l.meta("dp.act_norm")?,
+            obs_norm,
+            act_norm,
             l.meta("dp.seed")?,
         ))
     }

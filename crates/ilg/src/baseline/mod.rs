@@ -595,6 +595,8 @@ pub fn open_saved_baseline(dir: &Path) -> Result<Option<(Task, World, SavedBasel
         }
         RunKind::Diffusion => {
             let (p, _) = diffusion_run::load_diffusion_policy(&policy_path)?;
+            let (od, ad) = p.dims();
+            check_dims(&policy_path, od, ad, &world)?;
             SavedBaseline::Diffusion(Box::new(p))
         }
         RunKind::Hrm => {

@@ -45,11 +45,29 @@ pub struct UnetShape {
     pub groups: usize,
 }
 
+/// The largest width (channels, condition, embedding, kernel taps) a shape may have: far above
+/// any network that trains on a CPU, far below sizes whose products overflow.
+const MAX_WIDTH: usize = 1 << 20;
+
 impl UnetShape {
     /// Why this shape cannot run sequences of `horizon` steps, if it cannot.
     pub fn check(&self, horizon: usize) -> Result<(), String> {
         if self.down_dims.is_empty() {
             return Err("down_dims must name at least one level".into());
+        }
+        let widths = [
+            ("act_dim", self.act_dim),
+            ("cond_dim", self.cond_dim),
+            ("step_embed", self.step_embed),
+            ("kernel", self.kernel),
+        ];
+        let down = self.down_dims.iter().map(|&d| ("down_dims entry", d));
+        if let Some((name, w)) = widths
+            .into_iter()
+            .chain(down)
+            .find(|&(_, w)| w == 0 || w > MAX_WIDTH)
+        {
+            return Err(format!("{name} must be 1 to {MAX_WIDTH}, not {w}"));
         }
         if self.kernel.is_multiple_of(2) {
             return Err(format!("kernel must be odd, not {}", self.kernel));
@@ -604,6 +622,10 @@ impl Unet {
 
     /// The network of `shape` holding `params` (from a checkpoint); None if the count differs.
     pub fn with_params(shape: &UnetShape, params: Vec<f32>) -> Option<Self> {
+        // Counted before anything is allocated: a damaged shape may ask for more than fits.
+        if Self::param_count(shape) != params.len() {
+            return None;
+        }
         let mut rng = <ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
         let mut net = Unet::new(shape, &mut rng);
         (net.params.len() == params.len()).then(|| {

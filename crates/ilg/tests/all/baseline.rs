@@ -492,3 +492,103 @@ fn hrm_runs_are_drawn_from_their_saved_hierarchy() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Fuzzing the baseline loaders: finished BC, Diffusion Policy and HRM runs of the two-cell
+/// corridor, their files (policy.safetensors with its checksum rewritten to match, run.json,
+/// task.toml, checksums.json) damaged a few hundred times, then evaluated and drawn from the
+/// saved policy: every case ends in a value or an error, never a panic; and, directed, a
+/// Diffusion Policy file whose normalisation does not fit its network is refused by name (it
+/// used to index out of range when it acted). The seed changes per run unless ILG_FUZZ_SEED
+/// fixes it.
+#[test]
+fn damaged_baseline_run_files_never_panic_the_loaders() {
+    use ilg::baseline::{baseline_rollouts, evaluate_saved_baseline};
+    use rand::SeedableRng;
+    let root = tmp("fuzz-baselines");
+    let [bc, dp, hrm] = ilg::fuzz::baseline_runs(&root).unwrap();
+    // Directed: Diffusion Policy files rewritten with one setting that does not fit the
+    // network, each refused by name (the first used to index out of range when the policy
+    // acted, the second to ask for a network too large to allocate).
+    let rewritten = |key: &str, edit: &dyn Fn(&mut serde_json::Value)| {
+        use ilg::learn::checkpoint::{Loaded, TensorFile};
+        let bad = tmp("fuzz-dp-rewritten");
+        ilg::fuzz::copy_dir(&dp, &bad).unwrap();
+        let file = bad.join("policy.safetensors");
+        let l = Loaded::read(&file).unwrap();
+        let mut tf = TensorFile::default();
+        tf.f32("dp.net".into(), &l.f32("dp.net").unwrap());
+        for k in [
+            "dp.shape",
+            "dp.settings",
+            "dp.obs_norm",
+            "dp.act_norm",
+            "dp.seed",
+            "dp.horizon",
+        ] {
+            let mut v: serde_json::Value = l.meta(k).unwrap();
+            if k == key {
+                edit(&mut v);
+            }
+            tf.meta(k.into(), &v);
+        }
+        tf.write(&file).unwrap();
+        let bytes = std::fs::read(&file).unwrap();
+        ilg::fuzz::match_checksums(&bad, "policy.safetensors", &bytes).unwrap();
+        let e = match evaluate_saved_baseline(&bad, 2) {
+            Ok(_) => panic!("{key}: the rewritten policy file was accepted"),
+            Err(e) => e.to_string(),
+        };
+        std::fs::remove_dir_all(bad).ok();
+        e
+    };
+    let e = rewritten("dp.obs_norm", &|v| {
+        for part in ["scale", "offset"] {
+            v[part].as_array_mut().unwrap().pop();
+        }
+    });
+    assert!(
+        e.contains("policy file: dp.obs_norm (3 and 3 values)") && e.contains("dp.shape"),
+        "{e}"
+    );
+    let e = rewritten("dp.shape", &|v| {
+        v["act_dim"] = serde_json::json!(u64::MAX / 2)
+    });
+    assert!(e.contains("act_dim must be 1 to"), "{e}");
+    let seed = crate::fuzz_seed();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let files = ilg::fuzz::BASELINE_FILES;
+    let copy = tmp("fuzz-baseline-copy");
+    let mut opened = 0;
+    for k in 0..450 {
+        let base = [&bc, &dp, &hrm][k % 3];
+        let f = files[(k / 3) % files.len()];
+        std::fs::remove_dir_all(&copy).ok();
+        ilg::fuzz::copy_dir(base, &copy).unwrap();
+        let original = std::fs::read(base.join(f)).unwrap();
+        let damaged = if f.ends_with(".safetensors") {
+            ilg::fuzz::mutate_safetensors(&original, &mut rng)
+        } else {
+            ilg::fuzz::mutate_text(&original, &mut rng)
+        };
+        std::fs::write(copy.join(f), &damaged).unwrap();
+        ilg::fuzz::match_checksums(&copy, f, &damaged).unwrap();
+        let r = std::panic::catch_unwind(|| {
+            let ok = evaluate_saved_baseline(&copy, 2).is_ok();
+            let _ = baseline_rollouts(&copy, 2);
+            ok
+        });
+        match r {
+            Ok(ok) => opened += ok as usize,
+            Err(_) => panic!(
+                "seed {seed}, case {k}: damage to {f} of {} panicked",
+                base.display()
+            ),
+        }
+    }
+    // Some damage (a changed comment, a number that still fits) leaves a run usable: the cases
+    // reached the loaders' success paths as well as their errors.
+    assert!(opened > 0 && opened < 450, "{opened} of 450 cases opened");
+    for d in [root, copy] {
+        std::fs::remove_dir_all(d).ok();
+    }
+}
