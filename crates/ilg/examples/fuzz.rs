@@ -290,17 +290,26 @@ fn fuzz_runs(a: &Args, budget: Duration, guard: &Guard) -> Tally {
     t
 }
 
-/// Damaged copies of finished BC, Diffusion Policy and HRM runs ([`ilg::fuzz::baseline_runs`]),
-/// each evaluated and drawn from its saved policy.
+/// Damaged copies of finished BC, Diffusion Policy and HRM runs, each evaluated and drawn from
+/// its saved policy, and of stopped Diffusion Policy and HRM runs, each resumed to its end
+/// ([`ilg::fuzz::baseline_runs`]).
 fn fuzz_baselines(a: &Args, budget: Duration, guard: &Guard) -> Tally {
     let mut rng = ChaCha8Rng::seed_from_u64(a.seed ^ 0xba5e);
-    let bases = ilg::fuzz::baseline_runs(&a.out.join("baselines")).expect("the fuzzer's runs");
+    let runs = ilg::fuzz::baseline_runs(&a.out.join("baselines")).expect("the fuzzer's runs");
     let copy = a.out.join("baseline-case");
     let until = Instant::now() + budget;
     let mut t = Tally::default();
     while Instant::now() < until {
-        let base = &bases[rng.random_range(0..bases.len())];
-        let f = ilg::fuzz::BASELINE_FILES[rng.random_range(0..ilg::fuzz::BASELINE_FILES.len())];
+        // One case in four resumes a stopped run.
+        let resume = rng.random_range(0..4) == 0;
+        let (base, files) = if resume {
+            let b = &runs.stopped[rng.random_range(0..runs.stopped.len())];
+            (b, &ilg::fuzz::RESUME_FILES[..])
+        } else {
+            let b = &runs.finished[rng.random_range(0..runs.finished.len())];
+            (b, &ilg::fuzz::BASELINE_FILES[..])
+        };
+        let f = files[rng.random_range(0..files.len())];
         std::fs::remove_dir_all(&copy).ok();
         copy_dir(base, &copy).expect("the fuzzer's directory is writable");
         let original = std::fs::read(base.join(f)).expect("readable");
@@ -313,12 +322,16 @@ fn fuzz_baselines(a: &Args, budget: Duration, guard: &Guard) -> Tally {
         match_checksums(&copy, f, &damaged).expect("the copy is writable");
         t.cases += 1;
         let what = format!(
-            "baseline case {}: {f} of {} mutated, saved in {}",
+            "baseline case {}: {f} of {} mutated{}, saved in {}",
             t.cases,
             base.display(),
+            if resume { ", resumed" } else { "" },
             copy.display()
         );
         let outcome = guard.case(what, || {
+            if resume {
+                return ilg::fuzz::resume_baseline(&copy).is_ok();
+            }
             let ok = ilg::baseline::evaluate_saved_baseline(&copy, 2).is_ok();
             let _ = ilg::baseline::baseline_rollouts(&copy, 2);
             ok

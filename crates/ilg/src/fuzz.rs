@@ -258,18 +258,34 @@ pub const BASELINE_FILES: [&str; 4] = [
     crate::learn::checkpoint::CHECKSUMS,
 ];
 
-/// Finished BC, Diffusion Policy and HRM runs of [`NEAR`], tiny and quick, in `root`/bc, dp and
-/// hrm: the runs a baseline fuzz damages.
-pub fn baseline_runs(
-    root: &std::path::Path,
-) -> Result<[std::path::PathBuf; 3], crate::run::RunError> {
+/// The files of a stopped Diffusion Policy or HRM run that the resume fuzz damages. Not its
+/// run.json: a budget made huge there is a long run asked for, not a fault (run.json's checks
+/// are fuzzed through the finished runs).
+pub const RESUME_FILES: [&str; 3] = [
+    "checkpoint.safetensors",
+    "task.toml",
+    crate::learn::checkpoint::CHECKSUMS,
+];
+
+/// Baseline runs of [`NEAR`] for the fuzz to damage, tiny and quick: finished BC, Diffusion
+/// Policy and HRM runs (`finished`), and Diffusion Policy and HRM runs stopped after their first
+/// checkpoint, as a kill would leave them (`stopped`, to be resumed).
+pub struct BaselineRuns {
+    /// bc, dp, hrm.
+    pub finished: [std::path::PathBuf; 3],
+    /// dp, hrm.
+    pub stopped: [std::path::PathBuf; 2],
+}
+
+/// Makes [`BaselineRuns`] under `root`.
+pub fn baseline_runs(root: &std::path::Path) -> Result<BaselineRuns, crate::run::RunError> {
     use crate::baseline::diffusion::DiffusionConfig;
     use crate::baseline::diffusion_run::{DiffusionInfo, run_diffusion};
     use crate::baseline::{BcInfo, HrmInfo, bc::BcConfig, hrm::HrmConfig, run_bc, run_hrm};
     let task = crate::spec::Task::parse(std::path::Path::new("near.toml"), NEAR)
         .map_err(|e| crate::run::RunError::Dir(e.to_string()))?;
     let header = || crate::run::RunHeader::now(0, &task, 0);
-    let dirs = [root.join("bc"), root.join("dp"), root.join("hrm")];
+    let d = |name: &str| root.join(name);
     let bc = BcInfo {
         header: header(),
         bc: BcConfig {
@@ -281,7 +297,7 @@ pub fn baseline_runs(
             ..BcConfig::default()
         },
     };
-    run_bc(&task, NEAR, &bc, &dirs[0], 2, &mut |_, _| {})?;
+    run_bc(&task, NEAR, &bc, &d("bc"), 2, &mut |_, _| {})?;
     let dp = DiffusionInfo {
         header: header(),
         diffusion: DiffusionConfig {
@@ -289,18 +305,19 @@ pub fn baseline_runs(
             val_demos: 1,
             down_dims: vec![8, 16, 16],
             step_embed: 8,
-            epochs: 1,
+            epochs: 2,
             batch_size: 16,
             ..DiffusionConfig::default()
         },
     };
-    run_diffusion(
-        &dirs[1],
-        Some((&task, NEAR, &dp)),
-        2,
-        &mut |_, _| true,
-        &mut |_| {},
-    )?;
+    let dp_run = |dir: &std::path::Path, stop_after: Option<usize>| {
+        let mut progress = |row: &crate::baseline::diffusion_run::DiffusionRow, _: bool| {
+            stop_after.is_none_or(|n| row.epoch < n)
+        };
+        run_diffusion(dir, Some((&task, NEAR, &dp)), 2, &mut progress, &mut |_| {})
+    };
+    dp_run(&d("dp"), None)?;
+    dp_run(&d("dp-stopped"), Some(1))?;
     let hrm = HrmInfo {
         header: header(),
         hrm: HrmConfig {
@@ -309,13 +326,47 @@ pub fn baseline_runs(
             batch_size: 8,
             meta_batch_size: 4,
             random_steps: 100,
-            budget_steps: 300,
+            budget_steps: 600,
             eval_every: 300,
             ..HrmConfig::default()
         },
     };
-    run_hrm(&dirs[2], Some((&task, NEAR, &hrm)), 2, &mut |_| true)?;
-    Ok(dirs)
+    run_hrm(&d("hrm"), Some((&task, NEAR, &hrm)), 2, &mut |_| true)?;
+    run_hrm(&d("hrm-stopped"), Some((&task, NEAR, &hrm)), 2, &mut |_| {
+        false
+    })?;
+    Ok(BaselineRuns {
+        finished: [d("bc"), d("dp"), d("hrm")],
+        stopped: [d("dp-stopped"), d("hrm-stopped")],
+    })
+}
+
+/// Resumes the stopped baseline run in `dir` (Diffusion Policy or HRM, by its run.json) up to
+/// its next checkpoint (its end, for the stopped runs of [`baseline_runs`]), evaluating over 2
+/// rollouts.
+pub fn resume_baseline(dir: &std::path::Path) -> Result<(), crate::run::RunError> {
+    let (kind, _) = crate::run::dir::RunKind::read(dir)?;
+    match kind {
+        crate::run::dir::RunKind::Diffusion => {
+            crate::baseline::diffusion_run::run_diffusion(
+                dir,
+                None,
+                2,
+                &mut |_, _| false,
+                &mut |_| {},
+            )?;
+        }
+        crate::run::dir::RunKind::Hrm => {
+            crate::baseline::run_hrm(dir, None, 2, &mut |_| false)?;
+        }
+        other => {
+            return Err(crate::run::RunError::Dir(format!(
+                "{}: a {other:?} run is not resumed here",
+                dir.display()
+            )));
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]

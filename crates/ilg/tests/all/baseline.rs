@@ -505,14 +505,15 @@ fn damaged_baseline_run_files_never_panic_the_loaders() {
     use ilg::baseline::{baseline_rollouts, evaluate_saved_baseline};
     use rand::SeedableRng;
     let root = tmp("fuzz-baselines");
-    let [bc, dp, hrm] = ilg::fuzz::baseline_runs(&root).unwrap();
+    let runs = ilg::fuzz::baseline_runs(&root).unwrap();
+    let dp = &runs.finished[1];
     // Directed: Diffusion Policy files rewritten with one setting that does not fit the
     // network, each refused by name (the first used to index out of range when the policy
     // acted, the second to ask for a network too large to allocate).
     let rewritten = |key: &str, edit: &dyn Fn(&mut serde_json::Value)| {
         use ilg::learn::checkpoint::{Loaded, TensorFile};
         let bad = tmp("fuzz-dp-rewritten");
-        ilg::fuzz::copy_dir(&dp, &bad).unwrap();
+        ilg::fuzz::copy_dir(dp, &bad).unwrap();
         let file = bad.join("policy.safetensors");
         let l = Loaded::read(&file).unwrap();
         let mut tf = TensorFile::default();
@@ -558,20 +559,24 @@ fn damaged_baseline_run_files_never_panic_the_loaders() {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let files = ilg::fuzz::BASELINE_FILES;
     let copy = tmp("fuzz-baseline-copy");
-    let mut opened = 0;
-    for k in 0..450 {
-        let base = [&bc, &dp, &hrm][k % 3];
-        let f = files[(k / 3) % files.len()];
-        std::fs::remove_dir_all(&copy).ok();
-        ilg::fuzz::copy_dir(base, &copy).unwrap();
+    // A fresh copy of `base` in `copy` with its file `f` damaged (and its checksum matched).
+    let damage = |base: &Path, f: &str, copy: &Path, rng: &mut rand_chacha::ChaCha8Rng| {
+        std::fs::remove_dir_all(copy).ok();
+        ilg::fuzz::copy_dir(base, copy).unwrap();
         let original = std::fs::read(base.join(f)).unwrap();
         let damaged = if f.ends_with(".safetensors") {
-            ilg::fuzz::mutate_safetensors(&original, &mut rng)
+            ilg::fuzz::mutate_safetensors(&original, rng)
         } else {
-            ilg::fuzz::mutate_text(&original, &mut rng)
+            ilg::fuzz::mutate_text(&original, rng)
         };
         std::fs::write(copy.join(f), &damaged).unwrap();
-        ilg::fuzz::match_checksums(&copy, f, &damaged).unwrap();
+        ilg::fuzz::match_checksums(copy, f, &damaged).unwrap();
+    };
+    let mut opened = 0;
+    for k in 0..450 {
+        let base = &runs.finished[k % 3];
+        let f = files[(k / 3) % files.len()];
+        damage(base, f, &copy, &mut rng);
         let r = std::panic::catch_unwind(|| {
             let ok = evaluate_saved_baseline(&copy, 2).is_ok();
             let _ = baseline_rollouts(&copy, 2);
@@ -588,6 +593,20 @@ fn damaged_baseline_run_files_never_panic_the_loaders() {
     // Some damage (a changed comment, a number that still fits) leaves a run usable: the cases
     // reached the loaders' success paths as well as their errors.
     assert!(opened > 0 && opened < 450, "{opened} of 450 cases opened");
+    // Stopped runs (as a kill leaves them) with a damaged checkpoint, task.toml or
+    // checksums.json, resumed: they train on or stop with an error.
+    let files = ilg::fuzz::RESUME_FILES;
+    for k in 0..90 {
+        let base = &runs.stopped[k % 2];
+        let f = files[(k / 2) % files.len()];
+        damage(base, f, &copy, &mut rng);
+        let r = std::panic::catch_unwind(|| ilg::fuzz::resume_baseline(&copy));
+        assert!(
+            r.is_ok(),
+            "seed {seed}, resume case {k}: damage to {f} of {} panicked",
+            base.display()
+        );
+    }
     for d in [root, copy] {
         std::fs::remove_dir_all(d).ok();
     }
