@@ -86,13 +86,18 @@ fn watchdog(started: Arc<AtomicU64>, t0: Instant, limit: f64, what: Arc<std::syn
     });
 }
 
+/// Every task file under the repository's tasks/ and examples/ (their subfolders too: the
+/// geometry variants, the Gymnasium tasks).
 fn sources() -> Vec<(String, String)> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
     let mut out = Vec::new();
-    for d in ["tasks", "examples"] {
-        for e in std::fs::read_dir(root.join(d)).expect("the repository's task files") {
+    let mut dirs = vec![root.join("tasks"), root.join("examples")];
+    while let Some(d) = dirs.pop() {
+        for e in std::fs::read_dir(&d).expect("the repository's task files") {
             let p = e.expect("a directory entry").path();
-            if p.extension().is_some_and(|x| x == "toml") {
+            if p.is_dir() {
+                dirs.push(p);
+            } else if p.extension().is_some_and(|x| x == "toml") {
                 let text = std::fs::read_to_string(&p).expect("readable");
                 if text.contains("[ilg]") {
                     out.push((p.display().to_string(), text));
