@@ -17,7 +17,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-use ilg::fuzz::{NEAR, copy_dir, match_checksums, mutate_safetensors, mutate_text};
+use ilg::fuzz::{NEAR, copy_dir, damage, mutate_text};
 use ilg::run::{Run, RunInfo};
 use ilg::spec::Task;
 use rand::{RngExt, SeedableRng};
@@ -239,15 +239,7 @@ fn fuzz_runs(a: &Args, budget: Duration, guard: &Guard) -> Tally {
     let mut t = Tally::default();
     while Instant::now() < until {
         let f = &files[rng.random_range(0..files.len())];
-        let original = std::fs::read(base.join(f)).expect("readable");
-        let damaged = if f.ends_with(".safetensors") {
-            mutate_safetensors(&original, &mut rng)
-        } else {
-            mutate_text(&original, &mut rng)
-        };
-        std::fs::write(copy.join(f), &damaged).expect("writable");
-        // Checksums rewritten to match, so the loaders see the damage.
-        let fixed = match_checksums(&copy, f, &damaged).expect("the copy is writable");
+        let (damaged, fixed) = damage(&base, &copy, f, &mut rng).expect("the copy is writable");
         t.cases += 1;
         let what = format!(
             "run case {}: {f} mutated, saved in {}",
@@ -282,7 +274,7 @@ fn fuzz_runs(a: &Args, budget: Duration, guard: &Guard) -> Tally {
             std::fs::remove_dir_all(&copy).ok();
             copy_dir(&base, &copy).expect("the fuzzer's directory is writable");
         } else {
-            std::fs::write(copy.join(f), &original).expect("writable");
+            std::fs::copy(base.join(f), copy.join(f)).expect("restored");
             for p in fixed {
                 let rel = p
                     .strip_prefix(&copy)
@@ -317,14 +309,7 @@ fn fuzz_baselines(a: &Args, budget: Duration, guard: &Guard) -> Tally {
         let f = files[rng.random_range(0..files.len())];
         std::fs::remove_dir_all(&copy).ok();
         copy_dir(base, &copy).expect("the fuzzer's directory is writable");
-        let original = std::fs::read(base.join(f)).expect("readable");
-        let damaged = if f.ends_with(".safetensors") {
-            mutate_safetensors(&original, &mut rng)
-        } else {
-            mutate_text(&original, &mut rng)
-        };
-        std::fs::write(copy.join(f), &damaged).expect("writable");
-        match_checksums(&copy, f, &damaged).expect("the copy is writable");
+        let (damaged, _) = damage(base, &copy, f, &mut rng).expect("the copy is writable");
         t.cases += 1;
         let what = format!(
             "baseline case {}: {f} of {} mutated{}, saved in {}",

@@ -224,6 +224,27 @@ pub fn match_checksums(
     Ok(rewrote)
 }
 
+/// Damages `copy`'s file `file` (relative to the run) with a mutation of `base`'s: safetensors
+/// by [`mutate_safetensors`], anything else by [`mutate_text`]; then [`match_checksums`], so the
+/// loaders see the damage. Returns the damaged bytes and the files the checksums were rewritten
+/// in.
+pub fn damage(
+    base: &std::path::Path,
+    copy: &std::path::Path,
+    file: &str,
+    rng: &mut impl Rng,
+) -> std::io::Result<(Vec<u8>, Vec<std::path::PathBuf>)> {
+    let original = std::fs::read(base.join(file))?;
+    let damaged = if file.ends_with(".safetensors") {
+        mutate_safetensors(&original, rng)
+    } else {
+        mutate_text(&original, rng)
+    };
+    std::fs::write(copy.join(file), &damaged)?;
+    let rewrote = match_checksums(copy, file, &damaged)?;
+    Ok((damaged, rewrote))
+}
+
 /// Copies the directory tree `from` to `to` (a fresh copy of a run to damage).
 pub fn copy_dir(from: &std::path::Path, to: &std::path::Path) -> std::io::Result<()> {
     std::fs::create_dir_all(to)?;

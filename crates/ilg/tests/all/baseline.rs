@@ -563,14 +563,7 @@ fn damaged_baseline_run_files_never_panic_the_loaders() {
     let damage = |base: &Path, f: &str, copy: &Path, rng: &mut rand_chacha::ChaCha8Rng| {
         std::fs::remove_dir_all(copy).ok();
         ilg::fuzz::copy_dir(base, copy).unwrap();
-        let original = std::fs::read(base.join(f)).unwrap();
-        let damaged = if f.ends_with(".safetensors") {
-            ilg::fuzz::mutate_safetensors(&original, rng)
-        } else {
-            ilg::fuzz::mutate_text(&original, rng)
-        };
-        std::fs::write(copy.join(f), &damaged).unwrap();
-        ilg::fuzz::match_checksums(copy, f, &damaged).unwrap();
+        ilg::fuzz::damage(base, copy, f, rng).unwrap();
     };
     let mut opened = 0;
     for k in 0..450 {

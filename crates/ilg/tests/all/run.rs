@@ -218,14 +218,7 @@ fn damaged_run_files_with_matching_checksums_never_panic_the_loaders() {
         let f = &files[k % files.len()];
         std::fs::remove_dir_all(&copy).ok();
         ilg::fuzz::copy_dir(&base, &copy).unwrap();
-        let original = std::fs::read(base.join(f)).unwrap();
-        let damaged = if f.ends_with(".safetensors") {
-            ilg::fuzz::mutate_safetensors(&original, &mut rng)
-        } else {
-            ilg::fuzz::mutate_text(&original, &mut rng)
-        };
-        std::fs::write(copy.join(f), &damaged).unwrap();
-        ilg::fuzz::match_checksums(&copy, f, &damaged).unwrap();
+        ilg::fuzz::damage(&base, &copy, f, &mut rng).unwrap();
         let r = std::panic::catch_unwind(|| {
             if let Ok(run) = Run::open(&copy) {
                 let _ = run.evaluate(2);
