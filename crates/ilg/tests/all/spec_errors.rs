@@ -518,3 +518,44 @@ fn stack_demonstrator_is_varied_unless_fixed_is_asked() {
         &["wobbly", "varied", "fixed"],
     );
 }
+
+/// Fuzzing the sweep-file planner: mutations of `examples/sweep.toml` (its task files resolved
+/// beside it, so the tasks named are real) plan to runs or to errors naming the sweep file,
+/// never a panic or a plan too large to hold. The seed changes per run unless ILG_FUZZ_SEED
+/// fixes it.
+#[test]
+fn mutated_sweep_files_never_panic_the_planner() {
+    use rand::SeedableRng;
+    let seed = crate::fuzz_seed();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let examples = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples");
+    let source = std::fs::read_to_string(examples.join("sweep.toml")).unwrap();
+    // A path beside the real one: `two-rooms.toml` resolves, errors name this file.
+    let file = examples.join("fuzz-sweep.toml");
+    let mut planned = 0;
+    for k in 0..3_000 {
+        let s = ilg::fuzz::mutate_text(source.as_bytes(), &mut rng);
+        let text = String::from_utf8_lossy(&s).into_owned();
+        let out = std::panic::catch_unwind(|| ilg::sweep::Plan::parse(&file, &text));
+        let Ok(parsed) = out else {
+            panic!("seed {seed}, case {k}: the sweep planner panicked on\n{text}");
+        };
+        match parsed {
+            Err(errs) => {
+                let shown = errs.to_string();
+                assert!(
+                    shown.contains("fuzz-sweep.toml"),
+                    "seed {seed}, case {k}: an error without the file: {shown}"
+                );
+            }
+            Ok(plan) => {
+                planned += 1;
+                assert!(plan.runs.len() <= 100_000, "seed {seed}, case {k}");
+            }
+        }
+    }
+    assert!(
+        planned > 0,
+        "no mutation planned: the test reaches only errors"
+    );
+}
