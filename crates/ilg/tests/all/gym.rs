@@ -748,3 +748,59 @@ fn hrm_refuses_box_landmarks_naming_the_vertex() {
     );
     assert!(!dir.exists(), "nothing written");
 }
+
+/// The point-mass simulator against MuJoCo on maps no fixture has: `python/record_point_maze.py`
+/// records Gymnasium-Robotics PointMaze on 3 random maps (random sizes, walls, cell sizes 0.3 to
+/// 1.3 m; starts at rest, moving, above the clip; actions held 3 to 40 steps, some beyond the
+/// clip), 4 episodes of 300 steps each, with a new seed each run (ILG_FUZZ_SEED fixes it), and
+/// each episode is replayed. The open loop must hold 1e-6 over 200 steps, as for the fixtures.
+/// Per step (re-synced), most episodes hold the fixtures' 1e-12 (~3e-14 typically); about 1 in
+/// 200 does not, up to 1.5e-10 in 1,000 episodes tried: a ball resting on a wall, where
+/// MuJoCo's Newton solver stops at its tolerance (1e-8) with a residual normal velocity of
+/// ~1e-10 m/s and this simulator solves the contact exactly. So every episode must hold 1e-9 per
+/// step and at least 10 of the 12 the fixtures' 1e-12.
+#[test]
+fn the_maze_simulator_matches_mujoco_on_random_maps() {
+    if !robotics_available() {
+        return;
+    }
+    use ilg::env::maze::recording::Recording;
+    let python = std::env::var("ILG_PYTHON").unwrap_or_else(|_| "python3".into());
+    let script =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../python/record_point_maze.py");
+    let seed = crate::fuzz_seed() % (1 << 31);
+    let out = std::env::temp_dir().join(format!("ilg-random-maps-{}", std::process::id()));
+    std::fs::remove_dir_all(&out).ok();
+    let rec = std::process::Command::new(&python)
+        .arg(&script)
+        .arg(&out)
+        .args(["--seed", &seed.to_string()])
+        .output()
+        .unwrap();
+    assert!(
+        rec.status.success(),
+        "the recorder failed: {}",
+        String::from_utf8_lossy(&rec.stderr)
+    );
+    let mut exact = 0;
+    for k in 0..3 {
+        let file = out.join(format!("map-{k}.json"));
+        let r = Recording::load(&file).unwrap();
+        assert_eq!(r.episodes.len(), 4);
+        for (e, d) in r.replay(200).iter().enumerate() {
+            let at = format!(
+                "seed {seed}, map {k} (s = {}), episode {e}",
+                r.maze_size_scaling
+            );
+            assert_eq!((d.steps, d.open_loop_steps), (300, 200), "{at}");
+            assert!(d.open_loop <= 1e-6, "{at}: open loop {:e}", d.open_loop);
+            assert!(d.per_step <= 1e-9, "{at}: per step {:e}", d.per_step);
+            exact += (d.per_step <= 1e-12) as usize;
+        }
+    }
+    assert!(
+        exact >= 10,
+        "seed {seed}: only {exact} of 12 episodes within 1e-12 per step"
+    );
+    std::fs::remove_dir_all(&out).ok();
+}
