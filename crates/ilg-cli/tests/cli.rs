@@ -198,6 +198,24 @@ fn env_replay_passes_on_both_fixtures() {
     }
 }
 
+/// An episode recorded on a random map (`python/record_point_maze.py --seed 10`, map 1, its
+/// episode 1) where MuJoCo's solver stops at its tolerance at a resting contact: 1.5e-10 per
+/// step. `ilg env replay` still fails it (the criterion is 1e-12) and says what such a
+/// deviation is.
+#[test]
+fn env_replay_names_a_deviation_at_mujocos_solver_accuracy() {
+    let path = root().join("crates/ilg/tests/data/pointmaze/resting_contact_seed10.json");
+    let o = ilg(&["env", "replay", path.to_str().unwrap()]);
+    let out = text(&o.stdout);
+    assert_eq!(o.status.code(), Some(1), "{out}");
+    assert!(
+        out.contains("per-step (re-synced) max 1.504e-10")
+            && out.contains("note: episodes [0] deviate by at most 1e-9 per step")
+            && out.contains("Newton solver"),
+        "{out}"
+    );
+}
+
 #[test]
 fn render_draws_walls_landmarks_and_trajectories() {
     let dir = std::env::temp_dir().join(format!("ilg-cli-render-{}", std::process::id()));

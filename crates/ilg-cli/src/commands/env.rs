@@ -16,6 +16,10 @@ const REPLAY_OPEN_LOOP_TOL: f64 = 1e-6;
 /// Open-loop steps compared by `ilg env replay`.
 const REPLAY_OPEN_LOOP_STEPS: usize = 200;
 
+/// Per-step deviations up to this much are MuJoCo's solver stopping at its tolerance at a
+/// resting contact (measured on random maps, `python/record_point_maze.py`): said, still a FAIL.
+const SOLVER_ACCURACY: f64 = 1e-9;
+
 /// Is `fixture` a Stack recording (it names its physics substeps)?
 fn is_stack(fixture: &Path) -> Result<bool> {
     let bytes = ilg::env::read_maybe_gzip(fixture)
@@ -37,9 +41,13 @@ pub(crate) fn replay(fixture: &Path) -> Result<ExitCode> {
         rec.episodes.len()
     );
     let mut ok = true;
+    let mut near = Vec::new();
     for (k, d) in rec.replay(REPLAY_OPEN_LOOP_STEPS).iter().enumerate() {
         let pass = d.per_step <= REPLAY_PER_STEP_TOL && d.open_loop <= REPLAY_OPEN_LOOP_TOL;
         ok &= pass;
+        if !pass && d.per_step <= SOLVER_ACCURACY && d.open_loop <= REPLAY_OPEN_LOOP_TOL {
+            near.push(k);
+        }
         println!(
             "episode {k}: {} steps  per-step (re-synced) max {:.3e}  open-loop max over {} steps {:.3e}  {}",
             d.steps,
@@ -53,6 +61,14 @@ pub(crate) fn replay(fixture: &Path) -> Result<ExitCode> {
         "{}: tolerances {REPLAY_PER_STEP_TOL:e} per step, {REPLAY_OPEN_LOOP_TOL:e} open loop",
         if ok { "ok" } else { "FAIL" }
     );
+    if !near.is_empty() {
+        println!(
+            "note: episodes {near:?} deviate by at most {SOLVER_ACCURACY:e} per step, the accuracy of \
+             MuJoCo's own contact solve: at a ball resting on a wall its Newton solver stops at \
+             its tolerance (1e-8) with a residual normal velocity of ~1e-10 m/s, where this \
+             simulator solves the contact exactly (docs/results.md, \"Random maps\")"
+        );
+    }
     Ok(if ok {
         ExitCode::SUCCESS
     } else {
