@@ -496,10 +496,11 @@ fn hrm_runs_are_drawn_from_their_saved_hierarchy() {
 /// Fuzzing the baseline loaders: finished BC, Diffusion Policy and HRM runs of the two-cell
 /// corridor, their files (policy.safetensors with its checksum rewritten to match, run.json,
 /// task.toml, checksums.json) damaged a few hundred times, then evaluated and drawn from the
-/// saved policy: every case ends in a value or an error, never a panic; and, directed, a
-/// Diffusion Policy file whose normalisation does not fit its network is refused by name (it
-/// used to index out of range when it acted). The seed changes per run unless ILG_FUZZ_SEED
-/// fixes it.
+/// saved policy, and stopped Diffusion Policy and HRM runs damaged and resumed: every case ends
+/// in a value or an error, never a panic. Directed: Diffusion Policy files whose normalisation
+/// or shape does not fit the network are refused by name (they used to index out of range when
+/// the policy acted, and to ask for a network too large to allocate). The seed changes per run
+/// unless ILG_FUZZ_SEED fixes it.
 #[test]
 fn damaged_baseline_run_files_never_panic_the_loaders() {
     use ilg::baseline::{baseline_rollouts, evaluate_saved_baseline};
