@@ -160,13 +160,11 @@ def main():
     secs, dims, d = float(sys.argv[1]), [int(v) for v in sys.argv[2].split(",")], int(sys.argv[3])
     CONV = sys.argv[4] if len(sys.argv) > 4 else "lax"
     params, static = split(init(jax.random.PRNGKey(0), dims, d))
-    leaves = [v for v in jax.tree_util.tree_leaves(params)]
-    count = sum(int(v.size) for v in leaves)
+    count = sum(int(v.size) for v in jax.tree_util.tree_leaves(params))
+    # DDPM's squared-cosine schedule of 100 steps (ilg's Schedule::squaredcos_cap_v2).
     steps = 100
-    betas = jnp.array(
-        [min(1 - (math.cos(((t + 1) / steps + 0.008) / 1.008 * math.pi / 2) ** 2) / (math.cos((t / steps + 0.008) / 1.008 * math.pi / 2) ** 2), 0.999) for t in range(steps)],
-        jnp.float32,
-    )
+    f = lambda t: math.cos((t / steps + 0.008) / 1.008 * math.pi / 2) ** 2
+    betas = jnp.array([min(1 - f(t + 1) / f(t), 0.999) for t in range(steps)], jnp.float32)
     abar = jnp.cumprod(1 - betas)
     lr, wd, b1, b2, eps_adam = 3e-4, 1e-4, 0.95, 0.999, 1e-8
 

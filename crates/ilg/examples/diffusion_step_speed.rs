@@ -24,7 +24,7 @@ fn main() {
     }
     let (od, ad) = (4, 2);
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
-    // 40 episodes of 300 steps: ~11,000 windows, 87 steps per epoch.
+    // 40 training episodes of 300 steps and one for validation, random within the maze's ranges.
     let episode = |rng: &mut rand_chacha::ChaCha8Rng| Pairs {
         obs: (0..300 * od)
             .map(|_| rng.random_range(-3.0f32..3.0))

@@ -1,15 +1,18 @@
-//! A time-bounded fuzzer of what `ilg` reads: task files (parse, summary, maze building) and
-//! the files of a run directory (run.json, result.json, a checkpoint's state.json and
-//! safetensors, policy.safetensors) through `Run::open`, an evaluation of what it opened, and
-//! `evaluate_saved`; and the files of finished BC, Diffusion Policy and HRM runs (policy.safetensors,
-//! run.json, task.toml, checksums.json) through their evaluation and drawing. Checkpoint
-//! manifests, checksums.json and result.json's policy checksum are rewritten to match each
-//! mutated file, so the damage reaches the loaders instead of stopping at the checksum. Every case must end in a value or an error: a panic is a finding (printed, its
-//! input saved), a case that runs past `--case-limit` seconds is a hang (saved, exit 3).
+//! A time-bounded fuzzer of what `ilg` reads: task files (parse, summary, maze building); the
+//! files of a run directory (run.json, result.json, a checkpoint's state.json and safetensors,
+//! policy.safetensors) through `Run::open`, an evaluation of what it opened, and
+//! `evaluate_saved`; and the files of finished BC, Diffusion Policy and HRM runs
+//! (policy.safetensors, run.json, task.toml, checksums.json) through their evaluation and
+//! drawing, and of stopped ones through a resume. Checkpoint manifests, checksums.json and
+//! result.json's policy checksum are rewritten to match each mutated file, so the damage reaches
+//! the loaders instead of stopping at the checksum. Every case must end in a value or an error:
+//! a panic is a finding (printed, its input saved), a case that runs past `--case-limit` seconds
+//! is a hang (saved, exit 3).
 //!
 //!   cargo run --release -p ilg --example fuzz -- [--seconds 60] [--seed N]
-//!       [--target all|tasks|runs|baselines] [--out DIR]                (bench/fuzz/run.sh runs it under a memory limit)
+//!       [--target all|tasks|runs|baselines] [--out DIR]
 //!
+//! (bench/fuzz/run.sh runs it under a memory limit.)
 //! Prints one summary line per target and exits 1 if anything panicked.
 
 use std::path::{Path, PathBuf};
