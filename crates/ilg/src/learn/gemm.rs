@@ -214,7 +214,9 @@ fn gemm_impl<const ISA: u8>(
         return;
     }
     // Long products in K blocks, so that a packed B panel (KC × NR floats) stays in L1; the
-    // epilogue applies once, after the last block.
+    // epilogue applies once, after the last block. A loop, not a recursion: a recursive
+    // `gemm_impl` is not inlined into the `target_feature` wrappers, and its outlined copy
+    // (packing, stores, thin paths) would be compiled for the baseline ISA only.
     if k > KC && n >= 8 && m >= MR {
         let mut kb = 0;
         while kb < k {
@@ -231,11 +233,29 @@ fn gemm_impl<const ISA: u8>(
                 cs: b.cs,
             };
             let epi_b = if last { epi } else { Epilogue::None };
-            gemm_impl::<ISA>(m, n, kc, sa, sb, c, accumulate || kb > 0, epi_b, ws);
+            gemm_block::<ISA>(m, n, kc, sa, sb, c, accumulate || kb > 0, epi_b, ws);
             kb += kc;
         }
         return;
     }
+    gemm_block::<ISA>(m, n, k, a, b, c, accumulate, epi, ws)
+}
+
+/// One product with k ≤ `KC` (or too thin to block): the thin paths, or packed panels and the
+/// tile loop.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn gemm_block<const ISA: u8>(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: MatRef,
+    b: MatRef,
+    c: &mut [f32],
+    accumulate: bool,
+    epi: Epilogue,
+    ws: &mut Workspace,
+) {
     if n < 8 || k == 0 {
         return skinny(m, n, k, a, b, c, accumulate, epi);
     }
