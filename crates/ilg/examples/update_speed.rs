@@ -1,7 +1,8 @@
 //! Updates/s of one SAC and one RCE update (batch 256 replay [+ 256 examples]) at 1 thread, for
 //! obs 4 / act 2 and obs 55 / act 7, 64 and 256 hidden units, f32 and bf16 products; and
 //! one-observation actor latency. Used by `bench/update`.
-//! `update_speed [SECONDS] [THREADS]` (threads default 1).
+//! `update_speed [SECONDS] [THREADS] [OBS:HIDDEN:PRECISION]` (threads default 1; the third keeps
+//! one case, e.g. `55:64:f32`, to profile it alone).
 
 use ilg::learn::agent::{AcConfig, ActorCritic, Combine};
 use ilg::learn::bf16::{Precision, kernel_report};
@@ -28,7 +29,16 @@ fn main() {
         .into_iter()
         .flat_map(|s| [64, 256].map(move |h| (s, h)))
         .flat_map(|c| [Precision::F32, Precision::Bf16].map(move |p| (c, p)));
+    // An optional third argument keeps one case, as OBS:HIDDEN:PRECISION (e.g. 55:64:f32), to
+    // profile it alone.
+    let only = std::env::args().nth(3);
     for (((od, ad), hidden), precision) in cases {
+        if only
+            .as_deref()
+            .is_some_and(|o| o != format!("{od}:{hidden}:{}", precision.name()))
+        {
+            continue;
+        }
         let cfg = AcConfig {
             obs_dim: od,
             act_dim: ad,
