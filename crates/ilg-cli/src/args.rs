@@ -84,7 +84,9 @@ pub enum Command {
         policy_rollouts: u64,
     },
     /// Learning curves of runs as SVG: whole-task success against env steps; runs of one
-    /// configuration (same task and overrides, any seed) as a mean line with a min–max band.
+    /// configuration (same task and overrides, any seed) as a mean line with a min–max band;
+    /// finished BC and Diffusion Policy runs (trained offline) as dashed level lines at their
+    /// final success beside them.
     Plot {
         /// Run directories.
         #[arg(required = true)]

@@ -649,6 +649,16 @@ fn baseline_bc_trains_and_rejects_bad_input() {
         text(&o.stderr)
     );
     assert_eq!(std::fs::read(dir.join("result.json")).unwrap(), before);
+    // Alone, a BC run has no curve over env steps to plot: said, nothing written.
+    let svg = dir.join("curves.svg");
+    let o = ilg(&["plot", dir.to_str().unwrap(), "-o", svg.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o.stderr).contains("trained offline"),
+        "{}",
+        text(&o.stderr)
+    );
+    assert!(!svg.exists());
     // Commands of ILG-Learn runs say what a BC run is instead.
     let o = ilg(&["graph", dir.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));

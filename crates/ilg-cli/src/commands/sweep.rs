@@ -13,7 +13,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use ilg::run::{RunError, write_atomic};
-use ilg::sweep::{Method, Plan, PlannedRun, SweepError};
+use ilg::sweep::{Plan, PlannedRun, SweepError};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::commands::children::run_children;
@@ -393,14 +393,12 @@ fn report(dir: &Path, plan: &Plan) -> Result<()> {
     for (task, runs) in plan.by_task() {
         let curves = runs
             .iter()
-            // BC trains offline: it has a success, not a curve over env steps.
-            .filter(|r| {
-                !matches!(r.method, Method::Bc | Method::Diffusion)
-                    && dir.join(&r.name).join("result.json").exists()
-            })
+            .filter(|r| dir.join(&r.name).join("result.json").exists())
             .map(|r| ilg::report::plot::run_curve(&dir.join(&r.name)))
             .collect::<Result<Vec<_>, _>>()?;
-        if curves.is_empty() {
+        // BC and Diffusion Policy train offline: level lines beside the curves of the others,
+        // no figure of their own.
+        if curves.iter().all(|c| c.offline) {
             continue;
         }
         let (groups, _) = ilg::report::plot::group_curves(curves);

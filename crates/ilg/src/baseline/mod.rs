@@ -554,6 +554,7 @@ pub fn hrm_curve(dir: &Path) -> Result<LabelledCurve, RunError> {
         task: info.header.task,
         label,
         curve,
+        offline: false,
     })
 }
 

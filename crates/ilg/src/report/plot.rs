@@ -18,8 +18,11 @@ use crate::run::{LabelledCurve, Run, RunError, RunKind};
 pub struct CurveGroup {
     /// Legend label.
     pub label: String,
-    /// Each seed's curve, in order of env steps.
+    /// Each seed's curve, in order of env steps (an offline run's: its one final point).
     pub runs: Vec<Vec<CurvePoint>>,
+    /// Runs trained offline on demonstrations (BC, Diffusion Policy): drawn as a dashed level
+    /// line at the mean final success across the figure, with the seeds' min–max as a band.
+    pub offline: bool,
 }
 
 /// The value of a run's success curve at env step x: the last evaluation at or before x, 0
@@ -31,10 +34,21 @@ fn at(rows: &[CurvePoint], x: f64) -> f64 {
         .map_or(0.0, |r| r.1)
 }
 
-/// Learning curves as SVG text.
+/// Learning curves as SVG text. Offline groups (BC, Diffusion Policy) are level lines over
+/// the env-step range of the others, so at least one group must learn from env steps.
 pub fn curves_svg(groups: &[CurveGroup], title: &str) -> Result<String, DrawError> {
+    if !groups.is_empty() && groups.iter().all(|g| g.offline) {
+        return Err(DrawError {
+            what: "the curves",
+            reason: "every run given trained offline on demonstrations (BC, Diffusion Policy): \
+                     they have a final success, not a curve over env steps; plot them beside \
+                     a run that learns from env steps (ILG-Learn, RCE, HRM), or see `ilg table`"
+                .into(),
+        });
+    }
     let x_max = groups
         .iter()
+        .filter(|g| !g.offline)
         .flat_map(|g| g.runs.iter().flat_map(|r| r.last()))
         .map(|r| r.0 as f64)
         .fold(1.0, f64::max);
@@ -46,8 +60,12 @@ pub fn curves_svg(groups: &[CurveGroup], title: &str) -> Result<String, DrawErro
             reason: format!("{e:?}"),
         };
         root.fill(&WHITE).map_err(err)?;
+        // A long title (many tasks) in a smaller font, so that it fits the width.
+        let title_size = (22.0f64)
+            .min(1400.0 / title.chars().count().max(1) as f64)
+            .max(11.0);
         let mut chart = ChartBuilder::on(&root)
-            .caption(title, ("sans-serif", 22))
+            .caption(title, ("sans-serif", title_size))
             .margin(15)
             .x_label_area_size(45)
             .y_label_area_size(55)
@@ -69,6 +87,10 @@ pub fn curves_svg(groups: &[CurveGroup], title: &str) -> Result<String, DrawErro
         let grid: Vec<f64> = (0..=200).map(|i| x_max * i as f64 / 200.0).collect();
         for (k, g) in groups.iter().enumerate() {
             let colour = Palette99::pick(k);
+            if g.offline {
+                draw_level(&mut chart, g, colour, x_max).map_err(err)?;
+                continue;
+            }
             let stats: Vec<(f64, f64, f64, f64)> = grid
                 .iter()
                 .map(|&x| {
@@ -111,8 +133,18 @@ pub fn curves_svg(groups: &[CurveGroup], title: &str) -> Result<String, DrawErro
                     PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2))
                 });
         }
+        // Long labels (settings of several runs) in a smaller font, so that the legend box
+        // fits the plot's width (~0.5 font sizes per character as drawn; the suffix ~45 characters).
+        let longest = groups
+            .iter()
+            .map(|g| g.label.chars().count() + 45)
+            .max()
+            .unwrap_or(1);
+        let legend_size = (12.0f64).min(680.0 / (0.5 * longest as f64)).max(7.0);
         chart
             .configure_series_labels()
+            .legend_area_size(32)
+            .label_font(("sans-serif", legend_size))
             .background_style(WHITE.mix(0.8))
             .border_style(BLACK)
             .position(SeriesLabelPosition::LowerRight)
@@ -121,6 +153,61 @@ pub fn curves_svg(groups: &[CurveGroup], title: &str) -> Result<String, DrawErro
         root.present().map_err(err)?;
     }
     Ok(out)
+}
+
+/// An offline group: its seeds' final successes as a dashed level line at their mean over
+/// [0, x_max], with a band from their min to their max when there are several.
+fn draw_level<'a, DB: DrawingBackend + 'a>(
+    chart: &mut ChartContext<
+        'a,
+        DB,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
+    g: &CurveGroup,
+    colour: PaletteColor<Palette99>,
+    x_max: f64,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    let colour = {
+        let c = colour.to_rgba();
+        RGBColor(c.0, c.1, c.2)
+    };
+    let finals: Vec<f64> = g
+        .runs
+        .iter()
+        .filter_map(|r| r.last())
+        .map(|p| p.1)
+        .collect();
+    let n = finals.len();
+    let mean = finals.iter().sum::<f64>() / n.max(1) as f64;
+    let lo = finals.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = finals.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    if n > 1 {
+        chart.draw_series(std::iter::once(Rectangle::new(
+            [(0.0, lo), (x_max, hi)],
+            colour.mix(0.15).filled(),
+        )))?;
+    }
+    let label = format!(
+        "{} (offline: final success, {n} seed{}{})",
+        g.label,
+        if n == 1 { "" } else { "s" },
+        if n > 1 { ", mean and min–max" } else { "" }
+    );
+    // Dashes of 1/80 of the width, drawn as separate segments.
+    let dash = x_max / 80.0;
+    let segments = (0..40).map(move |i| {
+        let x0 = 2.0 * i as f64 * dash;
+        PathElement::new(vec![(x0, mean), (x0 + dash, mean)], colour.stroke_width(2))
+    });
+    chart
+        .draw_series(segments)?
+        .label(label)
+        .legend(move |(x, y)| {
+            EmptyElement::at((x, y))
+                + PathElement::new(vec![(0, 0), (8, 0)], colour.stroke_width(2))
+                + PathElement::new(vec![(12, 0), (20, 0)], colour.stroke_width(2))
+        });
+    Ok(())
 }
 
 /// The ILG after a run: vertices with their reach (explored ones filled), every edge with its
@@ -302,16 +389,32 @@ pub fn graph_svg(g: &Ilg, planner: &Planner, title: &str) -> Result<String, Draw
     Ok(out)
 }
 
-/// The learning curve of the run in `dir`, whatever made it (ILG-Learn, RCE end to end, HRM).
+/// The learning curve of the run in `dir`, whatever made it (ILG-Learn, RCE end to end, HRM);
+/// for a finished BC or Diffusion Policy run, its final success as an offline curve.
 pub fn run_curve(dir: &Path) -> Result<LabelledCurve, RunError> {
     match RunKind::read(dir)?.0 {
         RunKind::Hrm => crate::baseline::hrm_curve(dir),
         RunKind::Ilg => Ok(Run::open(dir)?.curve()),
-        RunKind::Bc | RunKind::Diffusion => Err(RunError::Dir(format!(
-            "{} is a behaviour-cloning run: it has no learning curve over env steps (`ilg \
-             table` shows its success, its metrics.csv the losses)",
-            dir.display()
-        ))),
+        RunKind::Bc | RunKind::Diffusion => {
+            let s = crate::report::table::summarise(dir)?;
+            let Some((success, _)) = s.success else {
+                return Err(RunError::Dir(format!(
+                    "{} is an unfinished {} run: it has no final success to draw yet (it \
+                     trains offline, so there is no curve over env steps before it ends)",
+                    dir.display(),
+                    s.method
+                )));
+            };
+            let label = format!("{} {} {}", s.task, s.method, s.config)
+                .trim_end()
+                .to_string();
+            Ok(LabelledCurve {
+                task: s.task,
+                label,
+                curve: vec![(0, success)],
+                offline: true,
+            })
+        }
     }
 }
 
@@ -329,8 +432,44 @@ pub fn group_curves(curves: Vec<LabelledCurve>) -> (Vec<CurveGroup>, Vec<String>
             None => groups.push(CurveGroup {
                 label: c.label,
                 runs: vec![c.curve],
+                offline: c.offline,
             }),
         }
     }
     (groups, tasks)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn group(label: &str, runs: Vec<Vec<CurvePoint>>, offline: bool) -> CurveGroup {
+        CurveGroup {
+            label: label.into(),
+            runs,
+            offline,
+        }
+    }
+
+    /// Offline runs are level lines over the env-step range of the others (their one point at
+    /// step 0 does not set the axis), named as offline in the legend; alone they are refused.
+    #[test]
+    fn offline_runs_are_level_lines_beside_curves() {
+        let online = group("ILG", vec![vec![(100_000, 0.2), (3_000_000, 0.9)]], false);
+        let bc = group("BC", vec![vec![(0, 0.5)], vec![(0, 0.7)]], true);
+        let svg = curves_svg(&[online, bc], "t").unwrap();
+        assert!(
+            svg.contains("BC (offline: final success, 2 seeds, mean and min–max)"),
+            "{svg}"
+        );
+        assert!(svg.contains("ILG (1 seed)"), "{svg}");
+        // The x axis runs to the online run's 3M steps.
+        assert!(svg.contains(">\n3.0M\n</text>"), "{svg}");
+        // Dashes: 40 two-point segments of the offline line beside the one curve.
+        let lines = svg.matches("<polyline").count();
+        assert!(lines >= 41, "{lines} polylines");
+        let only = group("BC", vec![vec![(0, 0.5)]], true);
+        let e = curves_svg(&[only], "t").unwrap_err();
+        assert!(e.reason.contains("trained offline"), "{}", e.reason);
+    }
 }

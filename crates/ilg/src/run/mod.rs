@@ -61,8 +61,12 @@ pub struct LabelledCurve {
     pub task: String,
     /// The legend label.
     pub label: String,
-    /// (env steps, whole-task success) per evaluation.
+    /// (env steps, whole-task success) per evaluation; for an offline run, one point: (0, the
+    /// final policy's success).
     pub curve: Vec<CurvePoint>,
+    /// Trained on demonstrations without env steps (BC, Diffusion Policy): drawn as a level
+    /// line at its final success, not as a curve.
+    pub offline: bool,
 }
 
 /// Seeds of evaluation rollouts start here (fixed, so every evaluation sees the same starts).
@@ -365,6 +369,7 @@ impl Run {
                 .iter()
                 .map(|m| (m.env_steps, m.success_rate))
                 .collect(),
+            offline: false,
         }
     }
 
