@@ -260,9 +260,13 @@ fn summarise_hrm(dir: &Path, info: HrmInfo) -> Result<RunSummary, RunError> {
             s.success = Some((r.success_rate, r.episodes));
             s.env_steps = Some(r.env_steps);
             s.wall_s = Some(r.wall_s);
+            // The final hierarchy is what is reported; the best evaluation during training
+            // is only a diagnostic (it would leak a selection into the number).
             s.stop = format!(
-                "budget spent; kept the hierarchy of {} env steps",
-                r.best_step
+                "budget spent; the final hierarchy (best evaluation during training: {:.2} at \
+                 {} env steps)",
+                r.best_success,
+                thousands(r.best_step)
             );
         }
         Err(_) => {
