@@ -94,6 +94,9 @@ pub enum Command {
         /// Where to write the SVG.
         #[arg(short, long, default_value = "curves.svg")]
         output: PathBuf,
+        /// The figure's title (default: "Whole-task success: " and the runs' tasks).
+        #[arg(long)]
+        title: Option<String>,
     },
     /// A Markdown table of runs (ILG-Learn, RCE end to end, BC): one row per run, then one per
     /// configuration (task, method, settings) with the mean, min and max success.

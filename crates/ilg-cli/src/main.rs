@@ -63,7 +63,11 @@ fn run(cli: Cli) -> Result<ExitCode> {
             demos,
             policy_rollouts,
         } => inspect::render(&task, &output, rollouts.as_deref(), demos, policy_rollouts),
-        Command::Plot { runs, output } => inspect::plot(&runs, &output),
+        Command::Plot {
+            runs,
+            output,
+            title,
+        } => inspect::plot(&runs, &output, title.as_deref()),
         Command::Table { runs } => inspect::table(&runs),
         Command::Graph { run, output } => inspect::graph(&run, output),
         Command::Train(a) => train::train(a),

@@ -444,6 +444,21 @@ fn train_seeds_runs_one_child_per_seed() {
         svg.starts_with("<svg") && svg.contains("2 seeds, mean and min"),
         "legend names the seeds"
     );
+    assert!(
+        svg.contains("Whole-task success: TwoRooms"),
+        "the default title"
+    );
+    let o = ilg(&[
+        "plot",
+        s3.to_str().unwrap(),
+        "--title",
+        "Two rooms, seed 3",
+        "-o",
+        curves.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let svg = std::fs::read_to_string(&curves).unwrap();
+    assert!(svg.contains("Two rooms, seed 3"), "a title of one's own");
     let o = ilg(&["graph", s3.to_str().unwrap()]);
     assert!(o.status.success(), "{}", text(&o.stderr));
     let g = std::fs::read_to_string(s3.join("graph.svg")).unwrap();

@@ -195,7 +195,7 @@ pub(crate) fn eval(dir: &Path, episodes: usize) -> Result<ExitCode> {
 }
 
 /// `ilg plot`: learning curves of runs of any kind, grouped by configuration.
-pub(crate) fn plot(runs: &[PathBuf], output: &Path) -> Result<ExitCode> {
+pub(crate) fn plot(runs: &[PathBuf], output: &Path, title: Option<&str>) -> Result<ExitCode> {
     let curves = runs
         .iter()
         .map(|d| {
@@ -203,7 +203,10 @@ pub(crate) fn plot(runs: &[PathBuf], output: &Path) -> Result<ExitCode> {
         })
         .collect::<Result<Vec<_>>>()?;
     let (groups, tasks) = ilg::report::plot::group_curves(curves);
-    let title = format!("Whole-task success: {}", tasks.join(", "));
+    let title = title.map_or_else(
+        || format!("Whole-task success: {}", tasks.join(", ")),
+        str::to_string,
+    );
     let svg = ilg::report::plot::curves_svg(&groups, &title)?;
     refuse_run_file(output)?;
     ilg::run::write_atomic(output, svg.as_bytes())?;

@@ -62,8 +62,8 @@ pub fn curves_svg(groups: &[CurveGroup], title: &str) -> Result<String, DrawErro
         root.fill(&WHITE).map_err(err)?;
         // A long title (many tasks) in a smaller font, so that it fits the width.
         let title_size = (22.0f64)
-            .min(1400.0 / title.chars().count().max(1) as f64)
-            .max(11.0);
+            .min(1300.0 / title.chars().count().max(1) as f64)
+            .max(8.0);
         let mut chart = ChartBuilder::on(&root)
             .caption(title, ("sans-serif", title_size))
             .margin(15)
