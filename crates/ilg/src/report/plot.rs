@@ -40,10 +40,11 @@ pub fn curves_svg(groups: &[CurveGroup], title: &str) -> Result<String, DrawErro
     if !groups.is_empty() && groups.iter().all(|g| g.offline) {
         return Err(DrawError {
             what: "the curves",
-            reason: "every run given trained offline on demonstrations (BC, Diffusion Policy): \
+            reason:
+                "every run given was trained offline on demonstrations (BC, Diffusion Policy): \
                      they have a final success, not a curve over env steps; plot them beside \
                      a run that learns from env steps (ILG-Learn, RCE, HRM), or see `ilg table`"
-                .into(),
+                    .into(),
         });
     }
     let x_max = groups
