@@ -114,6 +114,16 @@ pub enum Command {
         #[arg(short, long)]
         output: Option<PathBuf>,
     },
+    /// What the planner did in a run, interval by interval, in `ilg plan`'s form: the edge
+    /// trained, every frontier score, the estimate, reach and the sets; then why it stopped, the
+    /// estimate at the stop and the final policy's 1000-rollout success.
+    Trace {
+        /// The run directory (ILG-Learn or RCE end to end).
+        run: PathBuf,
+        /// One line per interval (edge, estimate, steps) instead of the full records.
+        #[arg(long)]
+        brief: bool,
+    },
     /// Run a sweep file (tasks × seeds × methods) as one run directory each under --out, on
     /// this machine, a Ray cluster or Slurm; re-running it skips finished runs and resumes the
     /// others; at the end the table of every run and a learning-curve figure per task.

@@ -70,6 +70,7 @@ fn run(cli: Cli) -> Result<ExitCode> {
         } => inspect::plot(&runs, &output, title.as_deref()),
         Command::Table { runs } => inspect::table(&runs),
         Command::Graph { run, output } => inspect::graph(&run, output),
+        Command::Trace { run, brief } => inspect::trace(&run, brief),
         Command::Train(a) => train::train(a),
         Command::Resume(a) => train::resume(a),
         Command::Eval { run, episodes } => inspect::eval(&run, episodes),

@@ -459,6 +459,22 @@ fn train_seeds_runs_one_child_per_seed() {
     assert!(o.status.success(), "{}", text(&o.stderr));
     let svg = std::fs::read_to_string(&curves).unwrap();
     assert!(svg.contains("Two rooms, seed 3"), "a title of one's own");
+    // The planner's trace of the run, one line per interval, then how it ended.
+    let o = ilg(&["trace", s3.to_str().unwrap(), "--brief"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let out = text(&o.stdout);
+    let result: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(s3.join("result.json")).unwrap()).unwrap();
+    let intervals = result["outcome"]["intervals"].as_u64().unwrap() as usize;
+    assert_eq!(out.matches("\ninterval ").count() + 1, intervals, "{out}");
+    assert!(out.starts_with("interval   1  edge "), "{out}");
+    assert!(
+        out.contains(&format!("stopped after {intervals} intervals")),
+        "{out}"
+    );
+    assert!(out.contains("final path policy: "), "{out}");
+    let full = text(&ilg(&["trace", s3.to_str().unwrap()]).stdout);
+    assert_eq!(full.matches("  scores    ").count(), intervals, "{full}");
     let o = ilg(&["graph", s3.to_str().unwrap()]);
     assert!(o.status.success(), "{}", text(&o.stderr));
     let g = std::fs::read_to_string(s3.join("graph.svg")).unwrap();
@@ -675,13 +691,15 @@ fn baseline_bc_trains_and_rejects_bad_input() {
     );
     assert!(!svg.exists());
     // Commands of ILG-Learn runs say what a BC run is instead.
-    let o = ilg(&["graph", dir.to_str().unwrap()]);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(
-        text(&o.stderr).contains("is a BC baseline run"),
-        "{}",
-        text(&o.stderr)
-    );
+    for cmd in ["graph", "trace"] {
+        let o = ilg(&[cmd, dir.to_str().unwrap()]);
+        assert_eq!(o.status.code(), Some(2), "{cmd}");
+        assert!(
+            text(&o.stderr).contains("is a BC baseline run"),
+            "{cmd}: {}",
+            text(&o.stderr)
+        );
+    }
     // The same directory again: refused, nothing overwritten.
     let o = ilg(&[
         "baseline",

@@ -233,6 +233,7 @@ fn fuzz_runs(a: &Args, budget: Duration, guard: &Guard) -> Tally {
         "policy.safetensors".to_string(),
         "result.json".to_string(),
         "run.json".to_string(),
+        "trace.jsonl".to_string(),
     ];
     let copy = a.out.join("case");
     std::fs::remove_dir_all(&copy).ok();
@@ -261,6 +262,15 @@ fn fuzz_runs(a: &Args, budget: Duration, guard: &Guard) -> Tally {
             }
             if let Ok(Some(_)) = ilg::run::evaluate_saved(&copy, 2) {
                 ok = true;
+            }
+            // `ilg trace`: every record and the outcome drawn by name.
+            if let Ok(t) = ilg::run::read_trace(&copy) {
+                ok = true;
+                let view = ilg::planner::TraceView { ilg: &t.task.ilg };
+                t.trace.iter().for_each(|r| drop(view.record(r)));
+                if let Some(r) = &t.result {
+                    view.outcome(&r.outcome, t.task.planner.success_threshold);
+                }
             }
             ok
         });

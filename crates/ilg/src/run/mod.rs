@@ -734,6 +734,105 @@ fn illustration_copies(task: &Task) -> Vec<(String, PathBuf)> {
         .collect()
 }
 
+/// What the planner did in an ILG-Learn (or RCE end-to-end) run, read from its files without
+/// making its env: `ilg trace`.
+pub struct RunTrace {
+    /// The task, with the run's settings.
+    pub task: Task,
+    /// One record per learning interval on disk (trace.jsonl).
+    pub trace: Vec<crate::planner::IntervalRecord>,
+    /// result.json, if the run finished.
+    pub result: Option<RunResult>,
+    /// eval.json, if `ilg eval` measured the final policy again.
+    pub eval: Option<EvalResult>,
+}
+
+/// Reads the trace of the run in `dir` (see [`RunTrace`]); a damaged line of trace.jsonl, or a
+/// damaged result.json or eval.json, is an error naming the file (and line).
+pub fn read_trace(dir: &Path) -> Result<RunTrace, RunError> {
+    let (task, _) = open_settings(dir)?;
+    let path = dir.join("trace.jsonl");
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        // A run that has not finished its first interval has no trace yet.
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
+        Err(e) => return Err(io(&path)(e)),
+    };
+    let mut trace = Vec::new();
+    for (i, line) in text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+    {
+        let rec: crate::planner::IntervalRecord = serde_json::from_str(line)
+            .map_err(|e| RunError::Dir(format!("{} line {}: {e}", path.display(), i + 1)))?;
+        // Every id a record names is drawn by name: none may lie outside the ILG.
+        let (edges, vertices) = (task.ilg.edges.len(), task.ilg.len());
+        let sets = &rec.sets;
+        let bad_edge = rec.edge >= edges
+            || rec.scores.iter().any(|(e, _)| *e >= edges)
+            || sets
+                .learned
+                .iter()
+                .chain(&sets.abandoned)
+                .any(|&e| e >= edges);
+        let bad_vertex = sets.explored.iter().any(|&v| v >= vertices);
+        if bad_edge || bad_vertex || rec.reach.len() != vertices {
+            return Err(RunError::Dir(format!(
+                "{} line {}: the record does not fit the run's ILG ({vertices} vertices, {edges} \
+                 edges)",
+                path.display(),
+                i + 1
+            )));
+        }
+        trace.push(rec);
+    }
+    let optional = |name: &str| -> Result<Option<String>, RunError> {
+        let p = dir.join(name);
+        match std::fs::read_to_string(&p) {
+            Ok(t) => Ok(Some(t)),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(e) => Err(io(&p)(e)),
+        }
+    };
+    let parse_err = |name: &str, e: serde_json::Error| {
+        RunError::Dir(format!("{}: {e}", dir.join(name).display()))
+    };
+    let result: Option<RunResult> = match optional("result.json")? {
+        Some(t) => Some(serde_json::from_str(&t).map_err(|e| parse_err("result.json", e))?),
+        None => None,
+    };
+    if let Some(o) = result.as_ref().map(|r| &r.outcome) {
+        let (edges, vertices) = (task.ilg.edges.len(), task.ilg.len());
+        let stop_vertex = match o.stop {
+            crate::planner::StopReason::FinalReached { vertex, .. } => Some(vertex),
+            _ => None,
+        };
+        let bad = stop_vertex
+            .into_iter()
+            .chain(o.final_vertex)
+            .any(|v| v >= vertices)
+            || o.path.iter().flatten().any(|&e| e >= edges);
+        if bad {
+            return Err(RunError::Dir(format!(
+                "{}: its outcome names a vertex or edge outside the run's ILG ({vertices} \
+                 vertices, {edges} edges)",
+                dir.join("result.json").display()
+            )));
+        }
+    }
+    let eval = match optional("eval.json")? {
+        Some(t) => Some(serde_json::from_str(&t).map_err(|e| parse_err("eval.json", e))?),
+        None => None,
+    };
+    Ok(RunTrace {
+        task,
+        trace,
+        result,
+        eval,
+    })
+}
+
 /// The task and settings of the ILG-Learn run in `dir` (task.toml with run.json's settings,
 /// which pass the task file's checks again: run.json is a file a user can edit).
 fn open_settings(dir: &Path) -> Result<(Task, RunInfo), RunError> {

@@ -212,6 +212,7 @@ fn damaged_run_files_with_matching_checksums_never_panic_the_loaders() {
         "policy.safetensors".into(),
         "result.json".into(),
         "run.json".into(),
+        "trace.jsonl".into(),
     ];
     let copy = tmp("fuzz-copy");
     for k in 0..600 {
@@ -224,9 +225,110 @@ fn damaged_run_files_with_matching_checksums_never_panic_the_loaders() {
                 let _ = run.evaluate(2);
             }
             let _ = ilg::run::evaluate_saved(&copy, 2);
+            // `ilg trace`: every record and the outcome drawn by name.
+            if let Ok(t) = ilg::run::read_trace(&copy) {
+                let view = ilg::planner::TraceView { ilg: &t.task.ilg };
+                t.trace.iter().for_each(|r| drop(view.record(r)));
+                if let Some(r) = &t.result {
+                    view.outcome(&r.outcome, t.task.planner.success_threshold);
+                }
+            }
         });
         assert!(r.is_ok(), "seed {seed}, case {k}: damage to {f} panicked");
     }
+    for d in [base, copy] {
+        std::fs::remove_dir_all(d).ok();
+    }
+}
+
+/// `ilg trace` reads a run's trace and outcome by name; a record or outcome naming a vertex or
+/// edge outside the run's ILG is refused, naming the file and line, before anything is drawn.
+#[test]
+fn the_trace_reader_refuses_ids_outside_the_graph() {
+    let base = tmp("trace-base");
+    let task = Task::parse(Path::new("near.toml"), NEAR).unwrap();
+    let mut info = start_info(&task);
+    info.header.eval_episodes = 0;
+    let done = Run::create(task, NEAR, info, &base)
+        .unwrap()
+        .run(5, |_| {})
+        .unwrap();
+    let t = ilg::run::read_trace(&base).unwrap();
+    assert_eq!(t.trace.len(), done.outcome.intervals);
+    let view = ilg::planner::TraceView { ilg: &t.task.ilg };
+    let text = view.record(&t.trace[0]);
+    assert!(text.starts_with("interval   1  edge "), "{text}");
+    let r = t.result.as_ref().expect("finished");
+    assert_eq!(r.outcome, done.outcome);
+    assert!(view.outcome(&r.outcome, 0.8).contains("path: "));
+    // Damaged copies: one id out of range at a time.
+    let copy = tmp("trace-copy");
+    let edit = |file: &str, f: &dyn Fn(&mut serde_json::Value)| {
+        std::fs::remove_dir_all(&copy).ok();
+        ilg::fuzz::copy_dir(&base, &copy).unwrap();
+        let p = copy.join(file);
+        let text = std::fs::read_to_string(&p).unwrap();
+        let first = text.lines().next().unwrap();
+        let mut v: serde_json::Value = serde_json::from_str(first).unwrap();
+        f(&mut v);
+        let rest: String = text.lines().skip(1).map(|l| format!("\n{l}")).collect();
+        std::fs::write(&p, format!("{v}{rest}\n")).unwrap();
+        match ilg::run::read_trace(&copy) {
+            Ok(_) => panic!("{file}: accepted"),
+            Err(e) => e.to_string(),
+        }
+    };
+    let vertices = t.task.ilg.len() as u64;
+    for (what, f) in [
+        (
+            "edge",
+            &(|v: &mut serde_json::Value| v["edge"] = 99.into()) as &dyn Fn(&mut _),
+        ),
+        ("explored", &|v: &mut serde_json::Value| {
+            v["sets"]["explored"] = vec![0u64, 99].into()
+        }),
+        ("learned", &|v: &mut serde_json::Value| {
+            v["sets"]["learned"] = vec![99u64].into()
+        }),
+        ("score", &|v: &mut serde_json::Value| {
+            v["scores"][0][0] = 99.into()
+        }),
+        ("reach", &|v: &mut serde_json::Value| {
+            v["reach"] = vec![0.5; vertices as usize + 1].into()
+        }),
+    ] {
+        let e = edit("trace.jsonl", f);
+        assert!(
+            e.contains("trace.jsonl line 1") && e.contains("does not fit"),
+            "{what}: {e}"
+        );
+    }
+    let whole = |file: &str, f: &dyn Fn(&mut serde_json::Value)| {
+        std::fs::remove_dir_all(&copy).ok();
+        ilg::fuzz::copy_dir(&base, &copy).unwrap();
+        let p = copy.join(file);
+        let mut v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+        f(&mut v);
+        std::fs::write(&p, v.to_string()).unwrap();
+        ilg::run::read_trace(&copy).err().map(|e| e.to_string())
+    };
+    let e = whole("result.json", &|v| {
+        v["outcome"]["final_vertex"] = vertices.into()
+    });
+    assert!(
+        e.as_deref()
+            .is_some_and(|e| e.contains("outside the run's ILG")),
+        "{e:?}"
+    );
+    let e = whole("result.json", &|v| {
+        v["outcome"]["path"] = vec![99u64].into()
+    });
+    assert!(
+        e.as_deref()
+            .is_some_and(|e| e.contains("outside the run's ILG")),
+        "{e:?}"
+    );
     for d in [base, copy] {
         std::fs::remove_dir_all(d).ok();
     }
