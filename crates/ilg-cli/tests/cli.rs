@@ -1489,7 +1489,13 @@ fn sweep_runs_every_run_then_skips_finished_ones_and_reports() {
         table.contains("BC (MLP), 2 demos") && table.contains("ILG-Learn"),
         "{table}"
     );
-    assert!(dir.join("out/tworooms.svg").exists());
+    // The task's figure: ILG-Learn's curves, BC (trained offline) as a level line beside them.
+    let svg = std::fs::read_to_string(dir.join("out/tworooms.svg")).unwrap();
+    assert!(
+        svg.contains("TwoRooms BC (MLP), 2 demos")
+            && svg.contains("(offline: final success, 1 seed)"),
+        "{svg}"
+    );
     assert!(dir.join("out/tasks/tworooms.toml").exists());
     let before = std::fs::read(dir.join("out/tworooms-ilg-seed1/result.json")).unwrap();
 
