@@ -1,7 +1,7 @@
 //! A time-bounded fuzzer of what `ilg` reads: task files (parse, summary, maze building); the
-//! files of a run directory (run.json, result.json, a checkpoint's state.json and safetensors,
-//! policy.safetensors) through `Run::open`, an evaluation of what it opened, and
-//! `evaluate_saved`; and the files of finished BC, Diffusion Policy and HRM runs
+//! files of a run directory (run.json, result.json, trace.jsonl, a checkpoint's state.json and
+//! safetensors, policy.safetensors) through `Run::open`, an evaluation of what it opened,
+//! `evaluate_saved` and `ilg trace`'s text; and the files of finished BC, Diffusion Policy and HRM runs
 //! (policy.safetensors, run.json, task.toml, checksums.json) through their evaluation and
 //! drawing, and of stopped ones through a resume. Checkpoint manifests, checksums.json and
 //! result.json's policy checksum are rewritten to match each mutated file, so the damage reaches
@@ -266,11 +266,7 @@ fn fuzz_runs(a: &Args, budget: Duration, guard: &Guard) -> Tally {
             // `ilg trace`: every record and the outcome drawn by name.
             if let Ok(t) = ilg::run::read_trace(&copy) {
                 ok = true;
-                let view = ilg::planner::TraceView { ilg: &t.task.ilg };
-                t.trace.iter().for_each(|r| drop(view.record(r)));
-                if let Some(r) = &t.result {
-                    view.outcome(&r.outcome, t.task.planner.success_threshold);
-                }
+                drop(t.text(&copy, false));
             }
             ok
         });

@@ -148,46 +148,7 @@ pub fn graph(run: &Path, output: Option<PathBuf>) -> Result<ExitCode> {
 
 /// `ilg trace`: the run's planner trace as `ilg plan` prints a dry run's, then its outcome.
 pub fn trace(run: &Path, brief: bool) -> Result<ExitCode> {
-    let t = ilg::run::read_trace(run)?;
-    let view = TraceView { ilg: &t.task.ilg };
-    for rec in &t.trace {
-        let text = view.record(rec);
-        if brief {
-            println!("{}", text.lines().next().unwrap_or_default());
-        } else {
-            print!("{text}");
-        }
-    }
-    let Some(r) = &t.result else {
-        println!(
-            "unfinished: {} intervals on disk (`ilg resume {}` continues it)",
-            t.trace.len(),
-            run.display()
-        );
-        return Ok(ExitCode::SUCCESS);
-    };
-    print!(
-        "{}",
-        view.outcome(&r.outcome, t.task.planner.success_threshold)
-    );
-    if let Some(at) = r.checkpoint
-        && at < t.trace.len()
-    {
-        println!(
-            "note: result.json is of interval {at}; the run was resumed and trained on to \
-             interval {}",
-            t.trace.len()
-        );
-    }
-    // The latest measurement of the final policy: eval.json (`ilg eval`), else result.json's.
-    match t.eval.as_ref().or(r.eval.as_ref()) {
-        Some(e) => println!(
-            "final path policy: whole-task success {:.3} over {} rollouts of {} steps (the \
-             planner's estimate at the stop: {:.3})",
-            e.success_rate, e.episodes, e.horizon, r.outcome.reach
-        ),
-        None => println!("final path policy: none (no final landmark was reached)"),
-    }
+    print!("{}", ilg::run::read_trace(run)?.text(run, brief));
     Ok(ExitCode::SUCCESS)
 }
 

@@ -747,17 +747,74 @@ pub struct RunTrace {
     pub eval: Option<EvalResult>,
 }
 
+impl RunTrace {
+    /// What `ilg trace` prints: every record in `ilg plan`'s form (`brief`: its first line
+    /// only), then why the run stopped, the estimate at the stop and the final policy's latest
+    /// measured success (eval.json, else result.json's), or how far an unfinished run got.
+    pub fn text(&self, dir: &Path, brief: bool) -> String {
+        let view = crate::planner::TraceView {
+            ilg: &self.task.ilg,
+        };
+        let mut s = String::new();
+        for rec in &self.trace {
+            let text = view.record(rec);
+            if brief {
+                s += text.lines().next().unwrap_or_default();
+                s.push('\n');
+            } else {
+                s += &text;
+            }
+        }
+        let Some(r) = &self.result else {
+            s += &format!(
+                "unfinished: {} intervals on disk (`ilg resume {}` continues it)\n",
+                self.trace.len(),
+                dir.display()
+            );
+            return s;
+        };
+        s += &view.outcome(&r.outcome, self.task.planner.success_threshold);
+        if let Some(at) = r.checkpoint
+            && at < self.trace.len()
+        {
+            s += &format!(
+                "note: result.json is of interval {at}; the run was resumed and trained on to \
+                 interval {}\n",
+                self.trace.len()
+            );
+        }
+        s += &match self.eval.as_ref().or(r.eval.as_ref()) {
+            Some(e) => format!(
+                "final path policy: whole-task success {:.3} over {} rollouts of {} steps (the \
+                 planner's estimate at the stop: {:.3})\n",
+                e.success_rate, e.episodes, e.horizon, r.outcome.reach
+            ),
+            None => "final path policy: none (no final landmark was reached)\n".to_string(),
+        };
+        s
+    }
+}
+
 /// Reads the trace of the run in `dir` (see [`RunTrace`]); a damaged line of trace.jsonl, or a
 /// damaged result.json or eval.json, is an error naming the file (and line).
 pub fn read_trace(dir: &Path) -> Result<RunTrace, RunError> {
     let (task, _) = open_settings(dir)?;
-    let path = dir.join("trace.jsonl");
-    let text = match std::fs::read_to_string(&path) {
-        Ok(t) => t,
-        // A run that has not finished its first interval has no trace yet.
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => String::new(),
-        Err(e) => return Err(io(&path)(e)),
+    // Every id the files name is drawn by name: none may lie outside the ILG.
+    let (edges, vertices) = (task.ilg.edges.len(), task.ilg.len());
+    let optional = |name: &str| -> Result<Option<String>, RunError> {
+        let p = dir.join(name);
+        match std::fs::read_to_string(&p) {
+            Ok(t) => Ok(Some(t)),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(e) => Err(io(&p)(e)),
+        }
     };
+    let parse_err = |name: &str, e: serde_json::Error| {
+        RunError::Dir(format!("{}: {e}", dir.join(name).display()))
+    };
+    // A run that has not finished its first interval has no trace yet.
+    let text = optional("trace.jsonl")?.unwrap_or_default();
+    let path = dir.join("trace.jsonl");
     let mut trace = Vec::new();
     for (i, line) in text
         .lines()
@@ -766,8 +823,6 @@ pub fn read_trace(dir: &Path) -> Result<RunTrace, RunError> {
     {
         let rec: crate::planner::IntervalRecord = serde_json::from_str(line)
             .map_err(|e| RunError::Dir(format!("{} line {}: {e}", path.display(), i + 1)))?;
-        // Every id a record names is drawn by name: none may lie outside the ILG.
-        let (edges, vertices) = (task.ilg.edges.len(), task.ilg.len());
         let sets = &rec.sets;
         let bad_edge = rec.edge >= edges
             || rec.scores.iter().any(|(e, _)| *e >= edges)
@@ -787,23 +842,11 @@ pub fn read_trace(dir: &Path) -> Result<RunTrace, RunError> {
         }
         trace.push(rec);
     }
-    let optional = |name: &str| -> Result<Option<String>, RunError> {
-        let p = dir.join(name);
-        match std::fs::read_to_string(&p) {
-            Ok(t) => Ok(Some(t)),
-            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-            Err(e) => Err(io(&p)(e)),
-        }
-    };
-    let parse_err = |name: &str, e: serde_json::Error| {
-        RunError::Dir(format!("{}: {e}", dir.join(name).display()))
-    };
     let result: Option<RunResult> = match optional("result.json")? {
         Some(t) => Some(serde_json::from_str(&t).map_err(|e| parse_err("result.json", e))?),
         None => None,
     };
     if let Some(o) = result.as_ref().map(|r| &r.outcome) {
-        let (edges, vertices) = (task.ilg.edges.len(), task.ilg.len());
         let stop_vertex = match o.stop {
             crate::planner::StopReason::FinalReached { vertex, .. } => Some(vertex),
             _ => None,

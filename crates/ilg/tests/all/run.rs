@@ -184,10 +184,21 @@ fn a_tiny_two_room_task_trains_to_90_percent_success_within_its_budget() {
 /// Two landmarks two cells apart: a run reaches its final in about a second.
 const NEAR: &str = include_str!("../../../../examples/near.toml");
 
+/// A finished run of NEAR in `dir` (no evaluations during training), and its result.
+fn finished_near_run(dir: &Path) -> ilg::run::RunResult {
+    let task = Task::parse(Path::new("near.toml"), NEAR).unwrap();
+    let mut info = start_info(&task);
+    info.header.eval_episodes = 0;
+    Run::create(task, NEAR, info, dir)
+        .unwrap()
+        .run(5, |_| {})
+        .unwrap()
+}
+
 /// Fuzzing the run loaders: hundreds of damaged copies of a finished run's files (a
-/// checkpoint's state.json and safetensors, policy.safetensors, result.json, run.json), each with
-/// its checksum rewritten to match so the damage reaches the loaders, are opened, evaluated and
-/// evaluated from the saved policy: every case ends in a value or an error, never a panic. The
+/// checkpoint's state.json and safetensors, policy.safetensors, result.json, run.json,
+/// trace.jsonl), each with its checksum rewritten to match so the damage reaches the loaders, are
+/// opened, evaluated, evaluated from the saved policy and printed as `ilg trace` prints them: every case ends in a value or an error, never a panic. The
 /// seed changes per run unless ILG_FUZZ_SEED fixes it (`bench/fuzz/run.sh` runs many more).
 #[test]
 fn damaged_run_files_with_matching_checksums_never_panic_the_loaders() {
@@ -195,13 +206,7 @@ fn damaged_run_files_with_matching_checksums_never_panic_the_loaders() {
     let seed = crate::fuzz_seed();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let base = tmp("fuzz-base");
-    let task = Task::parse(Path::new("near.toml"), NEAR).unwrap();
-    let mut info = start_info(&task);
-    info.header.eval_episodes = 0;
-    let done = Run::create(task, NEAR, info, &base)
-        .unwrap()
-        .run(5, |_| {})
-        .unwrap();
+    let done = finished_near_run(&base);
     assert!(done.path.is_some(), "the run reaches its final");
     let ckpt = ilg::run::latest_checkpoint(&base).unwrap().unwrap();
     let ckpt = ckpt.file_name().unwrap().to_string_lossy().into_owned();
@@ -227,11 +232,7 @@ fn damaged_run_files_with_matching_checksums_never_panic_the_loaders() {
             let _ = ilg::run::evaluate_saved(&copy, 2);
             // `ilg trace`: every record and the outcome drawn by name.
             if let Ok(t) = ilg::run::read_trace(&copy) {
-                let view = ilg::planner::TraceView { ilg: &t.task.ilg };
-                t.trace.iter().for_each(|r| drop(view.record(r)));
-                if let Some(r) = &t.result {
-                    view.outcome(&r.outcome, t.task.planner.success_threshold);
-                }
+                drop(t.text(&copy, false));
             }
         });
         assert!(r.is_ok(), "seed {seed}, case {k}: damage to {f} panicked");
@@ -246,13 +247,7 @@ fn damaged_run_files_with_matching_checksums_never_panic_the_loaders() {
 #[test]
 fn the_trace_reader_refuses_ids_outside_the_graph() {
     let base = tmp("trace-base");
-    let task = Task::parse(Path::new("near.toml"), NEAR).unwrap();
-    let mut info = start_info(&task);
-    info.header.eval_episodes = 0;
-    let done = Run::create(task, NEAR, info, &base)
-        .unwrap()
-        .run(5, |_| {})
-        .unwrap();
+    let done = finished_near_run(&base);
     let t = ilg::run::read_trace(&base).unwrap();
     assert_eq!(t.trace.len(), done.outcome.intervals);
     let view = ilg::planner::TraceView { ilg: &t.task.ilg };
