@@ -163,6 +163,26 @@ pub(crate) fn judge(rollout: &Rollout, inside: impl Fn(&[f64], &[f64]) -> bool) 
     }
 }
 
+/// [`judge`] for landmarks that may already hold when a segment starts: the entry step is the
+/// first step at which the rollout came into the landmark from outside it, or 0 if it holds at
+/// every step. A landmark that holds at the first step and then stops holding was not entered
+/// by the segment's actions: under the Stack teacher's centre reading, a cube dropped from
+/// 1 cm at reset is "lifted" until it lands one step later, and counting that as the entry
+/// would cut the edge's horizon to the slack.
+#[cfg_attr(not(any(feature = "stack", test)), allow(dead_code))]
+pub(crate) fn judge_entered(rollout: &Rollout, inside: impl Fn(&[f64], &[f64]) -> bool) -> Verdict {
+    let n = rollout.len();
+    let held: Vec<bool> = (0..n)
+        .map(|t| inside(rollout.at(t), rollout.truth_at(t)))
+        .collect();
+    let success = held.last() == Some(&true);
+    let entry = (1..n).find(|&t| held[t] && !held[t - 1]).unwrap_or(0);
+    Verdict {
+        success,
+        entry_step: success.then_some(entry),
+    }
+}
+
 /// SplitMix64's finaliser: a fixed, well-mixing map from u64 to u64 (stable across Rust
 /// versions, unlike `DefaultHasher`), to derive the seed of an illustration request.
 pub(crate) fn splitmix64(mut z: u64) -> u64 {
@@ -170,4 +190,40 @@ pub(crate) fn splitmix64(mut z: u64) -> u64 {
     z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
     z ^ (z >> 31)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A rollout of one-component observations, the values given.
+    fn rollout(xs: &[f64]) -> Rollout {
+        let mut r = Rollout::new(1);
+        for &x in xs {
+            r.push(&[x]);
+        }
+        r
+    }
+
+    #[test]
+    fn a_landmark_held_only_at_the_start_is_entered_when_the_rollout_comes_back() {
+        let inside = |o: &[f64], _: &[f64]| o[0] > 0.5;
+        // (values, judge's entry, judge_entered's entry); success = the last step inside.
+        for (xs, first, entered) in [
+            (&[0.0, 1.0, 1.0][..], Some(1), Some(1)),
+            (&[0.0, 1.0, 0.0, 1.0][..], Some(1), Some(1)),
+            // Held at reset (the dropped cube), left, then lifted at step 3.
+            (&[1.0, 0.0, 0.0, 1.0, 1.0][..], Some(0), Some(3)),
+            // Held all along: entered at the start.
+            (&[1.0, 1.0, 1.0][..], Some(0), Some(0)),
+            (&[1.0, 0.0][..], None, None),
+            (&[][..], None, None),
+        ] {
+            let r = rollout(xs);
+            let (a, b) = (judge(&r, inside), judge_entered(&r, inside));
+            assert_eq!(a.success, first.is_some(), "{xs:?}");
+            assert_eq!(b.success, a.success, "{xs:?}");
+            assert_eq!((a.entry_step, b.entry_step), (first, entered), "{xs:?}");
+        }
+    }
 }

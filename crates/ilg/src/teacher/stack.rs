@@ -11,7 +11,7 @@
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use super::maze::{judge, request_seed};
+use super::maze::{judge_entered, request_seed};
 use super::region::{Region, region_of};
 use super::{Rollout, Teacher, TeacherError, Verdict};
 use crate::env::Env;
@@ -162,7 +162,9 @@ impl Teacher for StackTeacher {
     }
 
     fn query_success(&mut self, v: VertexId, rollout: &Rollout) -> Result<Verdict, TeacherError> {
+        // Entered by the segment's actions, not held at its first step only: the centre reading
+        // of a grasp holds at every reset (the cubes are dropped from 1 cm).
         let r = self.region(v)?;
-        Ok(judge(rollout, |o, t| r.contains(o, t)))
+        Ok(judge_entered(rollout, |o, t| r.contains(o, t)))
     }
 }

@@ -384,6 +384,49 @@ fn stackchoice_illustrations_follow_the_path() {
     }
 }
 
+/// Under the centre reading a grasp landmark holds at every reset (the cubes are dropped from
+/// 1 cm); the teacher's entry step is where a demonstration lifts the cube after it has
+/// landed, as with the bottom reading a few steps later, never the reset.
+#[test]
+fn a_centre_read_grasp_is_entered_at_the_lift_not_at_the_reset() {
+    use ilg::env::cubes::{GraspRule, Truth};
+    use ilg::teacher::stack::StackTeacher;
+    use ilg::teacher::{Rollout, Teacher, region::Region};
+    let names = ["start", "grasp A (centre)", "grasp A (bottom)"]
+        .map(String::from)
+        .to_vec();
+    let rule = |rule| Some(Region::Grasp { cube: 0, rule });
+    let regions = vec![None, rule(GraspRule::Centre), rule(GraspRule::Bottom)];
+    let mut t = StackTeacher::new(names, regions, env(false), 5);
+    let mut e = env(false);
+    for seed in [11, 12, 13] {
+        let mut r = Rollout::with_truth(e.obs_dim(), Truth::DIM);
+        let mut truths = Vec::new();
+        let lifted = demonstrate(&mut e, Goal::Lift(0), seed, 60, |obs, truth, _| {
+            if truths.len() < 60 {
+                let mut v = vec![0.0; Truth::DIM];
+                truth.write(&mut v);
+                r.push_with(obs, &v);
+                truths.push(*truth);
+            }
+        })
+        .expect("the demonstrator lifts A within 60 steps");
+        assert!(truths[0].lifted(0, GraspRule::Centre), "dropped at reset");
+        let centre = t.query_success(1, &r).unwrap();
+        let bottom = t.query_success(2, &r).unwrap();
+        assert!(
+            centre.success && bottom.success,
+            "seed {seed}: held at step 60"
+        );
+        let (c, b) = (centre.entry_step.unwrap(), bottom.entry_step.unwrap());
+        assert_eq!(b, lifted, "seed {seed}");
+        assert!(
+            c > 0 && c <= b && !truths[c - 1].lifted(0, GraspRule::Centre),
+            "seed {seed}: centre entry {c}, bottom {b}"
+        );
+    }
+}
+
 /// HRM's dense Stack rewards are robosuite's own `staged_rewards()` terms (reach and grasp,
 /// lift and align, and the stack test they feed): compared on states of noisy pick-and-place
 /// demonstrations, set in robosuite's env and in ours.
