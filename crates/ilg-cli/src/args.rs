@@ -82,6 +82,12 @@ pub enum Command {
         /// For a run directory: this many rollouts of its final path policy.
         #[arg(long, default_value_t = 5)]
         policy_rollouts: u64,
+        /// For an ILG-Learn run directory: draw the path through this edge as it is now
+        /// ("FROM -> TO", as metrics.csv names it): the adopted policy of FROM, then the
+        /// edge's latest actor; works while the run is still learning. Without it a run with
+        /// no final policy yet draws the edge of its last interval.
+        #[arg(long)]
+        edge: Option<String>,
     },
     /// Learning curves of runs as SVG: whole-task success against env steps; runs of one
     /// configuration (same task and overrides, any seed) as a mean line with a min–max band;

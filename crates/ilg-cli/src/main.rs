@@ -62,7 +62,15 @@ fn run(cli: Cli) -> Result<ExitCode> {
             rollouts,
             demos,
             policy_rollouts,
-        } => inspect::render(&task, &output, rollouts.as_deref(), demos, policy_rollouts),
+            edge,
+        } => inspect::render(
+            &task,
+            &output,
+            rollouts.as_deref(),
+            demos,
+            policy_rollouts,
+            edge.as_deref(),
+        ),
         Command::Plot {
             runs,
             output,

@@ -274,6 +274,90 @@ fn render_draws_walls_landmarks_and_trajectories() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// A run still learning its first edge is drawn through that edge as it is now; `--edge`
+/// picks an edge by name and refuses edges that are unknown or not trained yet, and tasks.
+#[test]
+fn render_draws_an_edge_that_is_still_being_learned() {
+    let dir = std::env::temp_dir().join(format!("ilg-cli-render-edge-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    let d = dir.to_str().unwrap();
+    let o = ilg(&[
+        "train",
+        "diagonal-maze-3x3",
+        "--out",
+        d,
+        "--quiet",
+        "--threads",
+        "1",
+        "--final-episodes",
+        "0",
+        "--set",
+        "planner.interval_length=1500",
+        "--set",
+        "planner.budget_steps=1600",
+        "--set",
+        "learner.hidden=16",
+        "--set",
+        "learner.random_steps=500",
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let svg = dir.join("edge.svg");
+    let s = svg.to_str().unwrap();
+    let o = ilg(&["render", d, "-o", s, "--policy-rollouts", "2"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let out = text(&o.stdout);
+    assert!(
+        out.contains("drawing 2 rollouts of edge S -> 1 after 1 interval (")
+            && out.contains("(2 trajectories)"),
+        "{out}"
+    );
+    let picture = std::fs::read_to_string(&svg).unwrap();
+    assert_eq!(
+        picture.matches("<polyline").count(),
+        2 + 2,
+        "2 rollouts + 2 ILG edges"
+    );
+    let o = ilg(&[
+        "render",
+        d,
+        "-o",
+        s,
+        "--edge",
+        "S->1",
+        "--policy-rollouts",
+        "1",
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert!(
+        text(&o.stdout).contains("(1 trajectories)"),
+        "{}",
+        text(&o.stdout)
+    );
+    for (args, says) in [
+        (
+            vec!["render", d, "-o", s, "--edge", "1 -> G"],
+            "edge 1 -> G has not been trained yet",
+        ),
+        (
+            vec!["render", d, "-o", s, "--edge", "S -> 2"],
+            "its edges: S -> 1, 1 -> G",
+        ),
+        (
+            vec!["render", "diagonal-maze-3x3", "-o", s, "--edge", "S -> 1"],
+            "give its run directory",
+        ),
+    ] {
+        let o = ilg(&args);
+        assert_eq!(o.status.code(), Some(2), "{args:?}");
+        assert!(
+            text(&o.stderr).contains(says),
+            "{args:?}: {}",
+            text(&o.stderr)
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 #[test]
 fn a_killed_train_process_resumes_to_the_same_result() {
     let dir = std::env::temp_dir().join(format!("ilg-cli-kill-{}", std::process::id()));
@@ -1058,6 +1142,14 @@ fn stack_ab_trains_a_first_interval() {
         let o = ilg(&["render", "stack-ab", "-o", strip.to_str().unwrap()]);
         assert!(o.status.success(), "{}", text(&o.stderr));
         assert!(std::fs::metadata(&strip).unwrap().len() > 10_000);
+        // The run itself, still learning its first edge: drawn through that edge.
+        let o = ilg(&["render", d, "-o", strip.to_str().unwrap()]);
+        assert!(o.status.success(), "{}", text(&o.stderr));
+        assert!(
+            text(&o.stdout).contains("frames of edge start -> grasp A after "),
+            "{}",
+            text(&o.stdout)
+        );
     } else {
         eprintln!("skipped the strip: ILG_STACK_NO_GL (no offscreen rendering here)");
     }

@@ -232,6 +232,7 @@ pub(crate) fn render(
     rollouts: Option<&Path>,
     demos: u64,
     policy_rollouts: u64,
+    edge: Option<&str>,
 ) -> Result<ExitCode> {
     let is_run = Path::new(task).join("run.json").exists();
     let stack_task = if is_run {
@@ -239,6 +240,10 @@ pub(crate) fn render(
     } else {
         Task::resolve(task).ok()
     };
+    anyhow::ensure!(
+        edge.is_none() || is_run,
+        "--edge draws an edge of an ILG-Learn run: give its run directory, not a task"
+    );
     let is_stack = |t: &Task| matches!(t.env, Some(ilg::env::config::EnvSpec::RobosuiteStack(_)));
     if let Some(t) = stack_task.filter(is_stack) {
         return stack_render(&t, None, output);
@@ -247,14 +252,13 @@ pub(crate) fn render(
         && let Ok(r) = Run::open(Path::new(task))
         && is_stack(&r.task)
     {
+        let (policy, what) = shown_policy(&r, edge)?;
         #[cfg(feature = "stack")]
-        let drawn = r.stack_rollout().map(|x| (x, "the final path policy"));
+        let drawn = r.stack_rollout(&policy).map(|x| (x, what.as_str()));
         #[cfg(not(feature = "stack"))]
-        let drawn = Some(((), ""));
-        anyhow::ensure!(
-            drawn.is_some(),
-            "the run has no final path policy yet: nothing to draw"
-        );
+        let drawn = Some(((), what.as_str()));
+        #[cfg(not(feature = "stack"))]
+        let _ = policy;
         return stack_render(&r.task.clone(), drawn, output);
     }
     let baseline = if is_run {
@@ -262,6 +266,10 @@ pub(crate) fn render(
     } else {
         None
     };
+    anyhow::ensure!(
+        edge.is_none() || baseline.is_none(),
+        "--edge draws an edge of an ILG-Learn run; {task} is a baseline run"
+    );
     let mut paths: Vec<Vec<[f64; 2]>> = Vec::new();
     let mut run = None;
     let t = match baseline {
@@ -275,7 +283,13 @@ pub(crate) fn render(
         }
         None if is_run => {
             let r = Run::open(Path::new(task))?;
-            paths.extend(r.policy_rollouts(policy_rollouts));
+            // A run that has trained an edge has something to draw, final or not.
+            if edge.is_some() || !r.planner.trace.is_empty() {
+                let (policy, what) = shown_policy(&r, edge)?;
+                let drawn = r.policy_rollouts(&policy, policy_rollouts);
+                println!("drawing {} rollouts of {what}", drawn.len());
+                paths.extend(drawn);
+            }
             let t = r.task.clone();
             run = Some(r);
             t
@@ -361,6 +375,37 @@ pub(crate) fn render(
     ilg::run::write_atomic(output, svg.as_bytes())?;
     println!("wrote {} ({} trajectories)", output.display(), paths.len());
     Ok(ExitCode::SUCCESS)
+}
+
+/// The path policy of run `r` that `ilg render` draws: through `edge` ("FROM -> TO", as
+/// metrics.csv names it) if given, else the final one or the last interval's edge.
+fn shown_policy(
+    r: &Run,
+    edge: Option<&str>,
+) -> Result<(
+    ilg::planner::PathPolicy<ilg::learn::edge::RcePolicy>,
+    String,
+)> {
+    let g = &r.task.ilg;
+    let id = match edge {
+        None => None,
+        Some(e) => {
+            let found = e
+                .split_once("->")
+                .and_then(|(a, b)| g.edge_id(a.trim(), b.trim()));
+            let Some(id) = found else {
+                let all: Vec<String> = (0..g.edges.len()).map(|k| g.edge_label(k)).collect();
+                anyhow::bail!(
+                    "--edge {e:?}: no such edge in {}; its edges: {}",
+                    r.task.name,
+                    all.join(", ")
+                );
+            };
+            Some(id)
+        }
+    };
+    r.shown_policy(id)
+        .map_err(|e| anyhow::anyhow!("{}: {e}: nothing to draw", r.dir.display()))
 }
 
 #[cfg(not(feature = "stack"))]

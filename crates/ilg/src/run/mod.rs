@@ -30,12 +30,13 @@ use std::time::Instant;
 
 use crate::env::Env;
 use crate::env::any::AnyEnv;
-use crate::graph::{Ilg, VertexId};
+use crate::graph::{EdgeId, Ilg, VertexId};
 use crate::learn::checkpoint::{Loaded, TensorFile};
 use crate::learn::config::RceConfig;
 use crate::learn::edge::{RceEdgeLearner, RcePolicy};
 use crate::planner::{
-    EnvRunner, PathPolicy, PlanOutcome, Planner, PlannerConfig, ProgressFn, path_vertices,
+    EdgeLearner, EnvRunner, PathPolicy, PlanOutcome, Planner, PlannerConfig, ProgressFn,
+    path_vertices,
 };
 use crate::run::world::World;
 use crate::spec::Task;
@@ -562,11 +563,62 @@ impl Run {
         ))
     }
 
-    /// A Stack task's rollout of the final path policy for pictures: per step the qpos and
-    /// the true state; None for other envs or before a final is reached.
+    /// The path policy a picture of the run shows, and what it is in words: with `edge`, the
+    /// path through that edge as it is now (the adopted policy of the edge's source, then the
+    /// edge's current actor for the horizon its last interval gave), which shows an edge while
+    /// it is still being learned; without, the final path policy, or before a final has been
+    /// reached the path through the edge of the last interval. Err says why there is none.
+    pub fn shown_policy(
+        &self,
+        edge: Option<EdgeId>,
+    ) -> Result<(PathPolicy<RcePolicy>, String), String> {
+        let g = &self.task.ilg;
+        let edge = match edge {
+            Some(e) => e,
+            None => {
+                if let Some((_, p)) = self.final_policy() {
+                    return Ok((p.clone(), "the final path policy".into()));
+                }
+                match self.planner.trace.last() {
+                    Some(r) => r.edge,
+                    None => return Err("the run has not trained any edge yet".into()),
+                }
+            }
+        };
+        let label = g.edge_label(edge);
+        let Some(last) = self.planner.trace.iter().rev().find(|r| r.edge == edge) else {
+            return Err(format!("edge {label} has not been trained yet"));
+        };
+        let intervals = self.planner.trace.iter().filter(|r| r.edge == edge).count();
+        let prefix = self.runner.policies[g.edges[edge].from]
+            .as_ref()
+            .ok_or_else(|| format!("edge {label}: its source has no path policy"))?;
+        if !self.runner.learner.edges.contains_key(&edge) {
+            return Err(format!("edge {label}: the learner holds no actor for it"));
+        }
+        let policy = prefix.then(
+            EdgeLearner::<AnyEnv>::policy(&self.runner.learner, edge),
+            last.horizon,
+        );
+        let estimate = last
+            .estimate
+            .map_or("not estimated".into(), |e| format!("estimate {e:.2}"));
+        Ok((
+            policy,
+            format!(
+                "edge {label} after {intervals} interval{} ({estimate})",
+                if intervals == 1 { "" } else { "s" }
+            ),
+        ))
+    }
+
+    /// A Stack task's rollout of `policy` (from the evaluation's first reset seed) for
+    /// pictures: per step the qpos and the true state; None for other envs.
     #[cfg(feature = "stack")]
-    pub fn stack_rollout(&self) -> Option<crate::env::stack::StackRollout> {
-        let (_, policy) = self.final_policy()?;
+    pub fn stack_rollout(
+        &self,
+        policy: &PathPolicy<RcePolicy>,
+    ) -> Option<crate::env::stack::StackRollout> {
         let crate::env::any::AnyEnv::Stack(env) = &self.world.env else {
             return None;
         };
@@ -581,12 +633,9 @@ impl Run {
         &self.world
     }
 
-    /// Positions (x, y) of `n` rollouts of the final path policy, for pictures
-    /// ([`World::position_offset`]).
-    pub fn policy_rollouts(&self, n: u64) -> Vec<Vec<[f64; 2]>> {
-        let Some((_, policy)) = self.final_policy() else {
-            return Vec::new();
-        };
+    /// Positions (x, y) of `n` rollouts of `policy` from the evaluation's reset seeds, for
+    /// pictures ([`World::position_offset`]).
+    pub fn policy_rollouts(&self, policy: &PathPolicy<RcePolicy>, n: u64) -> Vec<Vec<[f64; 2]>> {
         let xy = self.world.position_offset();
         eval::rollout_positions(&mut self.world.env.clone(), policy, n, EVAL_SEED, xy)
     }
