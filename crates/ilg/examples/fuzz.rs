@@ -256,6 +256,12 @@ fn fuzz_runs(a: &Args, budget: Duration, guard: &Guard) -> Tally {
             if let Ok(mut run) = Run::open(&copy) {
                 ok = true;
                 let _ = run.evaluate(2);
+                // `ilg render`'s pick: the final policy, and each edge as it is now.
+                for e in std::iter::once(None).chain((0..run.task.ilg.edges.len()).map(Some)) {
+                    if let Ok((p, _)) = run.shown_policy(e) {
+                        drop(run.policy_rollouts(&p, 1));
+                    }
+                }
                 if train {
                     let _ = run.step();
                 }

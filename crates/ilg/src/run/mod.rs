@@ -596,6 +596,15 @@ impl Run {
         if !self.runner.learner.edges.contains_key(&edge) {
             return Err(format!("edge {label}: the learner holds no actor for it"));
         }
+        let most =
+            (self.task.planner.episode_length).saturating_add(self.task.planner.horizon_slack);
+        if last.horizon == 0 || last.horizon > most {
+            return Err(format!(
+                "edge {label}: its last interval's horizon of {} steps is outside 1 to {most} \
+                 (episode_length + horizon_slack): the checkpoint is damaged",
+                last.horizon
+            ));
+        }
         let policy = prefix.then(
             EdgeLearner::<AnyEnv>::policy(&self.runner.learner, edge),
             last.horizon,

@@ -198,7 +198,7 @@ fn finished_near_run(dir: &Path) -> ilg::run::RunResult {
 /// Fuzzing the run loaders: hundreds of damaged copies of a finished run's files (a
 /// checkpoint's state.json and safetensors, policy.safetensors, result.json, run.json,
 /// trace.jsonl), each with its checksum rewritten to match so the damage reaches the loaders, are
-/// opened, evaluated, evaluated from the saved policy and printed as `ilg trace` prints them: every case ends in a value or an error, never a panic. The
+/// opened, evaluated, drawn as `ilg render` picks its policy, evaluated from the saved policy and printed as `ilg trace` prints them: every case ends in a value or an error, never a panic. The
 /// seed changes per run unless ILG_FUZZ_SEED fixes it (`bench/fuzz/run.sh` runs many more).
 #[test]
 fn damaged_run_files_with_matching_checksums_never_panic_the_loaders() {
@@ -228,6 +228,12 @@ fn damaged_run_files_with_matching_checksums_never_panic_the_loaders() {
         let r = std::panic::catch_unwind(|| {
             if let Ok(run) = Run::open(&copy) {
                 let _ = run.evaluate(2);
+                // `ilg render`'s pick: the final policy, and each edge as it is now.
+                for e in std::iter::once(None).chain((0..run.task.ilg.edges.len()).map(Some)) {
+                    if let Ok((p, _)) = run.shown_policy(e) {
+                        drop(run.policy_rollouts(&p, 1));
+                    }
+                }
             }
             let _ = ilg::run::evaluate_saved(&copy, 2);
             // `ilg trace`: every record and the outcome drawn by name.
