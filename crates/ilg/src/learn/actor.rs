@@ -4,6 +4,7 @@
 
 use super::gemm::Workspace;
 use super::mlp::{Mlp, MlpCache};
+use super::vmath;
 
 /// Floor of the standard deviation.
 pub const MIN_STD: f32 = 1e-3;
@@ -20,19 +21,14 @@ pub struct ActorSample {
     sigma: Vec<f32>,
     noise: Vec<f32>,
     dout: Vec<f32>,
-}
-
-fn softplus(x: f32) -> f32 {
-    x.max(0.0) + (-x.abs()).exp().ln_1p()
-}
-
-fn sigmoid(x: f32) -> f32 {
-    1.0 / (1.0 + (-x).exp())
+    /// Per element: the pre-squash u, then its log-density term (scratch).
+    u: Vec<f32>,
 }
 
 /// ln(1 − tanh²(u)) = 2·(ln 2 − u − softplus(−2u)), stable for large |u|.
+#[inline(always)]
 fn log1m_tanh2(u: f32) -> f32 {
-    2.0 * (std::f32::consts::LN_2 - u - softplus(-2.0 * u))
+    2.0 * (std::f32::consts::LN_2 - u - vmath::softplus(-2.0 * u))
 }
 
 /// The actor network, output 2·A (means, then pre-stds).
@@ -53,19 +49,34 @@ pub fn sample(
     out.noise.extend_from_slice(&noise[..batch * ad]);
     let half_ln_2pi = 0.5 * (2.0 * std::f32::consts::PI).ln();
     let y = out.cache.output();
-    for b in 0..batch {
-        let row = &y[b * 2 * ad..(b + 1) * 2 * ad];
-        let mut lp = 0.0;
-        for i in 0..ad {
-            let (mu, rho) = (row[i], row[ad + i]);
-            let sigma = MIN_STD + softplus(rho);
-            let e = out.noise[b * ad + i];
-            let u = mu + sigma * e;
-            out.action[b * ad + i] = u.tanh();
-            out.sigma[b * ad + i] = sigma;
-            lp += -0.5 * e * e - sigma.ln() - half_ln_2pi - log1m_tanh2(u);
-        }
-        out.log_prob[b] = lp;
+    // Gathered into flat arrays first, so each pass over the elements vectorises (the
+    // functions are vmath's branch-free ones).
+    out.u.resize(batch * ad, 0.0);
+    for ((sig, u), row) in out
+        .sigma
+        .chunks_exact_mut(ad)
+        .zip(out.u.chunks_exact_mut(ad))
+        .zip(y.chunks_exact(2 * ad))
+    {
+        u.copy_from_slice(&row[..ad]);
+        sig.copy_from_slice(&row[ad..]);
+    }
+    for ((sig, u), &e) in out.sigma.iter_mut().zip(out.u.iter_mut()).zip(&out.noise) {
+        *sig = MIN_STD + vmath::softplus(*sig);
+        *u += *sig * e;
+    }
+    for (((a, u), &sig), &e) in out
+        .action
+        .iter_mut()
+        .zip(out.u.iter_mut())
+        .zip(&out.sigma)
+        .zip(&out.noise)
+    {
+        *a = vmath::tanh(*u);
+        *u = -0.5 * e * e - vmath::ln(sig) - half_ln_2pi - log1m_tanh2(*u);
+    }
+    for (lp, terms) in out.log_prob.iter_mut().zip(out.u.chunks_exact(ad)) {
+        *lp = terms.iter().sum();
     }
 }
 
@@ -94,7 +105,7 @@ pub fn backward(
                 let du = d_action[k] * (1.0 - a * a) + gl * 2.0 * a;
                 let dsigma = du * e - gl / sigma;
                 dout[b * 2 * ad + i] = du;
-                dout[b * 2 * ad + ad + i] = dsigma * sigmoid(rho);
+                dout[b * 2 * ad + ad + i] = dsigma * vmath::sigmoid(rho);
             }
         }
     }
@@ -136,6 +147,48 @@ mod tests {
         s += -0.5 * e * e - sigma.ln() - 0.5 * (2.0 * std::f32::consts::PI).ln() - log1m_tanh2(u);
         assert!((s - direct).abs() < 1e-5);
         assert!(log1m_tanh2(30.0).is_finite() && log1m_tanh2(-30.0).is_finite());
+    }
+
+    /// `sample`'s actions and log-probabilities are the formulas of the module's doc, computed
+    /// here in f64 with the standard library's functions, from the network's own outputs.
+    #[test]
+    fn samples_are_the_squashed_gaussian_of_the_network_outputs() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let (od, ad, batch) = (5, 7, 33);
+        let net = Mlp::new(&[od, 16, 2 * ad], &mut rng);
+        let obs: Vec<f32> = (0..batch * od)
+            .map(|_| rng.random_range(-3.0..3.0))
+            .collect();
+        let noise: Vec<f32> = (0..batch * ad)
+            .map(|_| rng.random_range(-3.0..3.0))
+            .collect();
+        let (mut ws, mut s) = (Workspace::default(), ActorSample::default());
+        sample(&net, &obs, batch, &noise, &mut s, &mut ws);
+        let y = s.cache.output().to_vec();
+        for b in 0..batch {
+            let mut lp = 0.0f64;
+            for i in 0..ad {
+                let (mu, rho) = (y[b * 2 * ad + i] as f64, y[b * 2 * ad + ad + i] as f64);
+                let sigma = MIN_STD as f64 + rho.exp().ln_1p();
+                let e = noise[b * ad + i] as f64;
+                let u = mu + sigma * e;
+                let a = s.action[b * ad + i] as f64;
+                assert!(
+                    (a - u.tanh()).abs() < 1e-6,
+                    "row {b}, {i}: {a} vs {}",
+                    u.tanh()
+                );
+                lp += -0.5 * e * e
+                    - sigma.ln()
+                    - 0.5 * (2.0 * std::f64::consts::PI).ln()
+                    - (1.0 - u.tanh().powi(2)).ln();
+            }
+            let got = s.log_prob[b] as f64;
+            assert!(
+                (got - lp).abs() < 1e-4 * lp.abs().max(1.0),
+                "row {b}: {got} vs {lp}"
+            );
+        }
     }
 
     #[test]

@@ -18,3 +18,4 @@ pub mod mlp;
 pub mod replay;
 pub mod sac;
 pub mod unet;
+pub mod vmath;
