@@ -9,8 +9,8 @@ const LN2_HI: f32 = 0.693_359_4;
 const LN2_LO: f32 = -2.121_944_4e-4;
 
 /// e^x. Below about −87.3 the result is 0 (no subnormals); above 88.72 it is +∞; between 88.38
-/// and 88.72, where e^x nears f32's largest value, it is e^88.38 (no caller here gets there: the
-/// softplus and tanh arguments are ≤ 0 or far past tanh's saturation); NaN stays NaN.
+/// and 88.72, where e^x nears f32's largest value, it is e^88.38 (softplus and tanh never ask
+/// for it; sigmoid of −88.5 is then 4e−39 instead of 3.6e−39); NaN stays NaN.
 #[inline(always)]
 pub fn exp(x: f32) -> f32 {
     // Above 88.376 the reduced n would be 128, past f32's largest exponent.
