@@ -252,13 +252,13 @@ pub(crate) fn render(
         && let Ok(r) = Run::open(Path::new(task))
         && is_stack(&r.task)
     {
+        // Without Stack support stack_render says so before anything is picked.
+        #[cfg(feature = "stack")]
         let (policy, what) = shown_policy(&r, edge)?;
         #[cfg(feature = "stack")]
         let drawn = r.stack_rollout(&policy).map(|x| (x, what.as_str()));
         #[cfg(not(feature = "stack"))]
-        let drawn = Some(((), what.as_str()));
-        #[cfg(not(feature = "stack"))]
-        let _ = policy;
+        let drawn = Some(((), ""));
         return stack_render(&r.task.clone(), drawn, output);
     }
     let baseline = if is_run {

@@ -1,8 +1,8 @@
 //! exp, ln, log1p and tanh for f32 without branches or calls, so that loops over slices of
-//! them vectorise (libm's scalar calls were ~17% of an RCE update at 64 hidden units:
-//! `examples/update_speed.rs`, `docs/learners.md`). Cephes-style: range reduction to a small
-//! interval, a minimax polynomial there, the exponent put back by bit arithmetic; every branch
-//! is a select. Accuracy against libm is tested below (relative error within a few f32 ulps).
+//! them vectorise (libm's scalar calls were ~17% of an RCE update at obs 55 / act 7 / 64 hidden
+//! units: `examples/update_speed.rs`, `docs/learners.md`). Cephes-style: range reduction to a
+//! small interval, a minimax polynomial there, the exponent put back by bit arithmetic; every
+//! branch is a select. Tested below against f64's functions: within 2–4 f32 ulps.
 
 /// ln 2 split so that n·LN2_HI is exact for the n of f32's range.
 const LN2_HI: f32 = 0.693_359_4;

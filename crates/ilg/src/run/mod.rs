@@ -596,15 +596,13 @@ impl Run {
         if !self.runner.learner.edges.contains_key(&edge) {
             return Err(format!("edge {label}: the learner holds no actor for it"));
         }
-        let most =
-            (self.task.planner.episode_length).saturating_add(self.task.planner.horizon_slack);
-        if last.horizon == 0 || last.horizon > most {
-            return Err(format!(
+        horizon_in_range(last.horizon, &self.task.planner).map_err(|most| {
+            format!(
                 "edge {label}: its last interval's horizon of {} steps is outside 1 to {most} \
                  (episode_length + horizon_slack): the checkpoint is damaged",
                 last.horizon
-            ));
-        }
+            )
+        })?;
         let policy = prefix.then(
             EdgeLearner::<AnyEnv>::policy(&self.runner.learner, edge),
             last.horizon,
@@ -1122,13 +1120,20 @@ pub fn load_path_policy(
 /// A segment horizon is a successful entry step plus `horizon_slack`, or `episode_length`: one
 /// above that is damage (and a huge one would make every rollout endless).
 fn check_horizon(horizon: usize, planner: &PlannerConfig, file: &Path) -> Result<(), RunError> {
-    let most = planner.episode_length.saturating_add(planner.horizon_slack);
-    if horizon == 0 || horizon > most {
-        return Err(RunError::Dir(format!(
+    horizon_in_range(horizon, planner).map_err(|most| {
+        RunError::Dir(format!(
             "{}: a policy segment's horizon of {horizon} steps, where this run's settings allow \
              1 to {most} (episode_length + horizon_slack): the file is damaged",
             file.display()
-        )));
+        ))
+    })
+}
+
+/// Ok if `horizon` is in 1..=episode_length + horizon_slack, else Err(that largest one).
+fn horizon_in_range(horizon: usize, planner: &PlannerConfig) -> Result<(), usize> {
+    let most = planner.episode_length.saturating_add(planner.horizon_slack);
+    if horizon == 0 || horizon > most {
+        return Err(most);
     }
     Ok(())
 }
