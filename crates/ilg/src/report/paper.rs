@@ -80,7 +80,10 @@ pub fn reported(task: &str, method: &str, config: &str) -> Option<f64> {
     if method == "HRM" {
         return t1(5);
     }
-    if let Some(rest) = method.strip_prefix("RCE end to end, ") {
+    // The paper's RCE baseline is the plain one (no teacher, the budget spent): `ilg table`'s
+    // "RCE, N examples". The variant estimated with queries ("RCE end to end, N examples,
+    // estimated with queries") is not what the paper ran, so it gets no paper figure.
+    if let Some(rest) = method.strip_prefix("RCE, ") {
         return match rest {
             "100 examples" => t1(1),
             "1000 examples" => t1(2),
@@ -110,6 +113,8 @@ mod tests {
 
     #[test]
     fn configurations_find_the_papers_numbers() {
+        // RCE's method names as `ilg table` writes them.
+        let rce = crate::report::table::rce_method;
         assert_eq!(
             reported("DiagonalMaze3x3", "BC (DiffP), 1000 demos", "profile cpu"),
             Some(0.91)
@@ -141,9 +146,15 @@ mod tests {
             None
         );
         assert_eq!(
-            reported("DiagonalMaze3x3", "RCE end to end, 1000 examples", ""),
+            reported("DiagonalMaze3x3", &rce(1000, false), "learner.hidden=64"),
             Some(0.600)
         );
+        assert_eq!(
+            reported("DiagonalMaze5x5", &rce(100, false), ""),
+            Some(0.00)
+        );
+        assert_eq!(reported("StackAB", &rce(1000, false), ""), Some(0.392));
+        assert_eq!(reported("DiagonalMaze3x3", &rce(1000, true), ""), None);
         assert_eq!(
             reported("DiagonalMaze5x5", "BC (MLP), 100 demos", ""),
             Some(0.989)

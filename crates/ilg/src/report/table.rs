@@ -121,6 +121,16 @@ pub fn summarise(dir: &Path) -> Result<RunSummary, RunError> {
     Ok(s)
 }
 
+/// The method column of an RCE-end-to-end run with `examples` final-goal examples: the plain
+/// baseline (the paper's), or the variant estimated with success queries.
+pub(crate) fn rce_method(examples: impl std::fmt::Display, estimated: bool) -> String {
+    if estimated {
+        format!("RCE end to end, {examples} examples, estimated with queries")
+    } else {
+        format!("RCE, {examples} examples")
+    }
+}
+
 fn summarise_kind(dir: &Path) -> Result<RunSummary, RunError> {
     let (kind, info_text) = RunKind::read(dir)?;
     match kind {
@@ -133,11 +143,10 @@ fn summarise_kind(dir: &Path) -> Result<RunSummary, RunError> {
     }
     let info: RunInfo = parse(dir, "run.json", &info_text)?;
     let (task, method) = match parse_end_to_end_name(&info.header.task) {
-        Some((base, examples)) if info.planner.estimation.asks() => (
+        Some((base, examples)) => (
             base.to_string(),
-            format!("RCE end to end, {examples} examples, estimated with queries"),
+            rce_method(examples, info.planner.estimation.asks()),
         ),
-        Some((base, examples)) => (base.to_string(), format!("RCE, {examples} examples")),
         None => (info.header.task.clone(), "ILG-Learn".to_string()),
     };
     let mut s = RunSummary::new(
