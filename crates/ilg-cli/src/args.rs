@@ -104,10 +104,13 @@ pub enum Command {
         #[arg(long)]
         title: Option<String>,
     },
-    /// A Markdown table of runs (ILG-Learn, RCE end to end, BC): one row per run, then one per
-    /// configuration (task, method, settings) with the mean, min and max success.
+    /// A Markdown table of runs (ILG-Learn, RCE end to end, BC, Diffusion Policy, HRM): one row
+    /// per run, then one per configuration (task, method, settings) with the mean, min and max
+    /// success. An unfinished run's row says how far it got and whether a process is writing it
+    /// now; a sweep directory stands for its runs (those not started yet are named after the
+    /// table).
     Table {
-        /// Run directories.
+        /// Run directories, or sweep directories (`ilg sweep --out`).
         #[arg(required = true)]
         runs: Vec<PathBuf>,
     },

@@ -1596,6 +1596,31 @@ fn sweep_runs_every_run_then_skips_finished_ones_and_reports() {
     std::fs::remove_dir_all(dir.join("out/tworooms-ilg-seed1")).unwrap();
     std::fs::create_dir_all(dir.join("out/tworooms-ilg-seed1/checkpoints")).unwrap();
     std::fs::write(dir.join("out/tworooms-ilg-seed1/task.toml"), "partial").unwrap();
+    // `ilg table` of the sweep directory: a row per run that exists, in the plan's order, and
+    // the one not started named after it.
+    let o = in_dir(&dir, &["table", "out"]);
+    let t = text(&o.stdout);
+    assert!(o.status.success(), "{t}\n{}", text(&o.stderr));
+    let (ilg_row, bc_row) = (t.find("| ILG-Learn |"), t.find("| BC (MLP), 2 demos |"));
+    assert!(
+        ilg_row.is_some_and(|i| bc_row.is_some_and(|b| i < b)),
+        "{t}"
+    );
+    assert!(
+        t.contains("not started (1 of the sweep's runs): out/tworooms-ilg-seed1"),
+        "{t}"
+    );
+    // A run stopped before its end (here: a finished one without its result) says how far it
+    // got of its budget and that nothing is writing it.
+    let stopped = dir.join("stopped-copy");
+    copy_dir(&dir.join("out/tworooms-ilg-seed0"), &stopped);
+    std::fs::remove_file(stopped.join("result.json")).unwrap();
+    let t = text(&in_dir(&dir, &["table", "stopped-copy"]).stdout);
+    assert!(
+        t.contains("| stopped: ")
+            && t.contains(" of 8,000 env steps on disk (`ilg resume` continues it)"),
+        "{t}"
+    );
     let o = in_dir(&dir, &["sweep", "sweep.toml", "--out", "out"]);
     let out = text(&o.stdout);
     assert!(o.status.success(), "{out}\n{}", text(&o.stderr));

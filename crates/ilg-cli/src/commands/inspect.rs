@@ -119,13 +119,45 @@ pub fn plan(task: &str, simulate: &Path, json: bool) -> Result<ExitCode> {
 
 /// `ilg table`.
 pub fn table(runs: &[PathBuf]) -> Result<ExitCode> {
-    let rows = runs
+    // A sweep directory stands for its runs, in the plan's order; those not started yet have
+    // no row and are named after the table.
+    let mut dirs = Vec::new();
+    let mut not_started = Vec::new();
+    for d in runs {
+        match super::sweep::plan_of(d)? {
+            Some(plan) => {
+                for r in &plan.runs {
+                    let rd = d.join(&r.name);
+                    if rd.join("run.json").exists() {
+                        dirs.push(rd);
+                    } else {
+                        not_started.push(rd);
+                    }
+                }
+            }
+            None => dirs.push(d.clone()),
+        }
+    }
+    let rows = dirs
         .iter()
         .map(|d| {
             ilg::report::table::summarise(d).with_context(|| format!("reading run {}", d.display()))
         })
         .collect::<Result<Vec<_>>>()?;
-    print!("{}", ilg::report::table::markdown(&rows));
+    if !rows.is_empty() {
+        print!("{}", ilg::report::table::markdown(&rows));
+    }
+    if !not_started.is_empty() {
+        let names: Vec<String> = not_started
+            .iter()
+            .map(|d| d.display().to_string())
+            .collect();
+        println!(
+            "\nnot started ({} of the sweep's runs): {}",
+            names.len(),
+            names.join(", ")
+        );
+    }
     Ok(ExitCode::SUCCESS)
 }
 

@@ -148,6 +148,15 @@ fn write_plan(dir: &Path, plan: &Plan) -> Result<()> {
     Ok(())
 }
 
+/// The plan of `dir` if it is a sweep directory (it holds sweep.json), else None.
+pub(crate) fn plan_of(dir: &Path) -> Result<Option<Plan>> {
+    if dir.join(PLAN_FILE).is_file() {
+        read_plan(dir).map(Some)
+    } else {
+        Ok(None)
+    }
+}
+
 fn read_plan(dir: &Path) -> Result<Plan> {
     let path = dir.join(PLAN_FILE);
     let text = std::fs::read_to_string(&path)

@@ -12,6 +12,7 @@ use crate::baseline::rce::parse_end_to_end_name;
 use crate::baseline::{BcInfo, BcResult, HrmInfo, HrmResult, HrmRow};
 use crate::env::config::EnvSpec;
 use crate::planner::StopReason;
+use crate::run::dir::Writer;
 use crate::run::{RunError, RunInfo, RunKind, RunResult};
 use crate::spec::overrides::changed_settings;
 
@@ -174,13 +175,36 @@ fn summarise_kind(dir: &Path) -> Result<RunSummary, RunError> {
             s.path = r.path.map(|p| p.join(" → "));
         }
         Err(_) => {
-            let intervals = read(dir, "metrics.csv")
-                .map(|m| m.lines().count().saturating_sub(1))
+            let metrics = read(dir, "metrics.csv").unwrap_or_default();
+            let intervals = metrics.lines().count().saturating_sub(1);
+            // metrics.csv's first column is the env steps so far.
+            let steps = metrics
+                .lines()
+                .nth(intervals)
+                .filter(|_| intervals > 0)
+                .and_then(|l| l.split(',').next()?.parse::<u64>().ok())
                 .unwrap_or(0);
-            s.stop = format!("unfinished: {intervals} intervals on disk");
+            s.stop = unfinished(
+                dir,
+                format!(
+                    "{intervals} interval{}, {} of {} env steps on disk",
+                    if intervals == 1 { "" } else { "s" },
+                    thousands(steps),
+                    thousands(info.planner.budget_steps)
+                ),
+            );
         }
     }
     Ok(s)
+}
+
+/// How far an unfinished run got (`progress`), and whether a process is writing it now.
+fn unfinished(dir: &Path, progress: String) -> String {
+    match crate::run::dir::writer(dir) {
+        Writer::Pid(pid) => format!("running (pid {pid}): {progress}"),
+        Writer::None => format!("stopped: {progress} (`ilg resume` continues it)"),
+        Writer::Unknown => format!("unfinished: {progress}"),
+    }
 }
 
 fn summarise_bc(dir: &Path, info: BcInfo) -> Result<RunSummary, RunError> {
@@ -195,7 +219,10 @@ fn summarise_bc(dir: &Path, info: BcInfo) -> Result<RunSummary, RunError> {
         changed_settings("bc", &defaults, &info.bc),
         info.header.seed,
     );
-    s.stop = "unfinished".into();
+    s.stop = unfinished(
+        dir,
+        "BC keeps no checkpoint; a resume trains it again".into(),
+    );
     if let Ok(text) = read(dir, "result.json") {
         let r: BcResult = parse(dir, "result.json", &text)?;
         s.success = Some((r.eval.success_rate, r.eval.episodes));
@@ -248,7 +275,7 @@ fn summarise_diffusion(dir: &Path, info: DiffusionInfo) -> Result<RunSummary, Ru
             let epochs = read(dir, "metrics.csv")
                 .map(|m| m.lines().count().saturating_sub(1))
                 .unwrap_or(0);
-            s.stop = format!("unfinished: {epochs} of {} epochs on disk", cfg.epochs);
+            s.stop = unfinished(dir, format!("{epochs} of {} epochs on disk", cfg.epochs));
         }
     }
     Ok(s)
@@ -284,10 +311,15 @@ fn summarise_hrm(dir: &Path, info: HrmInfo) -> Result<RunSummary, RunError> {
                 .deserialize()
                 .filter_map(Result::ok)
                 .last();
-            s.stop = match last {
-                Some(r) => format!("unfinished: {} env steps on disk", r.env_steps),
-                None => "unfinished".into(),
-            };
+            let steps = last.map_or(0, |r| r.env_steps);
+            s.stop = unfinished(
+                dir,
+                format!(
+                    "{} of {} env steps on disk",
+                    thousands(steps),
+                    thousands(info.hrm.budget_steps)
+                ),
+            );
         }
     }
     Ok(s)

@@ -245,6 +245,57 @@ pub fn lock(dir: &Path) -> Result<RunLock, RunError> {
     Ok(RunLock { _file: file })
 }
 
+/// Whether a process is writing a run directory, as far as this system can tell.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Writer {
+    /// The process with this pid holds the run's lock.
+    Pid(u32),
+    /// No process holds it: the run is stopped or finished.
+    None,
+    /// This system does not say (no Linux `/proc/locks`).
+    Unknown,
+}
+
+/// Which process, if any, holds `dir`'s run lock, read from the kernel's table of file locks
+/// (Linux `/proc/locks`) without touching the lock: taking it, even for a moment, could make a
+/// run that starts at that instant refuse its own directory.
+pub fn writer(dir: &Path) -> Writer {
+    #[cfg(target_os = "linux")]
+    {
+        use std::os::unix::fs::MetadataExt;
+        let Ok(table) = std::fs::read_to_string("/proc/locks") else {
+            return Writer::Unknown;
+        };
+        let Ok(meta) = std::fs::metadata(dir.join(LOCK_FILE)) else {
+            return Writer::None;
+        };
+        // The kernel names a locked file as MAJOR:MINOR:INODE (major and minor in hex, at
+        // least two digits); st_dev packs them as glibc's gnu_dev_major/minor unpack them.
+        let dev = meta.dev();
+        let major = ((dev >> 32) & 0xffff_f000) | ((dev >> 8) & 0xfff);
+        let minor = ((dev >> 12) & 0xffff_ff00) | (dev & 0xff);
+        let file = format!("{major:02x}:{minor:02x}:{}", meta.ino());
+        lock_table_holder(&table, &file).map_or(Writer::None, Writer::Pid)
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        let _ = dir;
+        Writer::Unknown
+    }
+}
+
+/// The pid holding a flock on `file` (MAJOR:MINOR:INODE) in a `/proc/locks` table. Lines of
+/// processes waiting for a lock ("N: -> FLOCK ...") are not holders.
+fn lock_table_holder(table: &str, file: &str) -> Option<u32> {
+    table.lines().find_map(|line| {
+        let f: Vec<&str> = line.split_whitespace().collect();
+        match f.as_slice() {
+            [_, "FLOCK", _, _, pid, f, ..] if *f == file => pid.parse().ok(),
+            _ => None,
+        }
+    })
+}
+
 /// Refuses a `dir` that exists and holds anything (a run not to be overwritten).
 pub fn ensure_new(dir: &Path) -> Result<(), RunError> {
     let used = dir.exists()
@@ -384,6 +435,45 @@ mod tests {
         assert_eq!(of(r#"{"seed": 0, "planner": {}}"#), RunKind::Ilg);
         assert!(RunKind::of(r#"{"kind": "dqn"}"#).is_err());
         assert!(RunKind::of("not json").is_err());
+    }
+
+    #[test]
+    fn the_writer_is_the_process_holding_the_lock_and_reading_it_takes_nothing() {
+        let dir = std::env::temp_dir().join(format!("ilg-writer-{}", std::process::id()));
+        std::fs::remove_dir_all(&dir).ok();
+        std::fs::create_dir_all(&dir).unwrap();
+        assert_eq!(writer(&dir), Writer::None, "no lock file yet");
+        let held = lock(&dir).unwrap();
+        if cfg!(target_os = "linux") {
+            assert_eq!(writer(&dir), Writer::Pid(std::process::id()));
+        } else {
+            assert_eq!(writer(&dir), Writer::Unknown);
+        }
+        drop(held);
+        // Asking did not take the lock: it can be taken again, and nobody holds it now.
+        let again = lock(&dir).unwrap();
+        drop(again);
+        if cfg!(target_os = "linux") {
+            assert_eq!(writer(&dir), Writer::None);
+        }
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn a_process_waiting_for_a_lock_is_not_its_holder() {
+        let table = "1: FLOCK  ADVISORY  WRITE 5931 fe:00:5310116 0 EOF\n\
+                     2: -> FLOCK  ADVISORY  WRITE 77 fe:00:42 0 EOF\n\
+                     3: POSIX  ADVISORY  WRITE 88 fe:00:43 0 EOF\n\
+                     4: FLOCK  ADVISORY  WRITE 12 fe:00:42 0 EOF\n";
+        assert_eq!(lock_table_holder(table, "fe:00:42"), Some(12));
+        assert_eq!(lock_table_holder(table, "fe:00:5310116"), Some(5931));
+        assert_eq!(
+            lock_table_holder(table, "fe:00:43"),
+            None,
+            "POSIX locks are not ilg's"
+        );
+        assert_eq!(lock_table_holder(table, "fe:01:42"), None, "another device");
+        assert_eq!(lock_table_holder("", "fe:00:42"), None);
     }
 
     #[test]
