@@ -645,12 +645,37 @@ pub fn evaluate_saved_baseline(
         SavedBaseline::Bc(p) => evaluate_on_route(&world, &task, &*p, episodes),
         SavedBaseline::Diffusion(p) => evaluate_on_route(&world, &task, &*p, episodes),
         SavedBaseline::Hrm(mut agent) => {
+            // The greedy hierarchy's rollouts (those of its training evaluations), watched for
+            // the route's landmarks as every other method's are. A rollout ends once it enters
+            // a final landmark, so a landmark it skipped on the way stays unreached.
             let horizon = world.eval_horizon;
+            let route = &world.route;
+            let mut env = world.env.clone();
+            let mut truth = vec![0.0; env.truth_dim()];
+            let (mut wins, mut reached) = (0usize, vec![0usize; route.len()]);
+            for k in 0..episodes {
+                let mut hit = vec![false; route.len()];
+                let seed = EVAL_SEED.wrapping_add(k as u64);
+                wins += agent.play(&mut env, horizon, seed, |e, obs| {
+                    e.truth(&mut truth);
+                    for (h, &v) in hit.iter_mut().zip(route) {
+                        *h |= world.inside(v, obs, &truth);
+                    }
+                }) as usize;
+                for (r, h) in reached.iter_mut().zip(hit) {
+                    *r += h as usize;
+                }
+            }
+            let n = episodes.max(1) as f64;
             EvalResult {
                 episodes,
                 horizon,
-                success_rate: agent.evaluate(&world.env, horizon, episodes, EVAL_SEED),
-                reach: Vec::new(),
+                success_rate: wins as f64 / n,
+                reach: route
+                    .iter()
+                    .zip(&reached)
+                    .map(|(&v, &r)| (v, r as f64 / n))
+                    .collect(),
             }
         }
     };

@@ -380,6 +380,16 @@ fn hrm_with_the_authors_settings_learns_the_two_room_task() {
         .unwrap()
         .unwrap();
     assert!(r.success_rate >= 0.9, "{r:?}");
+    // `ilg eval` of the saved hierarchy: the same rollouts, and every route landmark's reach
+    // (the source's at the reset; the final's whenever the task succeeds).
+    let (_, e) = ilg::baseline::evaluate_saved_baseline(&dir, 200)
+        .unwrap()
+        .unwrap();
+    assert_eq!(e.success_rate, r.success_rate);
+    let route: Vec<_> = e.reach.iter().map(|&(v, _)| v).collect();
+    assert_eq!(route, [task.ilg.source, task.ilg.finals[0]], "{e:?}");
+    assert_eq!(e.reach[0].1, 1.0, "{e:?}");
+    assert_eq!(e.reach[1].1, e.success_rate, "{e:?}");
     std::fs::remove_dir_all(&dir).ok();
 }
 
