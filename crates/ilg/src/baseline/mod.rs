@@ -666,17 +666,7 @@ pub fn evaluate_saved_baseline(
                     *r += h as usize;
                 }
             }
-            let n = episodes.max(1) as f64;
-            EvalResult {
-                episodes,
-                horizon,
-                success_rate: wins as f64 / n,
-                reach: route
-                    .iter()
-                    .zip(&reached)
-                    .map(|(&v, &r)| (v, r as f64 / n))
-                    .collect(),
-            }
+            EvalResult::of_counts(episodes, horizon, wins, route, &reached)
         }
     };
     Ok(Some((task, eval)))

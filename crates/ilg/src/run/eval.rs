@@ -22,6 +22,30 @@ pub struct EvalResult {
     pub reach: Vec<(VertexId, f64)>,
 }
 
+impl EvalResult {
+    /// The result of `episodes` rollouts of `horizon` steps of which `wins` reached a final
+    /// landmark and `reached[i]` reached `path[i]`.
+    pub fn of_counts(
+        episodes: usize,
+        horizon: usize,
+        wins: usize,
+        path: &[VertexId],
+        reached: &[usize],
+    ) -> Self {
+        let n = episodes.max(1) as f64;
+        EvalResult {
+            episodes,
+            horizon,
+            success_rate: wins as f64 / n,
+            reach: path
+                .iter()
+                .zip(reached)
+                .map(|(&v, &r)| (v, r as f64 / n))
+                .collect(),
+        }
+    }
+}
+
 /// Judges landmarks: `inside(v, obs, truth)`.
 pub type Judge<'a> = dyn Fn(VertexId, &[f64], &[f64]) -> bool + 'a;
 
@@ -136,17 +160,7 @@ pub fn evaluate_path<E: Env + Clone, P: Policy>(
         }
         start += n;
     }
-    let n = episodes.max(1) as f64;
-    EvalResult {
-        episodes,
-        horizon,
-        success_rate: success as f64 / n,
-        reach: path
-            .iter()
-            .zip(&reached)
-            .map(|(&v, &r)| (v, r as f64 / n))
-            .collect(),
-    }
+    EvalResult::of_counts(episodes, horizon, success, path, &reached)
 }
 
 /// The (x, y) positions of one rollout.
