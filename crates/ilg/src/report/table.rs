@@ -192,19 +192,57 @@ fn summarise_kind(dir: &Path) -> Result<RunSummary, RunError> {
                     thousands(steps),
                     thousands(info.planner.budget_steps)
                 ),
+                Some(info.planner.budget_steps.saturating_sub(steps)),
             );
         }
     }
     Ok(s)
 }
 
-/// How far an unfinished run got (`progress`), and whether a process is writing it now.
-fn unfinished(dir: &Path, progress: String) -> String {
+/// How far an unfinished run got (`progress`), and whether a process is writing it now; for
+/// a running run with a step budget (`left` env steps to go), the time that takes at the pace
+/// of its last two metrics rows.
+fn unfinished(dir: &Path, progress: String, left: Option<u64>) -> String {
     match crate::run::dir::writer(dir) {
-        Writer::Pid(pid) => format!("running (pid {pid}): {progress}"),
+        Writer::Pid(pid) => {
+            let eta = left
+                .zip(read(dir, "metrics.csv").ok().and_then(|m| recent_pace(&m)))
+                .map(|(left, per_s)| {
+                    format!(
+                        ", ~{} min to the budget at the recent pace",
+                        minutes(left, per_s)
+                    )
+                })
+                .unwrap_or_default();
+            format!("running (pid {pid}): {progress}{eta}")
+        }
         Writer::None => format!("stopped: {progress} (`ilg resume` continues it)"),
         Writer::Unknown => format!("unfinished: {progress}"),
     }
+}
+
+/// Env steps per second between the last two rows of a metrics.csv with `env_steps` and
+/// `time/wall_s` columns (the wall time runs on across resumes), if it has two such rows.
+fn recent_pace(metrics: &str) -> Option<f64> {
+    let mut rows = csv::Reader::from_reader(metrics.as_bytes());
+    let head = rows.headers().ok()?.clone();
+    let col = |name: &str| head.iter().position(|h| h == name);
+    let (steps, wall) = (col("env_steps")?, col("time/wall_s")?);
+    let points: Vec<(f64, f64)> = rows
+        .records()
+        .filter_map(Result::ok)
+        .filter_map(|r| Some((r.get(steps)?.parse().ok()?, r.get(wall)?.parse().ok()?)))
+        .collect();
+    let [.., (s0, w0), (s1, w1)] = points.as_slice() else {
+        return None;
+    };
+    let per_s = (s1 - s0) / (w1 - w0);
+    (per_s.is_finite() && per_s > 0.0).then_some(per_s)
+}
+
+/// `left` env steps at `per_s` steps per second, in whole minutes (at least 1).
+fn minutes(left: u64, per_s: f64) -> u64 {
+    ((left as f64 / per_s / 60.0).ceil() as u64).max(1)
 }
 
 fn summarise_bc(dir: &Path, info: BcInfo) -> Result<RunSummary, RunError> {
@@ -222,6 +260,7 @@ fn summarise_bc(dir: &Path, info: BcInfo) -> Result<RunSummary, RunError> {
     s.stop = unfinished(
         dir,
         "BC keeps no checkpoint; a resume trains it again".into(),
+        None,
     );
     if let Ok(text) = read(dir, "result.json") {
         let r: BcResult = parse(dir, "result.json", &text)?;
@@ -275,7 +314,11 @@ fn summarise_diffusion(dir: &Path, info: DiffusionInfo) -> Result<RunSummary, Ru
             let epochs = read(dir, "metrics.csv")
                 .map(|m| m.lines().count().saturating_sub(1))
                 .unwrap_or(0);
-            s.stop = unfinished(dir, format!("{epochs} of {} epochs on disk", cfg.epochs));
+            s.stop = unfinished(
+                dir,
+                format!("{epochs} of {} epochs on disk", cfg.epochs),
+                None,
+            );
         }
     }
     Ok(s)
@@ -319,6 +362,7 @@ fn summarise_hrm(dir: &Path, info: HrmInfo) -> Result<RunSummary, RunError> {
                     thousands(steps),
                     thousands(info.hrm.budget_steps)
                 ),
+                Some(info.hrm.budget_steps.saturating_sub(steps)),
             );
         }
     }
@@ -430,6 +474,30 @@ pub fn markdown(rows: &[RunSummary]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_pace_is_that_of_the_last_two_rows() {
+        let hrm = "env_steps,eval/success_rate,time/wall_s\n100000,0.0,50.0\n\
+                   200000,0.0,100.0\n300000,0.0,125.0\n";
+        assert_eq!(recent_pace(hrm), Some(4000.0));
+        // 2.7M steps left at 4000 steps/s: 675 s, 12 minutes rounded up.
+        assert_eq!(minutes(2_700_000, 4000.0), 12);
+        assert_eq!(minutes(10, 4000.0), 1);
+        // Columns found by name, wherever they are.
+        let ilg = "env_steps,interval,time/wall_s,time/steps_per_s\n22400,1,100.0,224\n\
+                   44800,2,150.0,448\n";
+        assert_eq!(recent_pace(ilg), Some(448.0));
+        for few in [
+            "env_steps,time/wall_s\n",
+            "env_steps,time/wall_s\n5,1.0\n",
+            "epoch,time/wall_s\n1,1.0\n2,2.0\n",
+            "env_steps,time/wall_s\n5,1.0\n5,2.0\n",
+            "env_steps,time/wall_s\n5,1.0\n9,1.0\n",
+            "",
+        ] {
+            assert_eq!(recent_pace(few), None, "{few:?}");
+        }
+    }
 
     #[test]
     fn stack_runs_of_the_two_demonstrators_are_told_apart() {
