@@ -119,25 +119,7 @@ pub fn plan(task: &str, simulate: &Path, json: bool) -> Result<ExitCode> {
 
 /// `ilg table`.
 pub fn table(runs: &[PathBuf]) -> Result<ExitCode> {
-    // A sweep directory stands for its runs, in the plan's order; those not started yet have
-    // no row and are named after the table.
-    let mut dirs = Vec::new();
-    let mut not_started = Vec::new();
-    for d in runs {
-        match super::sweep::plan_of(d)? {
-            Some(plan) => {
-                for r in &plan.runs {
-                    let rd = d.join(&r.name);
-                    if rd.join("run.json").exists() {
-                        dirs.push(rd);
-                    } else {
-                        not_started.push(rd);
-                    }
-                }
-            }
-            None => dirs.push(d.clone()),
-        }
-    }
+    let (dirs, not_started) = expand_sweeps(runs)?;
     let rows = dirs
         .iter()
         .map(|d| {
@@ -159,6 +141,28 @@ pub fn table(runs: &[PathBuf]) -> Result<ExitCode> {
         );
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// Run directories with sweep directories replaced by their runs, in the plan's order: those
+/// started (they have a run.json), and those not started yet.
+fn expand_sweeps(runs: &[PathBuf]) -> Result<(Vec<PathBuf>, Vec<PathBuf>)> {
+    let (mut started, mut not_started) = (Vec::new(), Vec::new());
+    for d in runs {
+        match super::sweep::plan_of(d)? {
+            Some(plan) => {
+                for r in &plan.runs {
+                    let rd = d.join(&r.name);
+                    if rd.join("run.json").exists() {
+                        started.push(rd);
+                    } else {
+                        not_started.push(rd);
+                    }
+                }
+            }
+            None => started.push(d.clone()),
+        }
+    }
+    Ok((started, not_started))
 }
 
 /// `ilg graph`.
@@ -234,12 +238,29 @@ pub(crate) fn eval(dir: &Path, episodes: usize) -> Result<ExitCode> {
 
 /// `ilg plot`: learning curves of runs of any kind, grouped by configuration.
 pub(crate) fn plot(runs: &[PathBuf], output: &Path, title: Option<&str>) -> Result<ExitCode> {
-    let curves = runs
-        .iter()
-        .map(|d| {
-            ilg::report::plot::run_curve(d).with_context(|| format!("reading run {}", d.display()))
-        })
-        .collect::<Result<Vec<_>>>()?;
+    // A sweep directory stands for the runs it has started; of those, an offline method's
+    // (BC, Diffusion Policy) that has not finished has nothing to draw yet and is left out.
+    let (dirs, _) = expand_sweeps(runs)?;
+    let in_sweep = |d: &Path| !runs.iter().any(|r| r == d);
+    let mut curves = Vec::new();
+    for d in &dirs {
+        let offline_unfinished = in_sweep(d)
+            && !d.join("result.json").exists()
+            && matches!(
+                ilg::run::RunKind::read(d).map(|k| k.0),
+                Ok(ilg::run::RunKind::Bc | ilg::run::RunKind::Diffusion)
+            );
+        if offline_unfinished {
+            println!("left out {} (trains offline; not finished)", d.display());
+            continue;
+        }
+        curves.push(
+            ilg::report::plot::run_curve(d)
+                .with_context(|| format!("reading run {}", d.display()))?,
+        );
+    }
+    anyhow::ensure!(!curves.is_empty(), "no run to draw yet");
+    let drawn = curves.len();
     let (groups, tasks) = ilg::report::plot::group_curves(curves);
     let title = title.map_or_else(
         || format!("Whole-task success: {}", tasks.join(", ")),
@@ -251,7 +272,7 @@ pub(crate) fn plot(runs: &[PathBuf], output: &Path, title: Option<&str>) -> Resu
     println!(
         "wrote {} ({} runs in {} groups)",
         output.display(),
-        runs.len(),
+        drawn,
         groups.len()
     );
     Ok(ExitCode::SUCCESS)

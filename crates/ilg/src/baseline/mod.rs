@@ -538,7 +538,12 @@ pub fn hrm_curve(dir: &Path) -> Result<LabelledCurve, RunError> {
     let read = |name: &str| std::fs::read_to_string(dir.join(name)).map_err(io(&dir.join(name)));
     let info: HrmInfo = serde_json::from_str(&read("run.json")?)
         .map_err(|e| RunError::Dir(format!("{}: {e}", dir.join("run.json").display())))?;
-    let text = read("metrics.csv")?;
+    // A run that has not reached its first evaluation has no metrics.csv yet: no points.
+    let text = if dir.join("metrics.csv").exists() || dir.join("result.json").exists() {
+        read("metrics.csv")?
+    } else {
+        String::new()
+    };
     let mut curve = Vec::new();
     for row in csv::Reader::from_reader(text.as_bytes()).deserialize::<HrmRow>() {
         let r =
@@ -555,6 +560,7 @@ pub fn hrm_curve(dir: &Path) -> Result<LabelledCurve, RunError> {
         label,
         curve,
         offline: false,
+        unfinished: false,
     })
 }
 

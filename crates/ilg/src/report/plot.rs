@@ -23,15 +23,24 @@ pub struct CurveGroup {
     /// Runs trained offline on demonstrations (BC, Diffusion Policy): drawn as a dashed level
     /// line at the mean final success across the figure, with the seeds' min–max as a band.
     pub offline: bool,
+    /// Per run: not finished, so it ends at its last point (a finished run that stopped early
+    /// is extended flat, the paper's convention). Missing entries count as finished.
+    pub unfinished: Vec<bool>,
 }
 
 /// The value of a run's success curve at env step x: the last evaluation at or before x, 0
-/// before the first; flat after the run's end.
-fn at(rows: &[CurvePoint], x: f64) -> f64 {
-    rows.iter()
-        .take_while(|r| r.0 as f64 <= x)
-        .last()
-        .map_or(0.0, |r| r.1)
+/// before the first; after the run's last point, flat for a finished run and unknown (None)
+/// for an unfinished one.
+fn at(rows: &[CurvePoint], x: f64, unfinished: bool) -> Option<f64> {
+    if unfinished && rows.last().is_none_or(|r| x > r.0 as f64) {
+        return None;
+    }
+    Some(
+        rows.iter()
+            .take_while(|r| r.0 as f64 <= x)
+            .last()
+            .map_or(0.0, |r| r.1),
+    )
 }
 
 /// Learning curves as SVG text. Offline groups (BC, Diffusion Policy) are level lines over
@@ -92,14 +101,34 @@ pub fn curves_svg(groups: &[CurveGroup], title: &str) -> Result<String, DrawErro
                 draw_level(&mut chart, g, colour, x_max).map_err(err)?;
                 continue;
             }
-            let stats: Vec<(f64, f64, f64, f64)> = grid
+            // Where no run of the group is known any more (all unfinished and past their last
+            // points), the line ends; an unfinished run's last point is on the line's grid.
+            let mut xs = grid.clone();
+            xs.extend(
+                g.runs
+                    .iter()
+                    .zip(&g.unfinished)
+                    .filter(|(_, u)| **u)
+                    .filter_map(|(r, _)| r.last().map(|p| p.0 as f64)),
+            );
+            xs.sort_by(f64::total_cmp);
+            xs.dedup();
+            let stats: Vec<(f64, f64, f64, f64)> = xs
                 .iter()
-                .map(|&x| {
-                    let v: Vec<f64> = g.runs.iter().map(|r| at(r, x)).collect();
-                    let mean = v.iter().sum::<f64>() / v.len().max(1) as f64;
+                .filter_map(|&x| {
+                    let v: Vec<f64> = g
+                        .runs
+                        .iter()
+                        .enumerate()
+                        .filter_map(|(i, r)| at(r, x, g.unfinished.get(i) == Some(&true)))
+                        .collect();
+                    if v.is_empty() {
+                        return None;
+                    }
+                    let mean = v.iter().sum::<f64>() / v.len() as f64;
                     let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
                     let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-                    (x, mean, lo, hi)
+                    Some((x, mean, lo, hi))
                 })
                 .collect();
             if g.runs.len() > 1 {
@@ -112,8 +141,9 @@ pub fn curves_svg(groups: &[CurveGroup], title: &str) -> Result<String, DrawErro
                     )))
                     .map_err(err)?;
             }
+            let running = g.unfinished.iter().filter(|&&u| u).count();
             let label = format!(
-                "{} ({} seed{}{})",
+                "{} ({} seed{}{}{})",
                 g.label,
                 g.runs.len(),
                 if g.runs.len() == 1 { "" } else { "s" },
@@ -121,6 +151,11 @@ pub fn curves_svg(groups: &[CurveGroup], title: &str) -> Result<String, DrawErro
                     ", mean and min–max"
                 } else {
                     ""
+                },
+                if running > 0 {
+                    format!(", {running} unfinished")
+                } else {
+                    String::new()
                 }
             );
             chart
@@ -393,9 +428,9 @@ pub fn graph_svg(g: &Ilg, planner: &Planner, title: &str) -> Result<String, Draw
 /// The learning curve of the run in `dir`, whatever made it (ILG-Learn, RCE end to end, HRM);
 /// for a finished BC or Diffusion Policy run, its final success as an offline curve.
 pub fn run_curve(dir: &Path) -> Result<LabelledCurve, RunError> {
-    match RunKind::read(dir)?.0 {
-        RunKind::Hrm => crate::baseline::hrm_curve(dir),
-        RunKind::Ilg => Ok(Run::open(dir)?.curve()),
+    let mut online = match RunKind::read(dir)?.0 {
+        RunKind::Hrm => crate::baseline::hrm_curve(dir)?,
+        RunKind::Ilg => Run::open(dir)?.curve(),
         RunKind::Bc | RunKind::Diffusion => {
             let s = crate::report::table::summarise(dir)?;
             let Some((success, _)) = s.success else {
@@ -409,14 +444,17 @@ pub fn run_curve(dir: &Path) -> Result<LabelledCurve, RunError> {
             let label = format!("{} {} {}", s.task, s.method, s.config)
                 .trim_end()
                 .to_string();
-            Ok(LabelledCurve {
+            return Ok(LabelledCurve {
                 task: s.task,
                 label,
                 curve: vec![(0, success)],
                 offline: true,
-            })
+                unfinished: false,
+            });
         }
-    }
+    };
+    online.unfinished = !dir.join("result.json").exists();
+    Ok(online)
 }
 
 /// Curves of one label (task and settings) in one group, in the order first seen; and the
@@ -429,11 +467,15 @@ pub fn group_curves(curves: Vec<LabelledCurve>) -> (Vec<CurveGroup>, Vec<String>
             tasks.push(c.task);
         }
         match groups.iter_mut().find(|g| g.label == c.label) {
-            Some(g) => g.runs.push(c.curve),
+            Some(g) => {
+                g.runs.push(c.curve);
+                g.unfinished.push(c.unfinished);
+            }
             None => groups.push(CurveGroup {
                 label: c.label,
                 runs: vec![c.curve],
                 offline: c.offline,
+                unfinished: vec![c.unfinished],
             }),
         }
     }
@@ -449,7 +491,46 @@ mod tests {
             label: label.into(),
             runs,
             offline,
+            unfinished: Vec::new(),
         }
+    }
+
+    /// A finished run that stopped early is flat after its end; an unfinished one ends at its
+    /// last point, and a group's line goes on only as far as some run of it is known.
+    #[test]
+    fn unfinished_runs_end_at_their_last_point() {
+        let r = [(100_000, 0.5), (200_000, 1.0)];
+        assert_eq!(at(&r, 50_000.0, true), Some(0.0));
+        assert_eq!(at(&r, 150_000.0, true), Some(0.5));
+        assert_eq!(at(&r, 200_000.0, true), Some(1.0));
+        assert_eq!(at(&r, 250_000.0, true), None);
+        assert_eq!(at(&r, 3e6, false), Some(1.0));
+        // Not evaluated yet: nothing known anywhere.
+        assert_eq!(at(&[], 0.0, true), None);
+        assert_eq!(at(&[], 5.0, false), Some(0.0));
+        let mut g = group("RCE", vec![r.to_vec()], false);
+        g.unfinished = vec![true];
+        let done = group("HRM", vec![vec![(3_000_000, 0.0)]], false);
+        let svg = curves_svg(&[g, done], "t").unwrap();
+        assert!(svg.contains("RCE (1 seed, 1 unfinished)"), "{svg}");
+        assert!(svg.contains("HRM (1 seed)"), "{svg}");
+        // The unfinished line has the grid points up to 200k of the 3M axis (201 points over
+        // it: 0, 15k, ..., 195k) and its own last point, the finished one all 201.
+        let counts: Vec<usize> = svg
+            .split("<polyline")
+            .skip(1)
+            .map(|p| {
+                let pts = p
+                    .split("points=\"")
+                    .nth(1)
+                    .unwrap()
+                    .split('"')
+                    .next()
+                    .unwrap();
+                pts.split_whitespace().count()
+            })
+            .collect();
+        assert!(counts.contains(&15) && counts.contains(&201), "{counts:?}");
     }
 
     /// Offline runs are level lines over the env-step range of the others (their one point at

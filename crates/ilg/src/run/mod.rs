@@ -68,6 +68,9 @@ pub struct LabelledCurve {
     /// Trained on demonstrations without env steps (BC, Diffusion Policy): drawn as a level
     /// line at its final success, not as a curve.
     pub offline: bool,
+    /// Not finished (no result.json): the curve ends at its last evaluation instead of being
+    /// extended flat, since what comes after is not known yet.
+    pub unfinished: bool,
 }
 
 /// Seeds of evaluation rollouts start here (fixed, so every evaluation sees the same starts).
@@ -371,6 +374,7 @@ impl Run {
                 .map(|m| (m.env_steps, m.success_rate))
                 .collect(),
             offline: false,
+            unfinished: false,
         }
     }
 
