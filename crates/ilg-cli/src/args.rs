@@ -198,8 +198,9 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = 1000)]
     pub final_episodes: usize,
     /// A named set of overrides applied before --set: `quick` (64 hidden units, 20k-step
-    /// intervals; minutes per maze run) or `paper` (the task file as written: for the
-    /// built-in tasks, the paper's Table 3).
+    /// intervals, and the planner's interval limit, exploitation bonus and extension penalty
+    /// scaled to them, 5x for the paper's 100k; minutes per maze run) or `paper` (the task file
+    /// as written: for the built-in tasks, the paper's Table 3).
     #[arg(long, default_value = "quick")]
     pub profile: String,
     /// Worker threads for the learner's matrix products (default 1; results do not depend on it).
@@ -230,6 +231,11 @@ pub struct ResumeArgs {
     /// interval the old budget cut short keeps its partial training; recorded in run.json).
     #[arg(long)]
     pub budget_steps: Option<u64>,
+    /// Raise the run's learning intervals per edge (planner.intervals_limit) before an edge has
+    /// reached the old limit, e.g. to the quick profile's scaled limit for a run started
+    /// before it was scaled (recorded in run.json).
+    #[arg(long)]
+    pub intervals_limit: Option<u32>,
     /// Worker threads for the learner's matrix products (default 1; results do not depend on it).
     #[arg(long)]
     pub threads: Option<usize>,

@@ -615,6 +615,103 @@ fn train_seeds_runs_one_child_per_seed() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// `ilg resume --intervals-limit N` raises the per-edge interval limit of a run no edge of
+/// which has reached it (recorded in run.json), and refuses a lower limit, a baseline run, and
+/// a run whose edge the old limit has already frozen.
+#[test]
+fn resume_can_raise_the_interval_limit_before_an_edge_reaches_it() {
+    let base = std::env::temp_dir().join(format!("ilg-cli-limit-{}", std::process::id()));
+    std::fs::remove_dir_all(&base).ok();
+    let train = |d: &PathBuf, limit: &str, budget: &str| {
+        ilg(&[
+            "train",
+            "examples/two-rooms.toml",
+            "--profile",
+            "paper",
+            "--set",
+            "planner.interval_length=1000",
+            "--set",
+            &format!("planner.intervals_limit={limit}"),
+            "--set",
+            &format!("planner.budget_steps={budget}"),
+            "--set",
+            "learner.hidden=16",
+            "--set",
+            "learner.random_steps=500",
+            "--set",
+            "planner.estimation_queries=2",
+            "--final-episodes",
+            "5",
+            "--eval-episodes",
+            "2",
+            "--quiet",
+            "--out",
+            d.to_str().unwrap(),
+        ])
+    };
+    let intervals = |d: &PathBuf| -> u64 {
+        let r: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(d.join("result.json")).unwrap()).unwrap();
+        r["outcome"]["intervals"].as_u64().unwrap()
+    };
+    // Stopped by its budget before its limit of 3 intervals.
+    let d = base.join("below");
+    let o = train(&d, "3", "2000");
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let before = intervals(&d);
+    assert!(before < 3, "{before}");
+    let o = ilg(&["resume", d.to_str().unwrap(), "--intervals-limit", "2"]);
+    assert_eq!(o.status.code(), Some(2), "a lower limit is refused");
+    assert!(
+        text(&o.stderr).contains("below the run's 3"),
+        "{}",
+        text(&o.stderr)
+    );
+    let o = ilg(&[
+        "resume",
+        d.to_str().unwrap(),
+        "--intervals-limit",
+        "10",
+        "--budget-steps",
+        "9000",
+        "--quiet",
+        "--final-episodes",
+        "5",
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let info = std::fs::read_to_string(d.join("run.json")).unwrap();
+    assert!(
+        info.contains("planner.intervals_limit=10 (resume)"),
+        "{info}"
+    );
+    assert!(info.contains("\"intervals_limit\": 10"), "{info}");
+    assert!(
+        intervals(&d) > 3.max(before),
+        "{before} -> {}",
+        intervals(&d)
+    );
+    // An edge at its limit is frozen: raising the limit then would not give the run a start
+    // with the higher limit gives.
+    let d = base.join("frozen");
+    let o = train(&d, "1", "5000");
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    assert_eq!(intervals(&d), 1);
+    let kept = std::fs::read(d.join("run.json")).unwrap();
+    let o = ilg(&["resume", d.to_str().unwrap(), "--intervals-limit", "5"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o.stderr).contains("A -> B has had 1 intervals"),
+        "{}",
+        text(&o.stderr)
+    );
+    assert_eq!(
+        std::fs::read(d.join("run.json")).unwrap(),
+        kept,
+        "run.json untouched"
+    );
+    std::fs::remove_dir_all(&base).ok();
+}
+
 #[test]
 fn resume_can_raise_a_spent_budget() {
     let dir = std::env::temp_dir().join(format!("ilg-cli-budget-{}", std::process::id()));

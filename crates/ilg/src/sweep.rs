@@ -33,7 +33,7 @@ use crate::baseline::diffusion::DiffusionConfig;
 use crate::baseline::hrm::HrmConfig;
 use crate::baseline::rce::{RCE_QUICK_PROFILE, RceVariant, end_to_end_task};
 use crate::diag::{Diagnostic, SpecErrors};
-use crate::run::QUICK_PROFILE;
+use crate::run::quick_profile;
 use crate::spec::{Task, builtin, overrides};
 
 /// Runs one sweep may plan (each is a process and a run directory).
@@ -434,9 +434,7 @@ fn check_settings(
     demos: u64,
     set: &[Spanned<String>],
 ) -> Result<(), (Option<Range<usize>>, String)> {
-    let quick = |quick: &'static [&'static str]| -> &'static [&'static str] {
-        if profile == Some("paper") { &[] } else { quick }
-    };
+    let paper = profile == Some("paper");
     let each = |f: &mut dyn FnMut(&str) -> Result<(), String>| {
         for o in set {
             f(o.get_ref()).map_err(|e| (Some(o.span()), format!("set `{}`: {e}", o.get_ref())))?;
@@ -447,16 +445,22 @@ fn check_settings(
     match method {
         Method::Ilg | Method::Rce => {
             let (mut t, sets) = if method == Method::Ilg {
-                (r.task.clone(), quick(QUICK_PROFILE))
+                let sets = if paper {
+                    Vec::new()
+                } else {
+                    quick_profile(&r.task.planner)
+                };
+                (r.task.clone(), sets)
             } else {
                 let derived =
                     end_to_end_task(&r.task, &r.text, examples as usize, RceVariant::Plain)
                         .map_err(|e| task_err(format!("task `{}`: {e}", r.task.name)))?;
                 let t = Task::parse(Path::new("<RCE end to end>"), &derived)
                     .map_err(|e| task_err(format!("task `{}`: {e}", r.task.name)))?;
-                (t, quick(RCE_QUICK_PROFILE))
+                let sets = if paper { &[][..] } else { RCE_QUICK_PROFILE };
+                (t, sets.iter().map(|s| s.to_string()).collect())
             };
-            for s in sets {
+            for s in &sets {
                 t.apply_override(s).map_err(|e| task_err(e.to_string()))?;
             }
             each(&mut |o| t.apply_override(o).map_err(|e| e.to_string()))

@@ -189,7 +189,9 @@ fn rce(run: BaselineRun, examples: usize, variant: RceVariant, profile: &str) ->
     set_threads(run.threads)?;
     let job = TrainJob {
         seed: run.seed,
-        profile: profile_sets(profile, RCE_QUICK_PROFILE)?,
+        profile: profile_sets(profile, |_| {
+            RCE_QUICK_PROFILE.iter().map(|s| s.to_string()).collect()
+        })?,
         out: Some(run.dir(&name)),
         overrides: run.overrides,
         eval_episodes: run.eval_episodes.unwrap_or(100),

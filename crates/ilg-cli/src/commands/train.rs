@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use anyhow::{Context, Result};
 use ilg::learn::bf16::kernel_report;
-use ilg::run::{QUICK_PROFILE, Run, RunHeader, RunInfo};
+use ilg::run::{Run, RunHeader, RunInfo, quick_profile};
 use ilg::spec::{LoadError, Task};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -42,7 +42,7 @@ pub fn train(a: TrainArgs) -> Result<ExitCode> {
     let job = TrainJob {
         seed: a.seed,
         overrides: a.overrides,
-        profile: profile_sets(&a.profile, QUICK_PROFILE)?,
+        profile: profile_sets(&a.profile, quick_profile)?,
         out: a.out,
         eval_episodes: a.eval_episodes,
         final_episodes: a.final_episodes,
@@ -56,6 +56,12 @@ pub fn train(a: TrainArgs) -> Result<ExitCode> {
 /// `ilg resume`.
 pub fn resume(a: ResumeArgs) -> Result<ExitCode> {
     set_threads(a.threads)?;
+    anyhow::ensure!(
+        a.intervals_limit.is_none()
+            || !(is_hrm_run(&a.run) || is_diffusion_run(&a.run) || is_bc_run(&a.run)),
+        "{}: --intervals-limit is for ILG-Learn and RCE runs (baselines have no planner)",
+        a.run.display()
+    );
     if is_hrm_run(&a.run) {
         return baseline_hrm(&a.run, None, a.final_episodes, a.quiet);
     }
@@ -85,6 +91,10 @@ pub fn resume(a: ResumeArgs) -> Result<ExitCode> {
     // answers already given come from RUN/answers.jsonl).
     let teacher = TeacherChoice::parse(&r.info.teacher)?;
     let desk = attach(&mut r, &teacher, &a.listen)?;
+    if let Some(n) = a.intervals_limit {
+        r.extend_intervals_limit(n)?;
+        eprintln!("{}: intervals limit now {n} per edge", a.run.display());
+    }
     if let Some(b) = a.budget_steps {
         r.extend_budget(b)?;
         eprintln!("{}: budget now {b} env steps", a.run.display());
@@ -158,13 +168,13 @@ pub(crate) fn parse_seeds(s: &str) -> Result<Vec<u64>> {
     ilg::sweep::parse_seeds(s).map_err(|e| anyhow::anyhow!("--seeds {e}"))
 }
 
+/// A profile's overrides for a task with the given planner settings.
+pub(crate) type Profile = fn(&ilg::planner::PlannerConfig) -> Vec<String>;
+
 /// The overrides of `--profile NAME`, with `quick` meaning `quick`.
-pub(crate) fn profile_sets(
-    name: &str,
-    quick: &'static [&'static str],
-) -> Result<&'static [&'static str]> {
+pub(crate) fn profile_sets(name: &str, quick: Profile) -> Result<Profile> {
     match name {
-        "paper" => Ok(&[]),
+        "paper" => Ok(|_| Vec::new()),
         "quick" => Ok(quick),
         other => anyhow::bail!("unknown --profile {other}: use quick or paper"),
     }
@@ -175,7 +185,7 @@ pub(crate) struct TrainJob {
     pub(crate) seed: u64,
     pub(crate) overrides: Vec<String>,
     /// The profile's overrides (applied before `overrides`).
-    pub(crate) profile: &'static [&'static str],
+    pub(crate) profile: Profile,
     pub(crate) out: Option<PathBuf>,
     pub(crate) eval_episodes: usize,
     pub(crate) final_episodes: usize,
@@ -200,7 +210,7 @@ pub(crate) fn train_one(path: &Path, text: &str, job: TrainJob) -> Result<ExitCo
         listen,
     } = job;
     let mut t = Task::parse(path, text).map_err(LoadError::Invalid)?;
-    let mut all: Vec<String> = profile.iter().map(|s| s.to_string()).collect();
+    let mut all: Vec<String> = profile(&t.planner);
     if !quiet {
         if all.is_empty() {
             eprintln!("profile paper: the task file's settings as written");

@@ -50,8 +50,40 @@ use eval::{EvalResult, evaluate_path};
 /// maze observation is 4-D) and 20k-step intervals instead of 100k (more frequent estimates,
 /// so an edge that is learned stops being trained sooner). The budget stays the task file's
 /// (10M for the paper's tasks): runs stop on their own when a final is reached.
-/// `--profile paper` uses the task file as written.
+/// `--profile paper` uses the task file as written. [`quick_profile`] adds the planner's
+/// interval counts, rescaled to the shorter intervals.
 pub const QUICK_PROFILE: &[&str] = &["learner.hidden=64", "planner.interval_length=20000"];
+
+/// The quick profile's interval length, edge steps.
+const QUICK_INTERVAL: u64 = 20_000;
+
+/// The overrides of `--profile quick` for a task whose planner settings are `p`:
+/// [`QUICK_PROFILE`], and, when that shortens the task's intervals (the paper's are 100k), the
+/// three settings the planner counts in intervals (`intervals_limit`, `exploitation_bonus`,
+/// `edge_extension_penalty`, Algorithm 2's score) times `interval_length / 20000`, so that
+/// every choice of the planner is the task file's in edge steps, only estimated more often:
+/// an edge is frozen after the same 10M edge steps (Table 3: 100 intervals of 100k; unscaled,
+/// 100 quick intervals froze StackAB's grasp edge after 2M), and an interval of 20k weighs a
+/// fifth of one of 100k against the bonus and the extension penalty. A task whose intervals
+/// are 20k or shorter keeps its counts (the profile lengthens short intervals, as it always
+/// has: `examples/two-rooms.toml`'s 5k become 20k with its limit of 10).
+pub fn quick_profile(p: &crate::planner::PlannerConfig) -> Vec<String> {
+    let mut sets: Vec<String> = QUICK_PROFILE.iter().map(|s| s.to_string()).collect();
+    if p.interval_length > QUICK_INTERVAL {
+        let f = p.interval_length as f64 / QUICK_INTERVAL as f64;
+        let limit = (f64::from(p.intervals_limit) * f).round().clamp(1.0, 1e6) as u32;
+        sets.push(format!("planner.intervals_limit={limit}"));
+        sets.push(format!(
+            "planner.exploitation_bonus={:?}",
+            p.exploitation_bonus * f
+        ));
+        sets.push(format!(
+            "planner.edge_extension_penalty={:?}",
+            p.edge_extension_penalty * f
+        ));
+    }
+    sets
+}
 
 /// One point of a learning curve: (env steps, whole-task success).
 pub type CurvePoint = (u64, f64);
@@ -472,6 +504,38 @@ impl Run {
         if self.planner.stop == Some(crate::planner::StopReason::BudgetExhausted) {
             self.planner.stop = None;
         }
+        let json = serde_json::to_vec_pretty(&self.info).expect("invariant: plain data serialises");
+        write_atomic(&self.dir.join("run.json"), &json)
+    }
+
+    /// Raises the interval limit per edge to `limit` (recorded in run.json as an override), for
+    /// a run started with a lower one, as quick-profile runs before its limit was scaled to its
+    /// shorter intervals were. Refused below the current limit, and once some edge has had the
+    /// current limit's intervals: that edge is already frozen, so the continued run would not
+    /// be the run a start with `limit` gives.
+    pub fn extend_intervals_limit(&mut self, limit: u32) -> Result<(), RunError> {
+        let old = self.task.planner.intervals_limit;
+        if limit < old {
+            return Err(RunError::Dir(format!(
+                "--intervals-limit {limit} is below the run's {old}"
+            )));
+        }
+        let ilg = &self.task.ilg;
+        if let Some(e) = (0..ilg.edges.len()).find(|&e| self.planner.state.intervals[e] >= old) {
+            let edge = ilg.edges[e];
+            return Err(RunError::Dir(format!(
+                "--intervals-limit: edge {} -> {} has had {} intervals, the run's limit {old}, \
+                 and is frozen",
+                ilg.name(edge.from),
+                ilg.name(edge.to),
+                self.planner.state.intervals[e]
+            )));
+        }
+        self.task.planner.intervals_limit = limit;
+        self.info.planner.intervals_limit = limit;
+        self.info
+            .overrides
+            .push(format!("planner.intervals_limit={limit} (resume)"));
         let json = serde_json::to_vec_pretty(&self.info).expect("invariant: plain data serialises");
         write_atomic(&self.dir.join("run.json"), &json)
     }

@@ -502,3 +502,55 @@ fn an_evaluation_drops_each_settled_rollout_and_gives_the_full_result() {
         episodes * horizon
     );
 }
+
+/// The quick profile scales the planner's interval counts with its shorter intervals, so that
+/// an edge is frozen after the task file's edge steps and the score weighs them alike.
+#[test]
+fn the_quick_profile_scales_the_interval_counts_to_its_intervals() {
+    use ilg::planner::PlannerConfig;
+    let paper = PlannerConfig::default();
+    assert_eq!(
+        (paper.interval_length, paper.intervals_limit),
+        (100_000, 100)
+    );
+    assert_eq!(
+        ilg::run::quick_profile(&paper),
+        [
+            "learner.hidden=64",
+            "planner.interval_length=20000",
+            "planner.intervals_limit=500",
+            "planner.exploitation_bonus=505.0",
+            "planner.edge_extension_penalty=15.0",
+        ]
+    );
+    let long = PlannerConfig {
+        interval_length: 50_000,
+        intervals_limit: 7,
+        ..PlannerConfig::default()
+    };
+    assert_eq!(
+        ilg::run::quick_profile(&long)[2..],
+        [
+            "planner.intervals_limit=18",
+            "planner.exploitation_bonus=252.5",
+            "planner.edge_extension_penalty=7.5",
+        ]
+    );
+    // Intervals of 20k or shorter keep their counts.
+    for interval_length in [20_000, 5_000] {
+        let p = PlannerConfig {
+            interval_length,
+            ..PlannerConfig::default()
+        };
+        assert_eq!(ilg::run::quick_profile(&p).len(), 2);
+    }
+    // Every override applies to a task as it stands.
+    let mut t = ilg::spec::Task::resolve("diagonal-maze-3x3").unwrap();
+    for o in ilg::run::quick_profile(&t.planner.clone()) {
+        t.apply_override(&o).unwrap();
+    }
+    assert_eq!(
+        (t.planner.intervals_limit, t.planner.exploitation_bonus),
+        (500, 505.0)
+    );
+}
