@@ -616,8 +616,8 @@ fn train_seeds_runs_one_child_per_seed() {
 }
 
 /// `ilg resume --intervals-limit N` raises the per-edge interval limit of a run no edge of
-/// which has reached it (recorded in run.json), and refuses a lower limit, a baseline run, and
-/// a run whose edge the old limit has already frozen.
+/// which has reached it (recorded in run.json), and refuses a lower limit and a run whose edge
+/// the old limit has already frozen.
 #[test]
 fn resume_can_raise_the_interval_limit_before_an_edge_reaches_it() {
     let base = std::env::temp_dir().join(format!("ilg-cli-limit-{}", std::process::id()));
@@ -690,8 +690,8 @@ fn resume_can_raise_the_interval_limit_before_an_edge_reaches_it() {
         "{before} -> {}",
         intervals(&d)
     );
-    // An edge at its limit is frozen: raising the limit then would not give the run a start
-    // with the higher limit gives.
+    // An edge at its limit is frozen: raising the limit then would not give the run that a
+    // start with the higher limit gives.
     let d = base.join("frozen");
     let o = train(&d, "1", "5000");
     assert!(o.status.success(), "{}", text(&o.stderr));
