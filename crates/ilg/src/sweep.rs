@@ -31,8 +31,9 @@ use toml::Spanned;
 use crate::baseline::bc::BcConfig;
 use crate::baseline::diffusion::DiffusionConfig;
 use crate::baseline::hrm::HrmConfig;
-use crate::baseline::rce::{RCE_QUICK_PROFILE, RceVariant, end_to_end_task};
+use crate::baseline::rce::{RceVariant, end_to_end_task, rce_quick_profile};
 use crate::diag::{Diagnostic, SpecErrors};
+use crate::planner::PlannerConfig;
 use crate::run::quick_profile;
 use crate::spec::{Task, builtin, overrides};
 
@@ -444,22 +445,18 @@ fn check_settings(
     let task_err = |e: String| (None, e);
     match method {
         Method::Ilg | Method::Rce => {
-            let (mut t, sets) = if method == Method::Ilg {
-                let sets = if paper {
-                    Vec::new()
-                } else {
-                    quick_profile(&r.task.planner)
-                };
-                (r.task.clone(), sets)
+            let (mut t, quick): (Task, fn(&PlannerConfig) -> Vec<String>) = if method == Method::Ilg
+            {
+                (r.task.clone(), quick_profile)
             } else {
                 let derived =
                     end_to_end_task(&r.task, &r.text, examples as usize, RceVariant::Plain)
                         .map_err(|e| task_err(format!("task `{}`: {e}", r.task.name)))?;
                 let t = Task::parse(Path::new("<RCE end to end>"), &derived)
                     .map_err(|e| task_err(format!("task `{}`: {e}", r.task.name)))?;
-                let sets = if paper { &[][..] } else { RCE_QUICK_PROFILE };
-                (t, sets.iter().map(|s| s.to_string()).collect())
+                (t, rce_quick_profile)
             };
+            let sets = if paper { Vec::new() } else { quick(&t.planner) };
             for s in &sets {
                 t.apply_override(s).map_err(|e| task_err(e.to_string()))?;
             }

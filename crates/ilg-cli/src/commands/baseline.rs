@@ -8,7 +8,7 @@ use ilg::baseline::bc::BcConfig;
 use ilg::baseline::diffusion::DiffusionConfig;
 use ilg::baseline::diffusion_run::{DiffusionInfo, DiffusionRow, run_diffusion};
 use ilg::baseline::hrm::HrmConfig;
-use ilg::baseline::rce::{RCE_QUICK_PROFILE, RceVariant, end_to_end_task};
+use ilg::baseline::rce::{RceVariant, end_to_end_task, rce_quick_profile};
 use ilg::baseline::{BcInfo, HrmInfo, rerun_bc, run_bc, run_hrm};
 use ilg::run::{RunHeader, RunKind};
 use ilg::spec::{LoadError, Task};
@@ -189,9 +189,7 @@ fn rce(run: BaselineRun, examples: usize, variant: RceVariant, profile: &str) ->
     set_threads(run.threads)?;
     let job = TrainJob {
         seed: run.seed,
-        profile: profile_sets(profile, |_| {
-            RCE_QUICK_PROFILE.iter().map(|s| s.to_string()).collect()
-        })?,
+        profile: profile_sets(profile, rce_quick_profile)?,
         out: Some(run.dir(&name)),
         overrides: run.overrides,
         eval_episodes: run.eval_episodes.unwrap_or(100),

@@ -25,6 +25,12 @@ use crate::spec::Task;
 /// (30 × 800 steps on DiagonalMaze3x3).
 pub const RCE_QUICK_PROFILE: &[&str] = &["learner.hidden=64"];
 
+/// [`RCE_QUICK_PROFILE`] as overrides, for any task (RCE's intervals are not shortened, so
+/// nothing the planner counts in intervals changes).
+pub fn rce_quick_profile(_: &crate::planner::PlannerConfig) -> Vec<String> {
+    RCE_QUICK_PROFILE.iter().map(|s| s.to_string()).collect()
+}
+
 /// Which RCE end to end to run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum RceVariant {

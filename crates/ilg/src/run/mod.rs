@@ -44,31 +44,31 @@ use crate::teacher::region::AnyTeacher;
 use crate::teacher::{TeacherCounts, TeacherEvent, TeacherLog};
 use eval::{EvalResult, evaluate_path};
 
-/// `--profile quick`, the default of `ilg train`: the settings that make DiagonalMaze3x3 train
-/// in minutes on a 2-core laptop. Each departs from Table 3 / the paper's RCE and is recorded
-/// as an override in run.json: 64 hidden units instead of 256 (about 4x cheaper updates; the
-/// maze observation is 4-D) and 20k-step intervals instead of 100k (more frequent estimates,
-/// so an edge that is learned stops being trained sooner). The budget stays the task file's
-/// (10M for the paper's tasks): runs stop on their own when a final is reached.
-/// `--profile paper` uses the task file as written. [`quick_profile`] adds the planner's
-/// interval counts, rescaled to the shorter intervals.
-pub const QUICK_PROFILE: &[&str] = &["learner.hidden=64", "planner.interval_length=20000"];
-
 /// The quick profile's interval length, edge steps.
 const QUICK_INTERVAL: u64 = 20_000;
 
-/// The overrides of `--profile quick` for a task whose planner settings are `p`:
-/// [`QUICK_PROFILE`], and, when that shortens the task's intervals (the paper's are 100k), the
-/// three settings the planner counts in intervals (`intervals_limit`, `exploitation_bonus`,
-/// `edge_extension_penalty`, Algorithm 2's score) times `interval_length / 20000`, so that
-/// every choice of the planner is the task file's in edge steps, only estimated more often:
-/// an edge is frozen after the same 10M edge steps (Table 3: 100 intervals of 100k; unscaled,
-/// 100 quick intervals froze StackAB's grasp edge after 2M), and an interval of 20k weighs a
-/// fifth of one of 100k against the bonus and the extension penalty. A task whose intervals
-/// are 20k or shorter keeps its counts (the profile lengthens short intervals, as it always
-/// has: `examples/two-rooms.toml`'s 5k become 20k with its limit of 10).
+/// The overrides of `--profile quick`, the default of `ilg train`, for a task whose planner
+/// settings are `p`: the settings that make DiagonalMaze3x3 train in minutes on a 2-core laptop.
+/// Each departs from Table 3 / the paper's RCE and is recorded as an override in run.json: 64
+/// hidden units instead of 256 (about 4x cheaper updates; the maze observation is 4-D) and
+/// 20k-step intervals instead of 100k (more frequent estimates, so an edge that is learned stops
+/// being trained sooner). The budget stays the task file's (10M for the paper's tasks): runs
+/// stop on their own when a final is reached. `--profile paper` uses the task file as written.
+///
+/// When the profile shortens the task's intervals (the paper's are 100k), the three settings
+/// the planner counts in intervals (`intervals_limit`, `exploitation_bonus`,
+/// `edge_extension_penalty`, Algorithm 2's score) are multiplied by `interval_length / 20000`,
+/// so that every choice of the planner is the task file's in edge steps, only estimated more
+/// often: an edge is frozen after the same 10M edge steps (Table 3: 100 intervals of 100k;
+/// unscaled, 100 quick intervals froze StackAB's grasp edge after 2M), and an interval of 20k
+/// weighs a fifth of one of 100k against the bonus and the extension penalty. A task whose
+/// intervals are 20k or shorter keeps its counts (the profile lengthens short intervals, as it
+/// always has: `examples/two-rooms.toml`'s 5k become 20k with its limit of 10).
 pub fn quick_profile(p: &crate::planner::PlannerConfig) -> Vec<String> {
-    let mut sets: Vec<String> = QUICK_PROFILE.iter().map(|s| s.to_string()).collect();
+    let mut sets = vec![
+        "learner.hidden=64".to_string(),
+        format!("planner.interval_length={QUICK_INTERVAL}"),
+    ];
     if p.interval_length > QUICK_INTERVAL {
         let f = p.interval_length as f64 / QUICK_INTERVAL as f64;
         let limit = (f64::from(p.intervals_limit) * f).round().clamp(1.0, 1e6) as u32;
@@ -498,12 +498,15 @@ impl Run {
         self.planner.budget.limit = steps;
         self.task.planner.budget_steps = steps;
         self.info.planner.budget_steps = steps;
-        self.info
-            .overrides
-            .push(format!("planner.budget_steps={steps} (resume)"));
         if self.planner.stop == Some(crate::planner::StopReason::BudgetExhausted) {
             self.planner.stop = None;
         }
+        self.record_resume_override(format!("planner.budget_steps={steps}"))
+    }
+
+    /// Records `set` in run.json's overrides as a change made on resuming, and writes run.json.
+    fn record_resume_override(&mut self, set: String) -> Result<(), RunError> {
+        self.info.overrides.push(format!("{set} (resume)"));
         let json = serde_json::to_vec_pretty(&self.info).expect("invariant: plain data serialises");
         write_atomic(&self.dir.join("run.json"), &json)
     }
@@ -533,11 +536,7 @@ impl Run {
         }
         self.task.planner.intervals_limit = limit;
         self.info.planner.intervals_limit = limit;
-        self.info
-            .overrides
-            .push(format!("planner.intervals_limit={limit} (resume)"));
-        let json = serde_json::to_vec_pretty(&self.info).expect("invariant: plain data serialises");
-        write_atomic(&self.dir.join("run.json"), &json)
+        self.record_resume_override(format!("planner.intervals_limit={limit}"))
     }
 
     /// Seconds of training so far, over every session of this run.

@@ -546,7 +546,7 @@ fn the_quick_profile_scales_the_interval_counts_to_its_intervals() {
     }
     // Every override applies to a task as it stands.
     let mut t = ilg::spec::Task::resolve("diagonal-maze-3x3").unwrap();
-    for o in ilg::run::quick_profile(&t.planner.clone()) {
+    for o in ilg::run::quick_profile(&t.planner) {
         t.apply_override(&o).unwrap();
     }
     assert_eq!(
