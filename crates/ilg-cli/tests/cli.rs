@@ -1220,6 +1220,8 @@ fn stack_ab_trains_a_first_interval() {
     );
     let e = col("planner/estimate");
     assert!((0.0..=1.0).contains(&e));
+    let reached = col("train/reached");
+    assert!((0.0..=1.0).contains(&reached), "train/reached {reached}");
     let o = ilg(&["resume", d, "--budget-steps", "20000"]);
     assert!(o.status.success(), "{}", text(&o.stderr));
     for args in [

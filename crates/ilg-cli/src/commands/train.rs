@@ -317,10 +317,13 @@ pub(crate) fn drive(
     }));
     let summary = run.run(final_episodes, |row| {
         let line = format!(
-            "interval {:>3}  {}  estimate {}  whole-task success {:.2}  env steps {}  queries {}",
+            "interval {:>3}  {}  estimate {}{}  whole-task success {:.2}  env steps {}  queries {}",
             row.interval,
             row.edge,
             row.estimate.map_or("-".into(), |p| format!("{p:.3}")),
+            row.reached.map_or(String::new(), |r| format!(
+                "  training episodes reaching it {r:.2}"
+            )),
             row.success_rate,
             row.env_steps,
             row.queries

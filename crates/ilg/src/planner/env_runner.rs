@@ -11,6 +11,7 @@ use super::{
 };
 use crate::env::{Env, Outcome, VecEnv};
 use crate::graph::{EdgeId, Ilg};
+use crate::teacher::region::Region;
 use crate::teacher::{Rollout, Teacher, TeacherLog};
 
 /// Why an edge learner failed.
@@ -58,6 +59,35 @@ pub struct IntervalJob<'a, E: Env, P: Policy> {
     over: bool,
     progress: Option<ProgressRef<'a>>,
     edge: EdgeId,
+    reach: EpisodeReach<'a>,
+}
+
+/// Counts the training episodes whose edge segment reached the edge's target landmark, as the
+/// task's landmark rule judges it (a diagnostic beside the learner: it asks no teacher query
+/// and the learner never sees it).
+struct EpisodeReach<'a> {
+    landmark: Option<&'a Region>,
+    truth: Vec<f64>,
+    episodes: u64,
+    reached: u64,
+    hit: bool,
+}
+
+impl EpisodeReach<'_> {
+    /// Closes the episode that has taken `steps` edge steps (none: nothing to count).
+    fn close(&mut self, steps: usize) {
+        if steps > 0 {
+            self.episodes += 1;
+            self.reached += u64::from(self.hit);
+        }
+        self.hit = false;
+    }
+
+    /// The fraction of counted episodes that reached the landmark.
+    fn fraction(&self) -> Option<f64> {
+        (self.landmark.is_some() && self.episodes > 0)
+            .then(|| self.reached as f64 / self.episodes as f64)
+    }
 }
 
 type ProgressRef<'a> = &'a mut dyn FnMut(EdgeId, u64, &Budget);
@@ -97,6 +127,8 @@ impl<E: Env, P: Policy> IntervalJob<'_, E, P> {
     /// Starts a training episode: reset, then the frozen prefix for its horizon. Returns the
     /// edge segment's first observation, or `None` once the interval or the budget is over.
     pub fn start_episode(&mut self) -> Option<&[f64]> {
+        self.reach.close(self.t);
+        self.t = 0;
         if self.steps_left() == 0 {
             return None;
         }
@@ -137,6 +169,12 @@ impl<E: Env, P: Policy> IntervalJob<'_, E, P> {
         }
         let mut out = self.env.step(action, &mut self.obs);
         self.t += 1;
+        if let Some(landmark) = self.reach.landmark
+            && !self.reach.hit
+        {
+            self.env.truth(&mut self.reach.truth);
+            self.reach.hit = landmark.contains(&self.obs, &self.reach.truth);
+        }
         out.truncated |= self.t >= self.episode_length;
         Some((&self.obs, out))
     }
@@ -156,12 +194,25 @@ pub struct EnvRunner<E: Env, L: EdgeLearner<E>, T: Teacher> {
     pending: Option<(EdgeId, L::Policy)>,
     /// Called every 1000 edge steps with the edge, its interval's edge steps left, the budget.
     pub progress: Option<ProgressFn>,
+    /// Each vertex's landmark as the task's rule defines it, for the diagnostic of
+    /// [`last_reached`](Self::last_reached) (empty: no diagnostic).
+    pub landmarks: Vec<Option<Region>>,
+    last_reached: Option<f64>,
 }
 
 impl<E: Env + Clone, L: EdgeLearner<E>, T: Teacher> EnvRunner<E, L, T> {
     /// The stream that draws reset seeds (part of a checkpoint).
     pub fn rng(&self) -> &ChaCha8Rng {
         &self.rng
+    }
+
+    /// The fraction of the last interval's training episodes whose edge segment reached the
+    /// edge's target landmark at some step after its first action, judged by
+    /// [`landmarks`](Self::landmarks) (`None` without a rule for that landmark or without
+    /// episodes). The learner explores with its stochastic policy, so this is how often
+    /// exploration gets there, not what the teacher's queries of the deterministic policy see.
+    pub fn last_reached(&self) -> Option<f64> {
+        self.last_reached
     }
 
     /// Rebuilds a runner from checkpointed parts.
@@ -180,6 +231,8 @@ impl<E: Env + Clone, L: EdgeLearner<E>, T: Teacher> EnvRunner<E, L, T> {
             rng,
             pending: None,
             progress: None,
+            landmarks: Vec::new(),
+            last_reached: None,
         }
     }
 
@@ -195,6 +248,8 @@ impl<E: Env + Clone, L: EdgeLearner<E>, T: Teacher> EnvRunner<E, L, T> {
             rng: ChaCha8Rng::seed_from_u64(seed),
             pending: None,
             progress: None,
+            landmarks: Vec::new(),
+            last_reached: None,
         }
     }
 
@@ -287,7 +342,7 @@ impl<E: Env + Clone, L: EdgeLearner<E>, T: Teacher> IntervalRunner for EnvRunner
             &path_vertices(ilg, path),
             cfg.illustration_count,
         )?;
-        let (od, ad) = (self.env.obs_dim(), self.env.act_dim());
+        let (od, ad, td) = (self.env.obs_dim(), self.env.act_dim(), self.env.truth_dim());
         let mut job = IntervalJob {
             env: &mut self.env,
             prefix: &prefix,
@@ -302,6 +357,13 @@ impl<E: Env + Clone, L: EdgeLearner<E>, T: Teacher> IntervalRunner for EnvRunner
             over: false,
             progress: self.progress.as_deref_mut().map(|p| p as ProgressRef<'_>),
             edge,
+            reach: EpisodeReach {
+                landmark: self.landmarks.get(e.to).and_then(Option::as_ref),
+                truth: vec![0.0; td],
+                episodes: 0,
+                reached: 0,
+                hit: false,
+            },
         };
         self.learner
             .train_interval(edge, &mut job)
@@ -309,6 +371,8 @@ impl<E: Env + Clone, L: EdgeLearner<E>, T: Teacher> IntervalRunner for EnvRunner
                 edge: ilg.edge_label(edge),
                 source,
             })?;
+        job.reach.close(job.t);
+        self.last_reached = job.reach.fraction();
         // Cut short by the budget (a learner may also end an interval early on its own).
         let cut = job.left > 0 && job.budget.remaining() == 0;
         let snapshot = self.learner.policy(edge);

@@ -180,6 +180,12 @@ pub struct MetricsRow {
     /// Mean classifier value on the examples.
     #[serde(rename = "train/c_examples")]
     pub c_examples: Option<f64>,
+    /// The fraction of this interval's training episodes (the learner's stochastic policy)
+    /// that reached the edge's target landmark, as the task's landmark rule judges it; no
+    /// teacher query is asked for it and the learner never sees it. Empty where the landmark
+    /// has no rule, and in runs written before it existed.
+    #[serde(rename = "train/reached", default)]
+    pub reached: Option<f64>,
     /// Wall-clock seconds so far.
     #[serde(rename = "time/wall_s")]
     pub wall_s: f64,
@@ -358,13 +364,14 @@ impl Run {
             .teacher(&task, info.header.seed)
             .map_err(RunError::World)?;
         let learner = RceEdgeLearner::new(info.learner.clone(), info.header.seed);
-        let runner = EnvRunner::new(
+        let mut runner = EnvRunner::new(
             &task.ilg,
             world.env.clone(),
             learner,
             teacher,
             info.header.seed,
         );
+        runner.landmarks = world.regions.clone();
         let planner = Planner::new(&task.ilg, &task.planner);
         Ok(Run {
             task,
@@ -470,7 +477,9 @@ impl Run {
             });
         }
         let teacher = TeacherLog::restore(teacher, state.teacher_counts, state.teacher_events);
-        let runner = EnvRunner::restore(world.env.clone(), learner, teacher, policies, state.rng);
+        let mut runner =
+            EnvRunner::restore(world.env.clone(), learner, teacher, policies, state.rng);
+        runner.landmarks = world.regions.clone();
         Ok(Run {
             task,
             info,
@@ -584,6 +593,7 @@ impl Run {
             actor_loss: metric("actor_loss"),
             c_replay: metric("c_replay"),
             c_examples: metric("c_examples"),
+            reached: self.runner.last_reached(),
             wall_s: wall,
             steps_per_s: used.total() as f64 / wall.max(1e-9),
         };

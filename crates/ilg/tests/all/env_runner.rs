@@ -257,3 +257,97 @@ fn same_seed_same_run() {
         "the seed drives the resets"
     );
 }
+
+/// Steers to the illustrations in training episodes 0, 2, 3, 5, 6, … (not when the episode's
+/// index is 1 mod 3, where it stands still).
+#[derive(Default)]
+struct Sometimes {
+    target: Vec<Option<f64>>,
+}
+
+impl EdgeLearner<Line> for Sometimes {
+    type Policy = GoTo;
+    fn train_interval(
+        &mut self,
+        edge: EdgeId,
+        job: &mut IntervalJob<'_, Line, GoTo>,
+    ) -> Result<(), LearnError> {
+        let target = job.illustrations()[0][0];
+        self.target.resize(self.target.len().max(edge + 1), None);
+        self.target[edge] = Some(target);
+        let mut a = [0.0];
+        let mut episode = 0;
+        while let Some(obs) = job.start_episode() {
+            let mut obs = obs.to_vec();
+            let steer = episode % 3 != 1;
+            episode += 1;
+            loop {
+                if steer {
+                    GoTo(target).act(&obs, &mut a);
+                } else {
+                    a[0] = 0.0;
+                }
+                match job.step(&a) {
+                    Some((o, out)) => {
+                        obs.copy_from_slice(o);
+                        if out.truncated {
+                            break;
+                        }
+                    }
+                    None => return Ok(()),
+                }
+            }
+        }
+        Ok(())
+    }
+    fn policy(&self, edge: EdgeId) -> GoTo {
+        GoTo(self.target[edge].expect("trained before asked"))
+    }
+}
+
+#[test]
+fn the_training_reach_counts_the_episodes_that_got_into_the_target_landmark() {
+    use ilg::teacher::region::Region;
+    // 100 edge steps of episodes of 30: three whole episodes and one of 10 steps (steered:
+    // from about 0 it is inside A, x >= 0.7, after 7-8 steps), so 3 of 4 reach A.
+    let src = "name = \"line\"\n[ilg]\nsource = \"S\"\n\
+         [[ilg.vertex]]\nname = \"S\"\n[[ilg.vertex]]\nname = \"A\"\n[[ilg.vertex]]\nname = \"G\"\n\
+         [[ilg.edge]]\nfrom = \"S\"\nto = \"A\"\n[[ilg.edge]]\nfrom = \"A\"\nto = \"G\"\n\
+         [planner]\nepisode_length = 30\ninterval_length = 100\nestimation_queries = 5\n\
+         illustration_count = 3\nbudget_steps = 1000000\n";
+    let t = Task::parse(Path::new("line.toml"), src).unwrap();
+    let mut runner = EnvRunner::new(
+        &t.ilg,
+        Line { x: 0.0 },
+        Sometimes::default(),
+        LineTeacher,
+        3,
+    );
+    assert_eq!(runner.last_reached(), None, "no interval yet");
+    let a = Region::Box {
+        low: vec![0.7],
+        high: vec![1.3],
+    };
+    runner.landmarks = vec![None, Some(a), None];
+    let mut planner = Planner::new(&t.ilg, &t.planner);
+    planner.step(&t.ilg, &t.planner, &mut runner).unwrap();
+    assert_eq!(runner.last_reached(), Some(0.75));
+    // Without landmarks there is no figure, and the interval is otherwise the same.
+    let mut bare = EnvRunner::new(
+        &t.ilg,
+        Line { x: 0.0 },
+        Sometimes::default(),
+        LineTeacher,
+        3,
+    );
+    let mut p2 = Planner::new(&t.ilg, &t.planner);
+    p2.step(&t.ilg, &t.planner, &mut bare).unwrap();
+    assert_eq!(bare.last_reached(), None);
+    assert_eq!(p2.trace, planner.trace);
+    assert_eq!(bare.teacher.events(), runner.teacher.events());
+    // The next interval trains A -> G, whose landmark has no rule here: no figure.
+    planner.step(&t.ilg, &t.planner, &mut runner).unwrap();
+    assert_eq!(planner.trace.len(), 2);
+    assert_eq!(t.ilg.edge_label(planner.trace[1].edge), "A -> G");
+    assert_eq!(runner.last_reached(), None);
+}

@@ -1,0 +1,133 @@
+#!/usr/bin/env python3
+"""What a Stack run's grasp edge has collected, and what its critic makes of it.
+
+Reads one checkpoint of an `ilg train` run on a Stack task (the edge being trained is the
+checkpoint's `edge0` entry: the first edge of the run, `start -> grasp X`) and prints, from its
+replay buffer, actor and critics:
+
+  * per 100k edge steps written (the newest first), how many collected episodes grasped cube X
+    and lifted it (its centre >= 0.841 m, i.e. its bottom >= 0.021 m above the 0.8 m table,
+    the end effector within 2 cm of it, the fingers 3.5-6 cm apart);
+  * the actor's std on recent replay states;
+  * the critic's C(s, pi(s)) on the illustrations, on recent replay, on the collected grasps,
+    and on the collected grasp nearest each illustration.
+
+Observation layout: robosuite's 55-D Stack observation as `docs/stack.md` gives it (cube A's
+position at 32-34, cube B's at 39-41, gripper-to-cube vectors at 46-48 / 49-51, finger
+positions at 28-29). Needs numpy only; `target/stack-venv/bin/python` has it.
+
+Usage: python/stack_grasp_probe.py RUN/checkpoints/ckpt-NNNNNN [--cube A|B]
+"""
+
+import argparse
+import json
+import struct
+import sys
+
+import numpy as np
+
+OBS, ACT = 55, 7
+TABLE_TOP, LIFT = 0.8, 0.021
+HALF = 0.02  # half the cube side (0.04 m cubes)
+
+
+def load(path):
+    with open(path, "rb") as f:
+        n = struct.unpack("<Q", f.read(8))[0]
+        header = json.loads(f.read(n))
+        base = 8 + n
+
+        def get(key):
+            v = header[key]
+            s, e = v["data_offsets"]
+            f.seek(base + s)
+            dt = {"F32": np.float32, "U64": np.uint64, "U8": np.uint8}[v["dtype"]]
+            return np.frombuffer(f.read(e - s), dt).reshape(v["shape"])
+
+        meta = json.loads(header["__metadata__"]["ilg"])
+        keys = ["actor", "critic0", "examples", "replay.obs", "replay.episode"]
+        return meta, {k: get("edge0." + k) for k in keys}
+
+
+def hidden_of(n_params, inp, out):
+    # inp*h + h + h*h + h + h*out + out = n  =>  h^2 + (inp + out + 2) h + out - n = 0
+    b = inp + out + 2
+    h = int(round((-b + (b * b - 4 * (out - n_params)) ** 0.5) / 2))
+    if h * h + b * h + out != n_params:
+        sys.exit(f"stack_grasp_probe: {n_params} parameters are not a 2-hidden-layer MLP {inp}->h->h->{out}")
+    return h
+
+
+def mlp(p, sizes, x):
+    off = 0
+    for layer, (i, o) in enumerate(zip(sizes[:-1], sizes[1:])):
+        w = p[off : off + i * o].reshape(i, o)
+        off += i * o
+        x = x @ w + p[off : off + o]
+        off += o
+        if layer < len(sizes) - 2:
+            x = np.maximum(x, 0)
+    return x
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("checkpoint")
+    ap.add_argument("--cube", choices=["A", "B"], default="A")
+    args = ap.parse_args()
+    meta, t = load(args.checkpoint + "/learner.safetensors")
+    dims = json.loads(meta["edge0.dims"])
+    if dims != [OBS, ACT]:
+        sys.exit(f"stack_grasp_probe: edge0 has dims {dims}, not a Stack edge [55, 7]")
+    h_actor = hidden_of(t["actor"].size, OBS, 2 * ACT)
+    h_critic = hidden_of(t["critic0"].size, OBS + ACT, 1)
+    cap_state = json.loads(meta["edge0.replay.state"])
+    capacity, pos = cap_state[2], cap_state[4]
+    written = json.loads(meta["edge0.counters"])[0]
+    obs = t["replay.obs"].reshape(-1, OBS)
+    ep = t["replay.episode"]
+    filled = min(written, capacity)
+    obs, ep = obs[:filled], ep[:filled]
+    ex = t["examples"].reshape(-1, OBS)
+
+    def policy(x):
+        o = mlp(t["actor"], [OBS, h_actor, h_actor, 2 * ACT], x)
+        return np.tanh(o[:, :ACT]), 1e-3 + np.logaddexp(0, o[:, ACT:])
+
+    def critic(x):
+        z = mlp(t["critic0"], [OBS + ACT, h_critic, h_critic, 1], np.concatenate([x, policy(x)[0]], 1))
+        return 1 / (1 + np.exp(-z[:, 0]))
+
+    cz = 34 if args.cube == "A" else 41
+    rel = slice(46, 49) if args.cube == "A" else slice(49, 52)
+    fingers = obs[:, 28] - obs[:, 29]
+    grasped = (
+        (obs[:, cz] >= TABLE_TOP + HALF + LIFT)
+        & (np.linalg.norm(obs[:, rel], axis=1) < 0.02)
+        & (fingers > 0.035)
+        & (fingers < 0.06)
+    )
+    age = (pos - 1 - np.arange(filled)) % capacity
+    print(f"{args.checkpoint}: {written:,} edge steps written, replay holds {filled:,}; actor {h_actor}, critic {h_critic} units")
+    print(f"collected episodes that grasped cube {args.cube} and lifted it >= {LIFT} m:")
+    for lo in range(0, filled, 100_000):
+        m = (age >= lo) & (age < lo + 100_000)
+        eps = set(ep[m].tolist())
+        hit = set(ep[m & grasped].tolist())
+        print(f"  edge steps {written - lo - m.sum():>10,} - {written - lo:>10,}: {len(hit):4d} of {len(eps):5d} episodes ({100 * len(hit) / max(len(eps), 1):.2f}%)")
+    recent = obs[age < 100_000]
+    print("actor std on the newest 100k replay states (median per action dim):", [round(float(v), 3) for v in np.median(policy(recent)[1], 0)])
+    print(f"critic C(s, pi(s)): illustrations {critic(ex).mean():.3f}, newest replay {critic(recent[:20_000]).mean():.3f}", end="")
+    g = obs[grasped]
+    if len(g):
+        near = g[[int(np.argmin(np.linalg.norm(g - e, axis=1))) for e in ex]]
+        d = np.linalg.norm(near - ex, axis=1)
+        print(f", collected grasps {critic(g[:20_000]).mean():.3f} ({len(g):,} states), the collected grasp nearest each illustration {critic(near).mean():.3f} (L2 distance to it: median {np.median(d):.2f})")
+        gaps = [np.sort(np.linalg.norm(ex - e, axis=1))[1] for e in ex]
+        print(f"  for scale: an illustration's nearest other illustration, median L2 {np.median(gaps):.2f}")
+    else:
+        print(", no collected grasps")
+
+
+if __name__ == "__main__":
+    main()
