@@ -103,6 +103,12 @@ pub enum Command {
         /// The figure's title (default: "Whole-task success: " and the runs' tasks).
         #[arg(long)]
         title: Option<String>,
+        /// Draw this metrics.csv column instead of whole-task success, e.g. planner/estimate
+        /// (the teacher's estimate of each interval), train/reached (how often the interval's
+        /// training episodes got into the edge's target landmark), train/c_replay; runs that
+        /// learn from env steps only (ILG-Learn, RCE, HRM).
+        #[arg(long, value_name = "COLUMN")]
+        metric: Option<String>,
     },
     /// A Markdown table of runs (ILG-Learn, RCE end to end, BC, Diffusion Policy, HRM): one row
     /// per run, then one per configuration (task, method, settings) with the mean, min and max

@@ -543,6 +543,22 @@ fn train_seeds_runs_one_child_per_seed() {
     assert!(o.status.success(), "{}", text(&o.stderr));
     let svg = std::fs::read_to_string(&curves).unwrap();
     assert!(svg.contains("Two rooms, seed 3"), "a title of one's own");
+    // Another column of metrics.csv over env steps; a column that is not there is an error.
+    let (s3s, out) = (s3.to_str().unwrap(), curves.to_str().unwrap());
+    let o = ilg(&["plot", s3s, "--metric", "train/reached", "-o", out]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let svg = std::fs::read_to_string(&curves).unwrap();
+    assert!(
+        svg.contains("train/reached: TwoRooms"),
+        "the metric's title"
+    );
+    let o = ilg(&["plot", s3s, "--metric", "train/nope", "-o", out]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        text(&o.stderr).contains("no column \"train/nope\""),
+        "{}",
+        text(&o.stderr)
+    );
     // The planner's trace of the run, one line per interval, then how it ended.
     let o = ilg(&["trace", s3.to_str().unwrap(), "--brief"]);
     assert!(o.status.success(), "{}", text(&o.stderr));

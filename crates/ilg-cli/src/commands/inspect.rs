@@ -237,36 +237,55 @@ pub(crate) fn eval(dir: &Path, episodes: usize) -> Result<ExitCode> {
 }
 
 /// `ilg plot`: learning curves of runs of any kind, grouped by configuration.
-pub(crate) fn plot(runs: &[PathBuf], output: &Path, title: Option<&str>) -> Result<ExitCode> {
+pub(crate) fn plot(
+    runs: &[PathBuf],
+    output: &Path,
+    title: Option<&str>,
+    metric: Option<&str>,
+) -> Result<ExitCode> {
     // A sweep directory stands for the runs it has started; of those, an offline method's
     // (BC, Diffusion Policy) that has not finished has nothing to draw yet and is left out.
     let (dirs, _) = expand_sweeps(runs)?;
     let in_sweep = |d: &Path| !runs.iter().any(|r| r == d);
     let mut curves = Vec::new();
     for d in &dirs {
-        let offline_unfinished = in_sweep(d)
-            && !d.join("result.json").exists()
-            && matches!(
-                ilg::run::RunKind::read(d).map(|k| k.0),
-                Ok(ilg::run::RunKind::Bc | ilg::run::RunKind::Diffusion)
-            );
-        if offline_unfinished {
-            println!("left out {} (trains offline; not finished)", d.display());
+        let offline = matches!(
+            ilg::run::RunKind::read(d).map(|k| k.0),
+            Ok(ilg::run::RunKind::Bc | ilg::run::RunKind::Diffusion)
+        );
+        if in_sweep(d) && offline && (metric.is_some() || !d.join("result.json").exists()) {
+            let why = if metric.is_some() {
+                "trains offline: no metrics over env steps"
+            } else {
+                "trains offline; not finished"
+            };
+            println!("left out {} ({why})", d.display());
             continue;
         }
-        curves.push(
-            ilg::report::plot::run_curve(d)
-                .with_context(|| format!("reading run {}", d.display()))?,
-        );
+        let curve = match metric {
+            None => ilg::report::plot::run_curve(d),
+            Some(m) => ilg::report::plot::run_metric_curve(d, m),
+        };
+        curves.push(curve.with_context(|| format!("reading run {}", d.display()))?);
     }
     anyhow::ensure!(!curves.is_empty(), "no run to draw yet");
     let drawn = curves.len();
     let (groups, tasks) = ilg::report::plot::group_curves(curves);
     let title = title.map_or_else(
-        || format!("Whole-task success: {}", tasks.join(", ")),
+        || {
+            format!(
+                "{}: {}",
+                metric.unwrap_or("Whole-task success"),
+                tasks.join(", ")
+            )
+        },
         str::to_string,
     );
-    let svg = ilg::report::plot::curves_svg(&groups, &title)?;
+    let y = match metric {
+        None => ilg::report::plot::YAxis::success(),
+        Some(m) => ilg::report::plot::YAxis::column(m, &groups),
+    };
+    let svg = ilg::report::plot::curves_svg_on(&groups, &title, &y)?;
     refuse_run_file(output)?;
     ilg::run::write_atomic(output, svg.as_bytes())?;
     println!(

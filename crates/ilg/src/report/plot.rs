@@ -28,24 +28,65 @@ pub struct CurveGroup {
     pub unfinished: Vec<bool>,
 }
 
-/// The value of a run's success curve at env step x: the last evaluation at or before x, 0
+/// What the curves' y axis shows.
+#[derive(Debug, Clone, PartialEq)]
+pub struct YAxis {
+    /// The axis label.
+    pub desc: String,
+    /// The axis range.
+    pub range: (f64, f64),
+    /// The value of a run before its first point (whole-task success: 0, nothing learned
+    /// yet); `None`: unknown, so nothing is drawn there.
+    pub before_first: Option<f64>,
+}
+
+impl YAxis {
+    /// Whole-task success, 0 to 1 (`ilg plot`'s default).
+    pub fn success() -> Self {
+        YAxis {
+            desc: "whole-task success".into(),
+            range: (0.0, 1.02),
+            before_first: Some(0.0),
+        }
+    }
+
+    /// A metrics.csv column: its name, a range from 0 to 1 widened to hold every value.
+    pub fn column(name: &str, groups: &[CurveGroup]) -> Self {
+        let values = groups
+            .iter()
+            .flat_map(|g| g.runs.iter().flatten().map(|p| p.1));
+        let (lo, hi) = values.fold((0.0f64, 1.0f64), |(lo, hi), v| (lo.min(v), hi.max(v)));
+        let pad = 0.02 * (hi - lo);
+        YAxis {
+            desc: name.into(),
+            range: (if lo < 0.0 { lo - pad } else { 0.0 }, hi + pad),
+            before_first: None,
+        }
+    }
+}
+
+/// The value of a run's curve at env step x: the last point at or before x, `before_first`
 /// before the first; after the run's last point, flat for a finished run and unknown (None)
 /// for an unfinished one.
-fn at(rows: &[CurvePoint], x: f64, unfinished: bool) -> Option<f64> {
+fn at(rows: &[CurvePoint], x: f64, unfinished: bool, before_first: Option<f64>) -> Option<f64> {
     if unfinished && rows.last().is_none_or(|r| x > r.0 as f64) {
         return None;
     }
-    Some(
-        rows.iter()
-            .take_while(|r| r.0 as f64 <= x)
-            .last()
-            .map_or(0.0, |r| r.1),
-    )
+    match rows.iter().take_while(|r| r.0 as f64 <= x).last() {
+        Some(r) => Some(r.1),
+        None => before_first,
+    }
 }
 
-/// Learning curves as SVG text. Offline groups (BC, Diffusion Policy) are level lines over
-/// the env-step range of the others, so at least one group must learn from env steps.
+/// Whole-task success curves as SVG text ([`curves_svg_on`] with [`YAxis::success`]).
 pub fn curves_svg(groups: &[CurveGroup], title: &str) -> Result<String, DrawError> {
+    curves_svg_on(groups, title, &YAxis::success())
+}
+
+/// Learning curves as SVG text on the y axis `y`. Offline groups (BC, Diffusion Policy) are
+/// level lines over the env-step range of the others, so at least one group must learn from
+/// env steps.
+pub fn curves_svg_on(groups: &[CurveGroup], title: &str, y: &YAxis) -> Result<String, DrawError> {
     if !groups.is_empty() && groups.iter().all(|g| g.offline) {
         return Err(DrawError {
             what: "the curves",
@@ -79,12 +120,14 @@ pub fn curves_svg(groups: &[CurveGroup], title: &str) -> Result<String, DrawErro
             .margin(15)
             .x_label_area_size(45)
             .y_label_area_size(55)
-            .build_cartesian_2d(0.0..x_max, 0.0..1.02)
+            .build_cartesian_2d(0.0..x_max, y.range.0..y.range.1)
             .map_err(err)?;
         chart
             .configure_mesh()
             .x_desc("environment steps (edge + prefix + estimation)")
-            .y_desc("whole-task success")
+            .y_desc(&y.desc)
+            // One decimal, and no "-0.0" at zero.
+            .y_label_formatter(&|v| format!("{:.1}", if v.abs() < 1e-9 { 0.0 } else { *v }))
             .x_label_formatter(&|x| {
                 if x_max >= 2e6 {
                     format!("{:.1}M", x / 1e6)
@@ -120,7 +163,9 @@ pub fn curves_svg(groups: &[CurveGroup], title: &str) -> Result<String, DrawErro
                         .runs
                         .iter()
                         .enumerate()
-                        .filter_map(|(i, r)| at(r, x, g.unfinished.get(i) == Some(&true)))
+                        .filter_map(|(i, r)| {
+                            at(r, x, g.unfinished.get(i) == Some(&true), y.before_first)
+                        })
                         .collect();
                     if v.is_empty() {
                         return None;
@@ -457,6 +502,50 @@ pub fn run_curve(dir: &Path) -> Result<LabelledCurve, RunError> {
     Ok(online)
 }
 
+/// The curve of one metrics.csv column of the run in `dir` (an ILG-Learn, RCE or HRM run:
+/// one that learns from env steps) against env steps, labelled as [`run_curve`] labels it;
+/// rows where the column is empty are left out.
+pub fn run_metric_curve(dir: &Path, column: &str) -> Result<LabelledCurve, RunError> {
+    let mut c = run_curve(dir)?;
+    let path = dir.join("metrics.csv");
+    if c.offline {
+        return Err(RunError::Dir(format!(
+            "{} trains offline on demonstrations: it has no {column} over env steps (leave it \
+             out, or plot whole-task success without --metric)",
+            dir.display()
+        )));
+    }
+    let bad = |e: String| RunError::Dir(format!("{}: {e}", path.display()));
+    c.curve.clear();
+    if !path.exists() {
+        return Ok(c);
+    }
+    let mut rd = csv::Reader::from_path(&path).map_err(|e| bad(e.to_string()))?;
+    let head = rd.headers().map_err(|e| bad(e.to_string()))?.clone();
+    let find = |name: &str| head.iter().position(|h| h == name);
+    let steps = find("env_steps").ok_or_else(|| bad("no env_steps column".into()))?;
+    let Some(col) = find(column) else {
+        let names: Vec<&str> = head.iter().filter(|h| *h != "env_steps").collect();
+        return Err(bad(format!(
+            "no column {column:?}; its columns: {}",
+            names.join(", ")
+        )));
+    };
+    for (i, row) in rd.records().enumerate() {
+        let row = row.map_err(|e| bad(e.to_string()))?;
+        let cell = |k: usize| row.get(k).unwrap_or("").trim();
+        let x: u64 = cell(steps)
+            .parse()
+            .map_err(|_| bad(format!("row {}: env_steps {:?}", i + 2, cell(steps))))?;
+        if let Ok(v) = cell(col).parse::<f64>()
+            && v.is_finite()
+        {
+            c.curve.push((x, v));
+        }
+    }
+    Ok(c)
+}
+
 /// Curves of one label (task and settings) in one group, in the order first seen; and the
 /// tasks, in the same order.
 pub fn group_curves(curves: Vec<LabelledCurve>) -> (Vec<CurveGroup>, Vec<String>) {
@@ -500,14 +589,18 @@ mod tests {
     #[test]
     fn unfinished_runs_end_at_their_last_point() {
         let r = [(100_000, 0.5), (200_000, 1.0)];
-        assert_eq!(at(&r, 50_000.0, true), Some(0.0));
-        assert_eq!(at(&r, 150_000.0, true), Some(0.5));
-        assert_eq!(at(&r, 200_000.0, true), Some(1.0));
-        assert_eq!(at(&r, 250_000.0, true), None);
-        assert_eq!(at(&r, 3e6, false), Some(1.0));
+        let zero = Some(0.0);
+        assert_eq!(at(&r, 50_000.0, true, zero), Some(0.0));
+        assert_eq!(at(&r, 150_000.0, true, zero), Some(0.5));
+        assert_eq!(at(&r, 200_000.0, true, zero), Some(1.0));
+        assert_eq!(at(&r, 250_000.0, true, zero), None);
+        assert_eq!(at(&r, 3e6, false, zero), Some(1.0));
         // Not evaluated yet: nothing known anywhere.
-        assert_eq!(at(&[], 0.0, true), None);
-        assert_eq!(at(&[], 5.0, false), Some(0.0));
+        assert_eq!(at(&[], 0.0, true, zero), None);
+        assert_eq!(at(&[], 5.0, false, zero), Some(0.0));
+        // Another column (`--metric`) is unknown before its first point, not 0.
+        assert_eq!(at(&r, 50_000.0, false, None), None);
+        assert_eq!(at(&r, 150_000.0, false, None), Some(0.5));
         let mut g = group("RCE", vec![r.to_vec()], false);
         g.unfinished = vec![true];
         let done = group("HRM", vec![vec![(3_000_000, 0.0)]], false);

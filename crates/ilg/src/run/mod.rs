@@ -85,10 +85,12 @@ pub fn quick_profile(p: &crate::planner::PlannerConfig) -> Vec<String> {
     sets
 }
 
-/// One point of a learning curve: (env steps, whole-task success).
+/// One point of a learning curve: (env steps, whole-task success, or the value of the column
+/// `ilg plot --metric` draws).
 pub type CurvePoint = (u64, f64);
 
 /// A run's learning curve with its task and legend label.
+#[derive(Debug, Clone, PartialEq)]
 pub struct LabelledCurve {
     /// The task.
     pub task: String,

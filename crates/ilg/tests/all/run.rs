@@ -554,3 +554,44 @@ fn the_quick_profile_scales_the_interval_counts_to_its_intervals() {
         (500, 505.0)
     );
 }
+
+/// `ilg plot --metric`: a metrics.csv column as a curve over env steps, the same numbers the run
+/// recorded; the training reach is a fraction for every interval of a task whose landmarks all
+/// have rules; a column that is not there is named with those that are.
+#[test]
+fn a_metric_curve_is_the_column_the_run_recorded() {
+    let d = tmp("metric-curve");
+    let mut run = start(&d);
+    for _ in 0..3 {
+        run.step().unwrap().expect("the planner goes on");
+    }
+    let rows = run.metrics.clone();
+    drop(run);
+    let reached = ilg::report::plot::run_metric_curve(&d, "train/reached").unwrap();
+    let want: Vec<(u64, f64)> = rows
+        .iter()
+        .map(|r| {
+            (
+                r.env_steps,
+                r.reached.expect("TinyRooms' landmarks all have rules"),
+            )
+        })
+        .collect();
+    assert_eq!(reached.curve, want);
+    assert!(want.iter().all(|p| (0.0..=1.0).contains(&p.1)), "{want:?}");
+    let est = ilg::report::plot::run_metric_curve(&d, "planner/estimate").unwrap();
+    let want: Vec<(u64, f64)> = rows
+        .iter()
+        .filter_map(|r| r.estimate.map(|e| (r.env_steps, e)))
+        .collect();
+    assert_eq!(est.curve, want);
+    assert_eq!(est.label, reached.label);
+    let err = ilg::report::plot::run_metric_curve(&d, "train/nope")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("no column \"train/nope\"") && err.contains("train/reached"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&d).ok();
+}
