@@ -69,11 +69,13 @@ impl Policy for GoTo {
 }
 
 /// "Learns" instantly: its policy heads for the illustrations; it spends the interval's steps
-/// and remembers the start state of every training episode.
+/// and remembers the start state of every training episode. With `idle`, it stands still in
+/// the training episodes of an interval whose index `idle` picks.
 #[derive(Default)]
 struct Oracle {
     target: Vec<Option<f64>>,
     starts: Vec<(EdgeId, f64)>,
+    idle: Option<fn(usize) -> bool>,
 }
 
 impl EdgeLearner<Line> for Oracle {
@@ -90,11 +92,18 @@ impl EdgeLearner<Line> for Oracle {
         self.target[edge] = Some(target);
         let policy = GoTo(target);
         let mut a = [0.0];
+        let mut episode = 0;
         while let Some(obs) = job.start_episode() {
             self.starts.push((edge, obs[0]));
             let mut obs = obs.to_vec();
+            let idle = self.idle.is_some_and(|f| f(episode));
+            episode += 1;
             loop {
-                policy.act(&obs, &mut a);
+                if idle {
+                    a[0] = 0.0;
+                } else {
+                    policy.act(&obs, &mut a);
+                }
                 match job.step(&a) {
                     Some((o, out)) => {
                         obs.copy_from_slice(o);
@@ -258,53 +267,6 @@ fn same_seed_same_run() {
     );
 }
 
-/// Steers to the illustrations in training episodes 0, 2, 3, 5, 6, … (not when the episode's
-/// index is 1 mod 3, where it stands still).
-#[derive(Default)]
-struct Sometimes {
-    target: Vec<Option<f64>>,
-}
-
-impl EdgeLearner<Line> for Sometimes {
-    type Policy = GoTo;
-    fn train_interval(
-        &mut self,
-        edge: EdgeId,
-        job: &mut IntervalJob<'_, Line, GoTo>,
-    ) -> Result<(), LearnError> {
-        let target = job.illustrations()[0][0];
-        self.target.resize(self.target.len().max(edge + 1), None);
-        self.target[edge] = Some(target);
-        let mut a = [0.0];
-        let mut episode = 0;
-        while let Some(obs) = job.start_episode() {
-            let mut obs = obs.to_vec();
-            let steer = episode % 3 != 1;
-            episode += 1;
-            loop {
-                if steer {
-                    GoTo(target).act(&obs, &mut a);
-                } else {
-                    a[0] = 0.0;
-                }
-                match job.step(&a) {
-                    Some((o, out)) => {
-                        obs.copy_from_slice(o);
-                        if out.truncated {
-                            break;
-                        }
-                    }
-                    None => return Ok(()),
-                }
-            }
-        }
-        Ok(())
-    }
-    fn policy(&self, edge: EdgeId) -> GoTo {
-        GoTo(self.target[edge].expect("trained before asked"))
-    }
-}
-
 #[test]
 fn the_training_reach_counts_the_episodes_that_got_into_the_target_landmark() {
     use ilg::teacher::region::Region;
@@ -316,13 +278,20 @@ fn the_training_reach_counts_the_episodes_that_got_into_the_target_landmark() {
          [planner]\nepisode_length = 30\ninterval_length = 100\nestimation_queries = 5\n\
          illustration_count = 3\nbudget_steps = 1000000\n";
     let t = Task::parse(Path::new("line.toml"), src).unwrap();
-    let mut runner = EnvRunner::new(
-        &t.ilg,
-        Line { x: 0.0 },
-        Sometimes::default(),
-        LineTeacher,
-        3,
-    );
+    // Steers in episodes 0, 2, 3 (stands still in episode 1).
+    let sometimes = || {
+        EnvRunner::new(
+            &t.ilg,
+            Line { x: 0.0 },
+            Oracle {
+                idle: Some(|k| k % 3 == 1),
+                ..Oracle::default()
+            },
+            LineTeacher,
+            3,
+        )
+    };
+    let mut runner = sometimes();
     assert_eq!(runner.last_reached(), None, "no interval yet");
     let a = Region::Box {
         low: vec![0.7],
@@ -333,13 +302,7 @@ fn the_training_reach_counts_the_episodes_that_got_into_the_target_landmark() {
     planner.step(&t.ilg, &t.planner, &mut runner).unwrap();
     assert_eq!(runner.last_reached(), Some(0.75));
     // Without landmarks there is no figure, and the interval is otherwise the same.
-    let mut bare = EnvRunner::new(
-        &t.ilg,
-        Line { x: 0.0 },
-        Sometimes::default(),
-        LineTeacher,
-        3,
-    );
+    let mut bare = sometimes();
     let mut p2 = Planner::new(&t.ilg, &t.planner);
     p2.step(&t.ilg, &t.planner, &mut bare).unwrap();
     assert_eq!(bare.last_reached(), None);
