@@ -38,6 +38,9 @@ pub struct YAxis {
     /// The value of a run before its first point (whole-task success: 0, nothing learned
     /// yet); `None`: unknown, so nothing is drawn there.
     pub before_first: Option<f64>,
+    /// The legend in the upper left corner rather than the lower right (where curves that
+    /// start at 0 and rise leave room).
+    pub legend_upper_left: bool,
 }
 
 impl YAxis {
@@ -47,10 +50,12 @@ impl YAxis {
             desc: "whole-task success".into(),
             range: (0.0, 1.02),
             before_first: Some(0.0),
+            legend_upper_left: false,
         }
     }
 
-    /// A metrics.csv column: its name, a range from 0 to 1 widened to hold every value.
+    /// A metrics.csv column: its name, a range from 0 to 1 widened to hold every value, the
+    /// legend in the upper left.
     pub fn column(name: &str, groups: &[CurveGroup]) -> Self {
         let values = groups
             .iter()
@@ -61,6 +66,7 @@ impl YAxis {
             desc: name.into(),
             range: (if lo < 0.0 { lo - pad } else { 0.0 }, hi + pad),
             before_first: None,
+            legend_upper_left: true,
         }
     }
 }
@@ -228,7 +234,11 @@ pub fn curves_svg_on(groups: &[CurveGroup], title: &str, y: &YAxis) -> Result<St
             .label_font(("sans-serif", legend_size))
             .background_style(WHITE.mix(0.8))
             .border_style(BLACK)
-            .position(SeriesLabelPosition::LowerRight)
+            .position(if y.legend_upper_left {
+                SeriesLabelPosition::UpperLeft
+            } else {
+                SeriesLabelPosition::LowerRight
+            })
             .draw()
             .map_err(err)?;
         root.present().map_err(err)?;
