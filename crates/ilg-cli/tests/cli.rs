@@ -1250,6 +1250,27 @@ fn stack_ab_trains_a_first_interval() {
     }
     let table = text(&ilg(&["table", d]).stdout);
     assert!(table.contains("demonstrator=varied"), "{table}");
+    // The grasp-edge probe reads the newest checkpoint (replay, actor, critic).
+    let mut ckpts: Vec<PathBuf> = std::fs::read_dir(dir.join("checkpoints"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .collect();
+    ckpts.sort();
+    let py = std::env::var_os("ILG_STACK_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join("target/stack-venv/bin/python"));
+    let o = Command::new(py)
+        .arg("python/stack_grasp_probe.py")
+        .arg(ckpts.last().expect("a checkpoint"))
+        .current_dir(root())
+        .output()
+        .expect("runs the probe");
+    let out = text(&o.stdout);
+    assert!(o.status.success(), "{out}{}", text(&o.stderr));
+    assert!(
+        out.contains("edge steps written") && out.contains("critic C(s, pi(s)): illustrations"),
+        "{out}"
+    );
     let info = std::fs::read_to_string(dir.join("run.json")).unwrap();
     assert!(info.contains("\"demonstrator\": \"varied\""), "{info}");
     if std::env::var_os("ILG_STACK_NO_GL").is_none() {
