@@ -81,13 +81,11 @@ def main():
         sys.exit(f"stack_grasp_probe: edge0 has dims {dims}, not a Stack edge [55, 7]")
     h_actor = hidden_of(t["actor"].size, OBS, 2 * ACT)
     h_critic = hidden_of(t["critic0"].size, OBS + ACT, 1)
-    cap_state = json.loads(meta["edge0.replay.state"])
-    capacity, pos = cap_state[2], cap_state[4]
-    written = json.loads(meta["edge0.counters"])[0]
-    obs = t["replay.obs"].reshape(-1, OBS)
-    ep = t["replay.episode"]
-    filled = min(written, capacity)
-    obs, ep = obs[:filled], ep[:filled]
+    # The replay's state: (obs dim, act dim, capacity, rows held, next row to write, episode).
+    _, _, capacity, filled, head, _ = json.loads(meta["edge0.replay.state"])
+    written = json.loads(meta["edge0.counters"])[0]  # edge steps the learner has taken
+    obs = t["replay.obs"].reshape(-1, OBS)[:filled]
+    ep = t["replay.episode"][:filled]
     ex = t["examples"].reshape(-1, OBS)
 
     def policy(x):
@@ -107,7 +105,7 @@ def main():
         & (fingers > 0.035)
         & (fingers < 0.06)
     )
-    age = (pos - 1 - np.arange(filled)) % capacity
+    age = (head - 1 - np.arange(filled)) % capacity
     print(f"{args.checkpoint}: {written:,} edge steps written, replay holds {filled:,}; actor {h_actor}, critic {h_critic} units")
     print(f"collected episodes that grasped cube {args.cube} and lifted it >= {LIFT} m:")
     for lo in range(0, filled, 100_000):
