@@ -335,10 +335,13 @@ pub(crate) fn drive(
         bar.set_position(0);
         if let Ok(mut l) = last.lock() {
             *l = format!(
-                "; last: interval {} {} estimate {}",
+                "; last: interval {} {} estimate {}{}",
                 row.interval,
                 row.edge,
-                row.estimate.map_or("-".into(), |p| format!("{p:.2}"))
+                row.estimate.map_or("-".into(), |p| format!("{p:.2}")),
+                row.reached.map_or(String::new(), |r| format!(
+                    ", training episodes reaching it {r:.2}"
+                ))
             );
         }
     })?;
