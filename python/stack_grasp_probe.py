@@ -1,9 +1,10 @@
 #!/usr/bin/env python3
 """What a Stack run's grasp edge has collected, and what its critic makes of it.
 
-Reads one checkpoint of an `ilg train` run on a Stack task (the edge being trained is the
-checkpoint's `edge0` entry: the first edge of the run, `start -> grasp X`) and prints, from its
-replay buffer, actor and critics:
+Reads one checkpoint of an `ilg train` run on a Stack task (edge `--edge N` of the task file,
+0 by default: the first, `start -> grasp A` in the built-in tasks; it must have trained, since
+a checkpoint holds only edges with a learner) and prints, from its replay buffer, actor and
+critic:
 
   * per 100k edge steps written (the newest first), how many collected episodes grasped cube X
     and lifted it (its centre >= 0.841 m, i.e. its bottom >= 0.021 m above the 0.8 m table,
@@ -16,7 +17,7 @@ Observation layout: robosuite's 55-D Stack observation as `docs/stack.md` gives 
 position at 32-34, cube B's at 39-41, gripper-to-cube vectors at 46-48 / 49-51, finger
 positions at 28-29). Needs numpy only; `target/stack-venv/bin/python` has it.
 
-Usage: python/stack_grasp_probe.py RUN/checkpoints/ckpt-NNNNNN [--cube A|B]
+Usage: python/stack_grasp_probe.py RUN/checkpoints/ckpt-NNNNNN [--cube A|B] [--edge N]
 """
 
 import argparse
@@ -31,7 +32,7 @@ TABLE_TOP, LIFT = 0.8, 0.021
 HALF = 0.02  # half the cube side (0.04 m cubes)
 
 
-def load(path):
+def load(path, edge):
     with open(path, "rb") as f:
         n = struct.unpack("<Q", f.read(8))[0]
         header = json.loads(f.read(n))
@@ -45,8 +46,12 @@ def load(path):
             return np.frombuffer(f.read(e - s), dt).reshape(v["shape"])
 
         meta = json.loads(header["__metadata__"]["ilg"])
+        if f"edge{edge}.dims" not in meta:
+            sys.exit(f"stack_grasp_probe: {path} holds no learner of edge {edge} (edges: {meta.get('edges')})")
         keys = ["actor", "critic0", "examples", "replay.obs", "replay.episode"]
-        return meta, {k: get("edge0." + k) for k in keys}
+        return {k.split(".", 1)[1]: v for k, v in meta.items() if k.startswith(f"edge{edge}.")}, {
+            k: get(f"edge{edge}." + k) for k in keys
+        }
 
 
 def hidden_of(n_params, inp, out):
@@ -74,16 +79,17 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("checkpoint")
     ap.add_argument("--cube", choices=["A", "B"], default="A")
+    ap.add_argument("--edge", type=int, default=0)
     args = ap.parse_args()
-    meta, t = load(args.checkpoint + "/learner.safetensors")
-    dims = json.loads(meta["edge0.dims"])
+    meta, t = load(args.checkpoint + "/learner.safetensors", args.edge)
+    dims = json.loads(meta["dims"])
     if dims != [OBS, ACT]:
-        sys.exit(f"stack_grasp_probe: edge0 has dims {dims}, not a Stack edge [55, 7]")
+        sys.exit(f"stack_grasp_probe: edge {args.edge} has dims {dims}, not a Stack edge [55, 7]")
     h_actor = hidden_of(t["actor"].size, OBS, 2 * ACT)
     h_critic = hidden_of(t["critic0"].size, OBS + ACT, 1)
     # The replay's state: (obs dim, act dim, capacity, rows held, next row to write, episode).
-    _, _, capacity, filled, head, _ = json.loads(meta["edge0.replay.state"])
-    written = json.loads(meta["edge0.counters"])[0]  # edge steps the learner has taken
+    _, _, capacity, filled, head, _ = json.loads(meta["replay.state"])
+    written = json.loads(meta["counters"])[0]  # edge steps the learner has taken
     obs = t["replay.obs"].reshape(-1, OBS)[:filled]
     ep = t["replay.episode"][:filled]
     ex = t["examples"].reshape(-1, OBS)
