@@ -33,7 +33,11 @@ HALF = 0.02  # half the cube side (0.04 m cubes)
 
 
 def load(path, edge):
-    with open(path, "rb") as f:
+    try:
+        f = open(path, "rb")
+    except OSError as e:
+        sys.exit(f"stack_grasp_probe: {path}: {e.strerror} (a run keeps only its newest checkpoint)")
+    with f:
         n = struct.unpack("<Q", f.read(8))[0]
         header = json.loads(f.read(n))
         base = 8 + n
