@@ -2,8 +2,9 @@
 """What a Stack run's grasp edge has collected, and what its critic makes of it.
 
 Reads one checkpoint of an `ilg train` run on a Stack task (edge `--edge N` of the task file,
-0 by default: the first, `start -> grasp A` in the built-in tasks; it must have trained, since
-a checkpoint holds only edges with a learner) and prints, from its replay buffer, actor and
+0 by default: the first, `start -> grasp A` in StackAB and StackChoice, `start -> grasp B` in
+StackBA, with `--cube B`; it must have trained, since a checkpoint holds only edges with a
+learner) and prints, from its replay buffer, actor and
 critic:
 
   * per 100k edge steps written (the newest first), how many collected episodes grasped cube X
