@@ -168,6 +168,13 @@ pub(crate) fn parse_seeds(s: &str) -> Result<Vec<u64>> {
     ilg::sweep::parse_seeds(s).map_err(|e| anyhow::anyhow!("--seeds {e}"))
 }
 
+/// An interval's training reach for its summary line, after `sep` (empty without one).
+fn reached_text(row: &ilg::run::MetricsRow, sep: &str) -> String {
+    row.reached.map_or(String::new(), |r| {
+        format!("{sep}training episodes reaching it {r:.2}")
+    })
+}
+
 /// A profile's overrides for a task with the given planner settings.
 pub(crate) type Profile = fn(&ilg::planner::PlannerConfig) -> Vec<String>;
 
@@ -321,9 +328,7 @@ pub(crate) fn drive(
             row.interval,
             row.edge,
             row.estimate.map_or("-".into(), |p| format!("{p:.3}")),
-            row.reached.map_or(String::new(), |r| format!(
-                "  training episodes reaching it {r:.2}"
-            )),
+            reached_text(row, "  "),
             row.success_rate,
             row.env_steps,
             row.queries
@@ -339,9 +344,7 @@ pub(crate) fn drive(
                 row.interval,
                 row.edge,
                 row.estimate.map_or("-".into(), |p| format!("{p:.2}")),
-                row.reached.map_or(String::new(), |r| format!(
-                    ", training episodes reaching it {r:.2}"
-                ))
+                reached_text(row, ", ")
             );
         }
     })?;

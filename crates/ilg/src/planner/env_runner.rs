@@ -127,6 +127,7 @@ impl<E: Env, P: Policy> IntervalJob<'_, E, P> {
     /// Starts a training episode: reset, then the frozen prefix for its horizon. Returns the
     /// edge segment's first observation, or `None` once the interval or the budget is over.
     pub fn start_episode(&mut self) -> Option<&[f64]> {
+        // The previous episode ends here (counted once: t is 0 until the next edge step).
         self.reach.close(self.t);
         self.t = 0;
         if self.steps_left() == 0 {
@@ -149,7 +150,6 @@ impl<E: Env, P: Policy> IntervalJob<'_, E, P> {
             self.over = true;
             return None;
         }
-        self.t = 0;
         Some(&self.obs)
     }
 
