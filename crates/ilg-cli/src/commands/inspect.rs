@@ -167,7 +167,7 @@ fn expand_sweeps(runs: &[PathBuf]) -> Result<(Vec<PathBuf>, Vec<PathBuf>)> {
 
 /// `ilg graph`.
 pub fn graph(run: &Path, output: Option<PathBuf>) -> Result<ExitCode> {
-    let r = Run::open(run)?;
+    let r = Run::peek(run)?;
     let title = format!(
         "{} seed {}: the ILG after {} intervals",
         r.task.name,

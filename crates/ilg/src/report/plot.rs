@@ -485,7 +485,7 @@ pub fn graph_svg(g: &Ilg, planner: &Planner, title: &str) -> Result<String, Draw
 pub fn run_curve(dir: &Path) -> Result<LabelledCurve, RunError> {
     let mut online = match RunKind::read(dir)?.0 {
         RunKind::Hrm => crate::baseline::hrm_curve(dir)?,
-        RunKind::Ilg => Run::open(dir)?.curve(),
+        RunKind::Ilg => Run::peek(dir)?.curve(),
         RunKind::Bc | RunKind::Diffusion => {
             let s = crate::report::table::summarise(dir)?;
             let Some((success, _)) = s.success else {

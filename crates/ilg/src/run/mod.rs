@@ -248,6 +248,45 @@ struct RunState {
     elapsed_s: f64,
 }
 
+/// A run's record up to its latest checkpoint, without its world and learner ([`Run::peek`]).
+pub struct RunView {
+    /// The task (with overrides applied).
+    pub task: Task,
+    /// What was asked.
+    pub info: RunInfo,
+    /// The planner state.
+    pub planner: Planner,
+    /// Rows so far.
+    pub metrics: Vec<MetricsRow>,
+}
+
+impl RunView {
+    /// The run's learning curve, as [`Run::curve`].
+    pub fn curve(&self) -> LabelledCurve {
+        labelled_curve(&self.task, &self.info, &self.metrics)
+    }
+}
+
+/// A learning curve of whole-task success over env steps, labelled by task and overrides
+/// (`ilg plot`'s legend).
+fn labelled_curve(task: &Task, info: &RunInfo, metrics: &[MetricsRow]) -> LabelledCurve {
+    let label = if info.overrides.is_empty() {
+        format!("{} (the task file's settings)", task.name)
+    } else {
+        format!("{} {}", task.name, info.overrides.join(" "))
+    };
+    LabelledCurve {
+        task: task.name.clone(),
+        label,
+        curve: metrics
+            .iter()
+            .map(|m| (m.env_steps, m.success_rate))
+            .collect(),
+        offline: false,
+        unfinished: false,
+    }
+}
+
 /// A run in progress.
 pub struct Run {
     /// The task (with overrides applied).
@@ -401,22 +440,7 @@ impl Run {
 
     /// The run's learning curve, labelled by task and overrides (`ilg plot`'s legend).
     pub fn curve(&self) -> LabelledCurve {
-        let label = if self.info.overrides.is_empty() {
-            format!("{} (the task file's settings)", self.task.name)
-        } else {
-            format!("{} {}", self.task.name, self.info.overrides.join(" "))
-        };
-        LabelledCurve {
-            task: self.task.name.clone(),
-            label,
-            curve: self
-                .metrics
-                .iter()
-                .map(|m| (m.env_steps, m.success_rate))
-                .collect(),
-            offline: false,
-            unfinished: false,
-        }
+        labelled_curve(&self.task, &self.info, &self.metrics)
     }
 
     /// Opens the run in `dir` at its latest checkpoint (or at the start, if it has none and
@@ -430,6 +454,45 @@ impl Run {
             return Self::fresh(task, info, dir);
         };
         Self::open_at(task, info, dir, &ckpt)
+    }
+
+    /// What the run in `dir` has recorded up to its latest checkpoint (its settings, planner
+    /// and metrics), read without loading its world, learner or replay: what `ilg plot` and
+    /// `ilg graph` need, cheap for a Stack run whose checkpoint holds a replay of ~0.5 GB.
+    /// Only the checkpoint's state.json is checked against its manifest.
+    pub fn peek(dir: &Path) -> Result<RunView, RunError> {
+        let (task, info) = open_settings(dir)?;
+        let Some(ckpt) = latest_checkpoint(dir)? else {
+            if let Some(trained) = trained_without_checkpoint(dir) {
+                return Err(RunError::Dir(trained));
+            }
+            let planner = Planner::new(&task.ilg, &task.planner);
+            return Ok(RunView {
+                task,
+                info,
+                planner,
+                metrics: Vec::new(),
+            });
+        };
+        let state_path = ckpt.join("state.json");
+        if let Some(want) = read_manifest(&ckpt)?.get("state.json") {
+            check_sum(&state_path, want, "the checkpoint's manifest")?;
+        }
+        let state: RunState =
+            serde_json::from_str(&std::fs::read_to_string(&state_path).map_err(io(&state_path))?)
+                .map_err(|e| RunError::Dir(format!("{}: {e}", state_path.display())))?;
+        state.planner.check(&task.ilg).map_err(|why| {
+            RunError::Dir(format!(
+                "{}: {why}: the checkpoint is damaged",
+                state_path.display()
+            ))
+        })?;
+        Ok(RunView {
+            task,
+            info,
+            planner: state.planner,
+            metrics: state.metrics,
+        })
     }
 
     fn open_at(task: Task, info: RunInfo, dir: &Path, ckpt: &Path) -> Result<Self, RunError> {
@@ -1324,14 +1387,7 @@ fn file_sum(path: &Path) -> Result<FileSum, RunError> {
 
 /// Checks checkpoint `ckpt`'s files against its manifest, if it has one.
 fn verify_checkpoint(ckpt: &Path) -> Result<(), RunError> {
-    let path = ckpt.join(MANIFEST);
-    if !path.exists() {
-        return Ok(());
-    }
-    let text = std::fs::read_to_string(&path).map_err(io(&path))?;
-    let manifest: std::collections::BTreeMap<String, FileSum> = serde_json::from_str(&text)
-        .map_err(|e| RunError::Dir(format!("{}: damaged manifest: {e}", path.display())))?;
-    for (name, want) in &manifest {
+    for (name, want) in &read_manifest(ckpt)? {
         check_sum(&ckpt.join(name), want, "the checkpoint's manifest").map_err(|e| {
             RunError::Dir(format!(
                 "{e}; the run cannot continue from it (a copy of the run directory from before \
@@ -1340,6 +1396,17 @@ fn verify_checkpoint(ckpt: &Path) -> Result<(), RunError> {
         })?;
     }
     Ok(())
+}
+
+/// Checkpoint `ckpt`'s manifest (file name to size and CRC-32); empty if it has none.
+fn read_manifest(ckpt: &Path) -> Result<std::collections::BTreeMap<String, FileSum>, RunError> {
+    let path = ckpt.join(MANIFEST);
+    if !path.exists() {
+        return Ok(Default::default());
+    }
+    let text = std::fs::read_to_string(&path).map_err(io(&path))?;
+    serde_json::from_str(&text)
+        .map_err(|e| RunError::Dir(format!("{}: damaged manifest: {e}", path.display())))
 }
 
 /// The files every checkpoint directory holds.

@@ -595,3 +595,45 @@ fn a_metric_curve_is_the_column_the_run_recorded() {
     );
     std::fs::remove_dir_all(&d).ok();
 }
+
+/// `Run::peek` (what `ilg plot` and `ilg graph` read) gives the planner and curve `Run::open`
+/// does, without the learner: it reads a run whose learner file is damaged, which `Run::open`
+/// refuses; a damaged state.json is an error naming it.
+#[test]
+fn peeking_at_a_run_reads_its_record_without_its_learner() {
+    let d = tmp("peek");
+    let mut run = start(&d);
+    for _ in 0..2 {
+        run.step().unwrap().expect("the planner goes on");
+    }
+    drop(run);
+    let opened = Run::open(&d).unwrap();
+    let seen = Run::peek(&d).unwrap();
+    assert_eq!(seen.metrics.len(), 2);
+    assert_eq!(seen.curve().curve, opened.curve().curve);
+    assert_eq!(seen.curve().label, opened.curve().label);
+    assert_eq!(seen.planner, opened.planner);
+    drop(opened);
+    let ckpt = ilg::run::latest_checkpoint(&d).unwrap().unwrap();
+    let learner = ckpt.join("learner.safetensors");
+    let mut bytes = std::fs::read(&learner).unwrap();
+    let k = bytes.len() / 2;
+    bytes[k] ^= 0xff;
+    std::fs::write(&learner, &bytes).unwrap();
+    assert!(Run::open(&d).is_err(), "a damaged learner file is refused");
+    assert_eq!(Run::peek(&d).unwrap().metrics.len(), 2);
+    let state = ckpt.join("state.json");
+    let mut text = std::fs::read(&state).unwrap();
+    let k = text.len() / 2;
+    text[k] ^= 0x01;
+    std::fs::write(&state, &text).unwrap();
+    let err = Run::peek(&d)
+        .err()
+        .expect("a damaged state.json")
+        .to_string();
+    assert!(
+        err.contains("state.json") && err.contains("damaged"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&d).ok();
+}
