@@ -18,7 +18,15 @@ Observation layout: robosuite's 55-D Stack observation as `docs/stack.md` gives 
 position at 32-34, cube B's at 39-41, gripper-to-cube vectors at 46-48 / 49-51, finger
 positions at 28-29). Needs numpy only; `target/stack-venv/bin/python` has it.
 
+With `--held-out OTHER/checkpoints/ckpt-MMMMMM` (a run of the same task and seed with more
+illustrations, whose first ones are this run's: the teacher draws them in order), it also
+prints the critic's C on the other run's illustrations this run never saw, and how C on those
+moves when one observation group (joint angles, end-effector pose, cube quaternions, ...) is
+taken from the nearest of this run's own illustrations: which components the classifier's
+"looks like an illustration" rests on.
+
 Usage: python/stack_grasp_probe.py RUN/checkpoints/ckpt-NNNNNN [--cube A|B] [--edge N]
+       [--held-out OTHER/checkpoints/ckpt-MMMMMM]
 """
 
 import argparse
@@ -59,6 +67,36 @@ def load(path, edge):
         }
 
 
+# The 55-D observation's groups (docs/stack.md).
+GROUPS = {
+    "joint cos": (0, 7), "joint sin": (7, 14), "joint vel": (14, 21), "eef pos": (21, 24),
+    "eef quat": (24, 28), "fingers": (28, 30), "finger vel": (30, 32), "cube A pos": (32, 35),
+    "cube A quat": (35, 39), "cube B pos": (39, 42), "cube B quat": (42, 46),
+    "gripper to A": (46, 49), "gripper to B": (49, 52), "A to B": (52, 55),
+}
+
+
+def held_out(critic, ex, other):
+    """C on `other`'s illustrations not among `ex`, and with one group taken from `ex`."""
+    d = np.linalg.norm(other[:, None, :] - ex[None], axis=2)
+    held = other[d.min(1) > 1e-6]
+    if not len(held):
+        print("held-out illustrations: none (the other run's illustrations are all this run's)")
+        return
+    base = critic(held)
+    print(f"critic C on {len(held)} held-out illustrations: mean {base.mean():.3f}, median {np.median(base):.3f} "
+          f"(this run's own {len(ex)}: {critic(ex).mean():.3f})")
+    print("  with one group taken from the nearest own illustration (nearest in the other groups):")
+    for name, spans in [(k, [v]) for k, v in GROUPS.items()] + [("cube A+B quats", [(35, 39), (42, 46)])]:
+        keep = np.ones(OBS, bool)
+        for lo, hi in spans:
+            keep[lo:hi] = False
+        nn = np.linalg.norm((held[:, None, :] - ex[None])[:, :, keep], axis=2).argmin(1)
+        x = held.copy()
+        x[:, ~keep] = ex[nn][:, ~keep]
+        print(f"    {name:15s} {critic(x).mean():.3f}")
+
+
 def hidden_of(n_params, inp, out):
     # inp*h + h + h*h + h + h*out + out = n  =>  h^2 + (inp + out + 2) h + out - n = 0
     b = inp + out + 2
@@ -85,6 +123,7 @@ def main():
     ap.add_argument("checkpoint")
     ap.add_argument("--cube", choices=["A", "B"], default="A")
     ap.add_argument("--edge", type=int, default=0)
+    ap.add_argument("--held-out", metavar="CKPT", help="a checkpoint of a run with more illustrations")
     args = ap.parse_args()
     meta, t = load(args.checkpoint + "/learner.safetensors", args.edge)
     dims = json.loads(meta["dims"])
@@ -136,6 +175,9 @@ def main():
         print(f"  for scale: an illustration's nearest other illustration, median L2 {np.median(gaps):.2f}")
     else:
         print(", no collected grasps")
+    if args.held_out:
+        _, other = load(args.held_out + "/learner.safetensors", args.edge)
+        held_out(critic, ex, other["examples"].reshape(-1, OBS))
 
 
 if __name__ == "__main__":

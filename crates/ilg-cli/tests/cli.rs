@@ -1259,16 +1259,21 @@ fn stack_ab_trains_a_first_interval() {
     let py = std::env::var_os("ILG_STACK_PYTHON")
         .map(PathBuf::from)
         .unwrap_or_else(|| root().join("target/stack-venv/bin/python"));
+    let newest = ckpts.last().expect("a checkpoint");
     let o = Command::new(py)
         .arg("python/stack_grasp_probe.py")
-        .arg(ckpts.last().expect("a checkpoint"))
+        .arg(newest)
+        .arg("--held-out")
+        .arg(newest)
         .current_dir(root())
         .output()
         .expect("runs the probe");
     let out = text(&o.stdout);
     assert!(o.status.success(), "{out}{}", text(&o.stderr));
     assert!(
-        out.contains("edge steps written") && out.contains("critic C(s, pi(s)): illustrations"),
+        out.contains("edge steps written")
+            && out.contains("critic C(s, pi(s)): illustrations")
+            && out.contains("held-out illustrations: none"),
         "{out}"
     );
     let info = std::fs::read_to_string(dir.join("run.json")).unwrap();

@@ -168,6 +168,12 @@ pub struct StackSpec {
     /// Half-width of the x range the cubes are drawn from, metres (App. E.1: 0.2).
     #[serde(default = "StackSpec::default_range")]
     pub x_range: f64,
+    /// Each cube's yaw at reset is drawn uniform in [0, yaw_range) radians (default 2π,
+    /// robosuite's `UniformRandomSampler` with `rotation=None`; the paper is silent). A cube
+    /// looks the same turned by a quarter turn, so π/2 gives the same physical resets with a
+    /// quarter of the spread in the cube quaternions the learner observes; 0 turns no cube.
+    #[serde(default = "StackSpec::default_yaw")]
+    pub yaw_range: f64,
     /// How the simulated teacher reads a grasp landmark (default: bottom face).
     #[serde(default)]
     pub grasp_rule: GraspRule,
@@ -185,6 +191,7 @@ impl Default for StackSpec {
             cube_size: Self::default_cube(),
             min_separation: Self::default_sep(),
             x_range: Self::default_range(),
+            yaw_range: Self::default_yaw(),
             grasp_rule: GraspRule::default(),
             demonstrator: Demonstrator::default(),
         }
@@ -200,5 +207,8 @@ impl StackSpec {
     }
     fn default_range() -> f64 {
         0.2
+    }
+    fn default_yaw() -> f64 {
+        std::f64::consts::TAU
     }
 }

@@ -94,6 +94,12 @@ pub fn check_env(env: &EnvSpec) -> Result<(), String> {
             if !(s.cube_size > 0.0 && s.x_range > 0.0 && s.min_separation >= 0.0) {
                 return Err("cube_size and x_range must be > 0, min_separation ≥ 0".into());
             }
+            if !(0.0..=std::f64::consts::TAU).contains(&s.yaw_range) {
+                return Err(format!(
+                    "yaw_range {} must be between 0 and 2π (6.283185307179586) radians",
+                    s.yaw_range
+                ));
+            }
             if s.min_separation >= 2.0 * s.x_range {
                 return Err(format!(
                     "min_separation {} cannot be met inside ±x_range {}",

@@ -45,9 +45,10 @@ impl Task {
             }
             Some(EnvSpec::RobosuiteStack(st)) => {
                 format!(
-                    "robosuite-stack (outward_view {}, {} demonstrator)",
+                    "robosuite-stack (outward_view {}, {} demonstrator, cube yaw in [0, {:.4}) rad)",
                     st.outward_view,
-                    st.demonstrator.name()
+                    st.demonstrator.name(),
+                    st.yaw_range
                 )
             }
             Some(EnvSpec::Gymnasium(g)) => {

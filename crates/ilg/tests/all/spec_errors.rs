@@ -517,6 +517,27 @@ fn stack_demonstrator_is_varied_unless_fixed_is_asked() {
         line_of(&src, "wobbly"),
         &["wobbly", "varied", "fixed"],
     );
+    // The cubes' yaw range: robosuite's full turn unless asked, within [0, 2π].
+    let yaw = |src: &str| match Task::parse(Path::new("good.toml"), src).expect("valid").env {
+        Some(EnvSpec::RobosuiteStack(s)) => s.yaw_range,
+        other => panic!("not a Stack env: {other:?}"),
+    };
+    assert_eq!(yaw(&stack("")), std::f64::consts::TAU);
+    assert_eq!(
+        yaw(&stack("yaw_range = 1.5707963267948966\n")),
+        1.5707963267948966
+    );
+    assert_eq!(yaw(&stack("yaw_range = 0.0\n")), 0.0);
+    for bad in ["7.0", "-0.5", "nan", "inf"] {
+        let src = stack(&format!("yaw_range = {bad}\n"));
+        let e = errors(&src);
+        assert_eq!(e.0.len(), 1, "{bad}: {e}");
+        let shown = e.0[0].to_string();
+        assert!(
+            shown.contains("yaw_range") && shown.contains("2π"),
+            "{bad}: {shown}"
+        );
+    }
 }
 
 /// Fuzzing the sweep-file planner: mutations of `examples/sweep.toml` (its task files resolved

@@ -520,3 +520,51 @@ fn hrm_runs_on_stack_ab_with_robosuites_staged_rewards() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `yaw_range`: the cubes' yaw at reset is drawn in [0, yaw_range), the rest of the reset
+/// (arm, cube x) is the default's for the same seed; at 0 no cube is turned; the demonstrator
+/// still stacks with a quarter-turn range (a cube looks the same turned by π/2).
+#[test]
+fn the_yaw_range_bounds_the_cubes_turn_and_leaves_the_rest_of_the_reset() {
+    let full = env(false);
+    let with_range = |r: f64| {
+        StackEnv::new(
+            full.scene().clone(),
+            StackSpec {
+                yaw_range: r,
+                ..full.spec().clone()
+            },
+        )
+    };
+    let quarter = std::f64::consts::FRAC_PI_2;
+    let (mut a, mut b, mut z) = (full.clone(), with_range(quarter), with_range(0.0));
+    let mut obs = vec![0.0; 55];
+    let mut widest: f64 = 0.0;
+    for seed in 0..200 {
+        a.reset(seed, &mut obs);
+        b.reset(seed, &mut obs);
+        z.reset(seed, &mut obs);
+        let (qa, qb, qz) = (a.data().qpos(), b.data().qpos(), z.data().qpos());
+        for c in [9, 16] {
+            let yaw = (2.0 * qb[c + 6].atan2(qb[c + 3])).rem_euclid(std::f64::consts::TAU);
+            assert!(yaw < quarter, "seed {seed}: yaw {yaw} outside [0, π/2)");
+            widest = widest.max(yaw);
+            assert_eq!(&qz[c + 3..c + 7], &[1.0, 0.0, 0.0, 0.0], "seed {seed}");
+            assert_eq!(qa[c], qb[c], "seed {seed}: the cube's x");
+            assert_eq!(qa[c], qz[c], "seed {seed}: the cube's x");
+        }
+        assert_eq!(&qa[..7], &qb[..7], "seed {seed}: the arm");
+    }
+    assert!(widest > 0.9 * quarter, "yaws up to {widest} only");
+    let mut b = with_range(quarter);
+    let ok = (0..10)
+        .filter(|&k| {
+            let mut any = false;
+            demonstrate(&mut b, Goal::Stack(0), 40 + k, DEMO_STEPS, |_, t, _| {
+                any |= Goal::Stack(0).reached(t)
+            });
+            any
+        })
+        .count();
+    assert!(ok >= 9, "{ok} of 10 demonstrations stacked A on B");
+}

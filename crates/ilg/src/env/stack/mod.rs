@@ -492,7 +492,11 @@ impl Env for StackEnv {
         q[..ARM].copy_from_slice(&arm);
         q[7..9].copy_from_slice(&FINGERS0);
         for (c, x) in xs.iter().enumerate() {
-            let yaw: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+            let yaw: f64 = if self.spec.yaw_range > 0.0 {
+                rng.random_range(0.0..self.spec.yaw_range)
+            } else {
+                0.0
+            };
             let at = 9 + 7 * c;
             q[at..at + 7].copy_from_slice(&[
                 *x,
