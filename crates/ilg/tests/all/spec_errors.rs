@@ -525,7 +525,7 @@ fn stack_demonstrator_is_varied_unless_fixed_is_asked() {
     assert_eq!(yaw(&stack("")), std::f64::consts::TAU);
     assert_eq!(
         yaw(&stack("yaw_range = 1.5707963267948966\n")),
-        1.5707963267948966
+        std::f64::consts::FRAC_PI_2
     );
     assert_eq!(yaw(&stack("yaw_range = 0.0\n")), 0.0);
     for bad in ["7.0", "-0.5", "nan", "inf"] {
