@@ -302,9 +302,23 @@ pub struct Run {
     /// Rows so far.
     pub metrics: Vec<MetricsRow>,
     last_eval: Option<EvalResult>,
+    /// What `last_eval` evaluated, when an interval's evaluation made it: the next interval
+    /// reuses the result while the final path policy is unchanged (the evaluation is a pure
+    /// function of it: fixed reset seeds, the deterministic policy, the world's own env).
+    evaluated: Option<EvalKey>,
     elapsed_before: f64,
     started: Instant,
     lock: Option<dir::RunLock>,
+}
+
+/// A final path policy as evaluated: its final vertex and edges, each segment's actor
+/// (widths, parameters) and horizon, and the rollouts.
+#[derive(Debug, Clone, PartialEq)]
+struct EvalKey {
+    vertex: VertexId,
+    path: Vec<EdgeId>,
+    segments: Vec<(Vec<usize>, Vec<f32>, usize)>,
+    episodes: usize,
 }
 
 fn world(task: &Task) -> Result<World, RunError> {
@@ -423,6 +437,7 @@ impl Run {
             planner,
             metrics: Vec::new(),
             last_eval: None,
+            evaluated: None,
             elapsed_before: 0.0,
             started: Instant::now(),
             lock: None,
@@ -554,6 +569,7 @@ impl Run {
             planner: state.planner,
             metrics: state.metrics,
             last_eval: state.last_eval,
+            evaluated: None,
             elapsed_before: state.elapsed_s,
             started: Instant::now(),
             lock: None,
@@ -630,7 +646,12 @@ impl Run {
         let Some(rec) = self.planner.step(g, cfg, &mut self.runner)?.cloned() else {
             return Ok(None);
         };
-        self.last_eval = self.evaluate(self.info.header.eval_episodes);
+        let episodes = self.info.header.eval_episodes;
+        let key = self.eval_key(episodes);
+        if key.is_none() || key != self.evaluated {
+            self.last_eval = self.evaluate(episodes);
+            self.evaluated = key;
+        }
         let edge_state = self.runner.learner.edges.get(&rec.edge);
         let metric = |name: &str| {
             edge_state.and_then(|s| s.last.iter().find(|(n, _)| *n == name).map(|(_, v)| *v))
@@ -685,6 +706,22 @@ impl Run {
     fn final_policy(&self) -> Option<(VertexId, &PathPolicy<RcePolicy>)> {
         let f = self.planner.state.best_final(&self.task.ilg)?;
         Some((f, self.runner.policies[f].as_ref()?))
+    }
+
+    /// What [`Run::evaluate`] would evaluate now over `episodes` rollouts (None: no final
+    /// path policy yet).
+    fn eval_key(&self, episodes: usize) -> Option<EvalKey> {
+        let (f, policy) = self.final_policy()?;
+        Some(EvalKey {
+            vertex: f,
+            path: self.planner.state.path[f].clone()?,
+            segments: policy
+                .segments
+                .iter()
+                .map(|(p, h)| (p.actor.sizes.clone(), p.actor.params.clone(), *h))
+                .collect(),
+            episodes,
+        })
     }
 
     /// Any-time whole-task success of the current final path policy over `episodes` rollouts.

@@ -637,3 +637,53 @@ fn peeking_at_a_run_reads_its_record_without_its_learner() {
     );
     std::fs::remove_dir_all(&d).ok();
 }
+
+/// An interval whose final path policy is the previous interval's reuses that evaluation: every
+/// row's whole-task success equals a fresh evaluation of the run's final policy then. NEAR
+/// with success_threshold 1 goes on after its final is reached (an estimate never exceeds 1),
+/// so it has intervals in which the final policy did not change, where the reuse happens.
+#[test]
+fn an_unchanged_final_policy_is_not_evaluated_again_and_its_success_is_the_same() {
+    let d = tmp("eval-reuse");
+    // NEAR's corridor made longer, with a landmark C beyond B: after A -> B is learned the
+    // path policy to C is adopted with its first estimate above 0, and intervals that do not
+    // beat it keep it; success_threshold 1 keeps the run going (an estimate never exceeds 1).
+    let src = NEAR
+        .replace("\"#....#\"", "\"#......#\"")
+        .replace("\"######\"", "\"########\"")
+        .replace(
+            "[[ilg.edge]]",
+            "[[ilg.vertex]]\nname = \"C\"\nlandmark = { cell = [1, 5] }\n\n\
+             [[ilg.edge]]\nfrom = \"B\"\nto = \"C\"\n\n[[ilg.edge]]",
+        )
+        .replace(
+            "[planner]\n",
+            "[planner]\nsuccess_threshold = 1.0\nestimation_queries = 30\nintervals_limit = 6\n",
+        )
+        .replace("budget_steps = 24000", "budget_steps = 60000");
+    let task = Task::parse(Path::new("near.toml"), &src).unwrap();
+    let info = start_info(&task);
+    let mut run = Run::create(task, &src, info, &d).unwrap();
+    let params = |r: &Run| {
+        r.shown_policy(None).ok().and_then(|(p, what)| {
+            (what == "the final path policy").then(|| {
+                p.segments
+                    .iter()
+                    .map(|(s, h)| (s.actor.params.clone(), *h))
+                    .collect::<Vec<_>>()
+            })
+        })
+    };
+    let (mut before, mut unchanged) = (None, 0);
+    while let Some(row) = run.step().unwrap() {
+        let now = params(&run);
+        if now.is_some() && now == before {
+            unchanged += 1;
+        }
+        let fresh = run.evaluate(5).map_or(0.0, |e| e.success_rate);
+        assert_eq!(row.success_rate, fresh, "interval {}", row.interval);
+        before = now;
+    }
+    assert!(unchanged >= 1, "no interval kept the previous final policy");
+    std::fs::remove_dir_all(&d).ok();
+}
