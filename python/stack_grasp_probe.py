@@ -18,9 +18,10 @@ Observation layout: robosuite's 55-D Stack observation as `docs/stack.md` gives 
 position at 32-34, cube B's at 39-41, gripper-to-cube vectors at 46-48 / 49-51, finger
 positions at 28-29). Needs numpy only; `target/stack-venv/bin/python` has it.
 
-With `--held-out OTHER/checkpoints/ckpt-MMMMMM` (a run of the same task and seed with more
-illustrations, whose first ones are this run's: the teacher draws them in order), it also
-prints the critic's C on the other run's illustrations this run never saw, and how C on those
+With `--held-out OTHER/checkpoints/ckpt-MMMMMM` (another run of the same task: of the same
+seed with more illustrations, whose first ones are this run's since the teacher draws them in
+order, or of another seed, which shares none), it also prints the critic's C on the other
+run's illustrations of the edge's landmark that this run never saw, and how C on those
 moves when one observation group (joint angles, end-effector pose, cube quaternions, ...) is
 taken from the nearest of this run's own illustrations: which components the classifier's
 "looks like an illustration" rests on.
