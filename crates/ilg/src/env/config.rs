@@ -170,8 +170,8 @@ pub struct StackSpec {
     pub x_range: f64,
     /// Each cube's yaw at reset is drawn uniform in [0, yaw_range) radians (default 2π,
     /// robosuite's `UniformRandomSampler` with `rotation=None`; the paper is silent). A cube
-    /// looks the same turned by a quarter turn, so π/2 gives the same physical resets with a
-    /// quarter of the spread in the cube quaternions the learner observes; 0 turns no cube.
+    /// looks the same turned by a quarter turn, so π/2 gives the same physical resets with the
+    /// cube quaternions the learner observes on a quarter of the arc; 0 turns no cube.
     #[serde(default = "StackSpec::default_yaw")]
     pub yaw_range: f64,
     /// How the simulated teacher reads a grasp landmark (default: bottom face).

@@ -493,15 +493,7 @@ impl Run {
         if let Some(want) = read_manifest(&ckpt)?.get("state.json") {
             check_sum(&state_path, want, "the checkpoint's manifest")?;
         }
-        let state: RunState =
-            serde_json::from_str(&std::fs::read_to_string(&state_path).map_err(io(&state_path))?)
-                .map_err(|e| RunError::Dir(format!("{}: {e}", state_path.display())))?;
-        state.planner.check(&task.ilg).map_err(|why| {
-            RunError::Dir(format!(
-                "{}: {why}: the checkpoint is damaged",
-                state_path.display()
-            ))
-        })?;
+        let state = read_state(&state_path, &task)?;
         Ok(RunView {
             task,
             info,
@@ -517,16 +509,8 @@ impl Run {
             .teacher(&task, info.header.seed)
             .map_err(RunError::World)?;
         let state_path = ckpt.join("state.json");
-        let state: RunState =
-            serde_json::from_str(&std::fs::read_to_string(&state_path).map_err(io(&state_path))?)
-                .map_err(|e| RunError::Dir(format!("{}: {e}", state_path.display())))?;
-        let damaged = |why: String| {
-            RunError::Dir(format!(
-                "{}: {why}: the checkpoint is damaged",
-                state_path.display()
-            ))
-        };
-        state.planner.check(&task.ilg).map_err(damaged)?;
+        let state = read_state(&state_path, &task)?;
+        let damaged = |why: String| damaged_state(&state_path, &why);
         if state.policy_horizons.len() != task.ilg.len() {
             return Err(damaged(format!(
                 "{} policies for a graph of {} vertices",
@@ -1433,6 +1417,26 @@ fn verify_checkpoint(ckpt: &Path) -> Result<(), RunError> {
         })?;
     }
     Ok(())
+}
+
+/// A checkpoint's state.json, its planner checked against the task's graph.
+fn read_state(state_path: &Path, task: &Task) -> Result<RunState, RunError> {
+    let state: RunState =
+        serde_json::from_str(&std::fs::read_to_string(state_path).map_err(io(state_path))?)
+            .map_err(|e| RunError::Dir(format!("{}: {e}", state_path.display())))?;
+    state
+        .planner
+        .check(&task.ilg)
+        .map_err(|why| damaged_state(state_path, &why))?;
+    Ok(state)
+}
+
+/// "state.json: why: the checkpoint is damaged".
+fn damaged_state(state_path: &Path, why: &str) -> RunError {
+    RunError::Dir(format!(
+        "{}: {why}: the checkpoint is damaged",
+        state_path.display()
+    ))
 }
 
 /// Checkpoint `ckpt`'s manifest (file name to size and CRC-32); empty if it has none.
