@@ -15,6 +15,7 @@ pub use crate::run::CurvePoint;
 use crate::run::{LabelledCurve, Run, RunError, RunKind};
 
 /// One configuration's runs (one per seed): (label, points of each run).
+#[derive(Debug, Clone)]
 pub struct CurveGroup {
     /// Legend label.
     pub label: String,
@@ -84,6 +85,35 @@ fn at(rows: &[CurvePoint], x: f64, unfinished: bool, before_first: Option<f64>) 
     }
 }
 
+/// The legend's labels: with two groups or more, the `key=value` settings every group's label
+/// has are left out of each (and returned, in the first label's order, for one line under the
+/// plot), so that a legend of runs with long shared overrides names what differs.
+fn legend_labels(groups: &[CurveGroup]) -> (Vec<String>, Vec<String>) {
+    let tokens: Vec<Vec<&str>> = groups
+        .iter()
+        .map(|g| g.label.split(' ').collect())
+        .collect();
+    let common: Vec<String> = match tokens.split_first() {
+        Some((first, rest)) if !rest.is_empty() => first
+            .iter()
+            .filter(|t| t.contains('=') && rest.iter().all(|r| r.contains(t)))
+            .map(|t| t.to_string())
+            .collect(),
+        _ => Vec::new(),
+    };
+    let shown = tokens
+        .iter()
+        .map(|ts| {
+            ts.iter()
+                .filter(|t| !common.iter().any(|c| c == *t))
+                .copied()
+                .collect::<Vec<_>>()
+                .join(" ")
+        })
+        .collect();
+    (shown, common)
+}
+
 /// Whole-task success curves as SVG text ([`curves_svg_on`] with [`YAxis::success`]).
 pub fn curves_svg(groups: &[CurveGroup], title: &str) -> Result<String, DrawError> {
     curves_svg_on(groups, title, &YAxis::success())
@@ -144,6 +174,15 @@ pub fn curves_svg_on(groups: &[CurveGroup], title: &str, y: &YAxis) -> Result<St
             .draw()
             .map_err(err)?;
         let grid: Vec<f64> = (0..=200).map(|i| x_max * i as f64 / 200.0).collect();
+        let (shown, common) = legend_labels(groups);
+        if !common.is_empty() {
+            let mut line = format!("every curve: {}", common.join(" "));
+            if line.chars().count() > 170 {
+                line = line.chars().take(169).collect::<String>() + "…";
+            }
+            root.draw(&Text::new(line, (15, 488), ("sans-serif", 9)))
+                .map_err(err)?;
+        }
         for (k, g) in groups.iter().enumerate() {
             let colour = Palette99::pick(k);
             if g.offline {
@@ -195,7 +234,7 @@ pub fn curves_svg_on(groups: &[CurveGroup], title: &str, y: &YAxis) -> Result<St
             let running = g.unfinished.iter().filter(|&&u| u).count();
             let label = format!(
                 "{} ({} seed{}{}{})",
-                g.label,
+                shown[k],
                 g.runs.len(),
                 if g.runs.len() == 1 { "" } else { "s" },
                 if g.runs.len() > 1 {
@@ -222,9 +261,9 @@ pub fn curves_svg_on(groups: &[CurveGroup], title: &str, y: &YAxis) -> Result<St
         }
         // Long labels (settings of several runs) in a smaller font, so that the legend box
         // fits the plot's width (~0.5 font sizes per character as drawn; the suffix ~45 characters).
-        let longest = groups
+        let longest = shown
             .iter()
-            .map(|g| g.label.chars().count() + 45)
+            .map(|l| l.chars().count() + 45)
             .max()
             .unwrap_or(1);
         let legend_size = (12.0f64).min(680.0 / (0.5 * longest as f64)).max(7.0);
@@ -634,6 +673,32 @@ mod tests {
             })
             .collect();
         assert!(counts.contains(&15) && counts.contains(&201), "{counts:?}");
+    }
+
+    /// Settings every curve shares go under the plot once; the legend names what differs.
+    #[test]
+    fn shared_settings_leave_the_legend_for_one_line_under_the_plot() {
+        let a = group(
+            "StackAB hidden=64 ill=10 limit=500 (resume)",
+            vec![vec![(10, 0.1)]],
+            false,
+        );
+        let b = group(
+            "StackAB hidden=64 ill=50 limit=500",
+            vec![vec![(10, 0.2)]],
+            false,
+        );
+        let (shown, common) = legend_labels(&[a.clone(), b.clone()]);
+        assert_eq!(common, ["hidden=64", "limit=500"]);
+        assert_eq!(shown, ["StackAB ill=10 (resume)", "StackAB ill=50"]);
+        let svg = curves_svg(&[a.clone(), b], "t").unwrap();
+        assert!(svg.contains("every curve: hidden=64 limit=500"), "{svg}");
+        assert!(svg.contains("StackAB ill=10 (resume) (1 seed)"), "{svg}");
+        // One group: its label as it is, no line under the plot.
+        let (shown, common) = legend_labels(std::slice::from_ref(&a));
+        assert!(common.is_empty());
+        assert_eq!(shown, std::slice::from_ref(&a.label));
+        assert!(!curves_svg(&[a], "t").unwrap().contains("every curve"));
     }
 
     /// Offline runs are level lines over the env-step range of the others (their one point at
