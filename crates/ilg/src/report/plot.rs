@@ -101,7 +101,7 @@ fn legend_labels(groups: &[CurveGroup]) -> (Vec<String>, Vec<String>) {
             .collect(),
         _ => Vec::new(),
     };
-    let shown = tokens
+    let shown: Vec<String> = tokens
         .iter()
         .map(|ts| {
             ts.iter()
@@ -111,6 +111,10 @@ fn legend_labels(groups: &[CurveGroup]) -> (Vec<String>, Vec<String>) {
                 .join(" ")
         })
         .collect();
+    // Labels that were only shared settings stay whole.
+    if shown.iter().any(|l| l.trim().is_empty()) {
+        return (groups.iter().map(|g| g.label.clone()).collect(), Vec::new());
+    }
     (shown, common)
 }
 
@@ -699,6 +703,11 @@ mod tests {
         assert!(common.is_empty());
         assert_eq!(shown, std::slice::from_ref(&a.label));
         assert!(!curves_svg(&[a], "t").unwrap().contains("every curve"));
+        // Labels that are nothing but shared settings are kept whole.
+        let (c, d) = (group("x=1", vec![], false), group("x=1 y=2", vec![], false));
+        let (shown, common) = legend_labels(&[c, d]);
+        assert!(common.is_empty());
+        assert_eq!(shown, ["x=1", "x=1 y=2"]);
     }
 
     /// Offline runs are level lines over the env-step range of the others (their one point at
