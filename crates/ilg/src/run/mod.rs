@@ -815,6 +815,8 @@ impl Run {
     pub fn finish(&mut self, final_episodes: usize) -> Result<RunResult, RunError> {
         if final_episodes > 0 {
             self.last_eval = self.evaluate(final_episodes).or(self.last_eval.take());
+            // last_eval is no longer the per-interval evaluation `evaluated` describes.
+            self.evaluated = None;
         }
         let g = &self.task.ilg;
         let outcome = self.planner.outcome(g);

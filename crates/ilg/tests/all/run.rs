@@ -615,18 +615,18 @@ fn peeking_at_a_run_reads_its_record_without_its_learner() {
     assert_eq!(seen.planner, opened.planner);
     drop(opened);
     let ckpt = ilg::run::latest_checkpoint(&d).unwrap().unwrap();
-    let learner = ckpt.join("learner.safetensors");
-    let mut bytes = std::fs::read(&learner).unwrap();
-    let k = bytes.len() / 2;
-    bytes[k] ^= 0xff;
-    std::fs::write(&learner, &bytes).unwrap();
+    // Flips bits of the middle byte of a checkpoint file.
+    let damage = |name: &str, bits: u8| {
+        let path = ckpt.join(name);
+        let mut bytes = std::fs::read(&path).unwrap();
+        let k = bytes.len() / 2;
+        bytes[k] ^= bits;
+        std::fs::write(&path, &bytes).unwrap();
+    };
+    damage("learner.safetensors", 0xff);
     assert!(Run::open(&d).is_err(), "a damaged learner file is refused");
     assert_eq!(Run::peek(&d).unwrap().metrics.len(), 2);
-    let state = ckpt.join("state.json");
-    let mut text = std::fs::read(&state).unwrap();
-    let k = text.len() / 2;
-    text[k] ^= 0x01;
-    std::fs::write(&state, &text).unwrap();
+    damage("state.json", 0x01);
     let err = Run::peek(&d)
         .err()
         .expect("a damaged state.json")
