@@ -9,6 +9,11 @@
 //! StackBA (B on A) and StackChoice (either), and the step each reading of the grasp rule
 //! first fires on its pick-ups; JSON.
 //!
+//! `stack_steps hold RUN [EPISODES]` — where a StackAB run's path policy through its last
+//! trained edge ends: per rollout (from the evaluation's reset seeds) the step `stack` is
+//! first reached and whether it still holds at the path's horizon (what the estimate's query
+//! asks) and later; of the rollouts that do not hold, what the cubes and the gripper are doing.
+//!
 //! `stack_steps visible EPISODES OUT.json` — qpos and the outward camera's verdict (cube A /
 //! cube B visible) after every step of Outwardview demonstrations, for the occlusion test.
 
@@ -165,6 +170,145 @@ fn visible(episodes: u64, out: &str) {
     std::fs::write(out, json.to_string()).expect("write");
 }
 
+/// `shots N`: N StackAB demonstrations' states at the first stacked step, at the step a stack
+/// illustration shows (the gripper open) and at their end.
+fn shots(n: u64) {
+    let mut e = env(false);
+    for k in 0..n {
+        let mut rows = Vec::new();
+        let mut step = 0;
+        let first = demonstrate(
+            &mut e,
+            Goal::Stack(0),
+            5000 + k,
+            DEMO_STEPS,
+            |obs, truth, _| {
+                rows.push((
+                    step,
+                    truth.stacked(0),
+                    truth.grasped[0],
+                    obs[28] - obs[29],
+                    obs[46..49].to_vec(),
+                ));
+                step += 1;
+            },
+        );
+        let show = |t: usize| {
+            let (s, st, g, f, d) = &rows[t];
+            format!(
+                "t {s} stacked {st} grasped {g} fingers {f:.3} A-eef {:.3},{:.3},{:.3}",
+                d[0], d[1], d[2]
+            )
+        };
+        let stacked = rows.iter().filter(|r| r.1).count();
+        match first {
+            Some(t) => {
+                let shown = rows
+                    .iter()
+                    .position(|r| r.1 && r.3 >= ilg::teacher::stack::RELEASED_GAP);
+                println!(
+                    "{k}: first [{}] illustrated [{}] end [{}] stacked steps {stacked}",
+                    show(t),
+                    shown.map_or("none".into(), show),
+                    show(DEMO_STEPS)
+                )
+            }
+            None => println!("{k}: never stacked"),
+        }
+    }
+}
+
+/// `hold`: see the module's doc.
+fn hold(dir: &str, n: u64) {
+    let run = ilg::run::Run::open(std::path::Path::new(dir)).unwrap_or_else(|e| {
+        eprintln!("{dir}: {e}");
+        std::process::exit(2)
+    });
+    let (policy, what) = run.shown_policy(None).unwrap_or_else(|e| {
+        eprintln!("{dir}: {e}");
+        std::process::exit(2)
+    });
+    let ilg::env::any::AnyEnv::Stack(env) = &run.world().env else {
+        eprintln!("{dir}: not a Stack run");
+        std::process::exit(2)
+    };
+    let mut env = (**env).clone();
+    let horizons: Vec<usize> = policy.segments.iter().map(|(_, h)| *h).collect();
+    let h = policy.horizon();
+    let eval_h = run.world().eval_horizon;
+    let steps = h.max(eval_h);
+    println!("{dir}: {what}; segment horizons {horizons:?} (sum {h}), evaluation horizon {eval_h}");
+    // Per step: rollouts stacked then; per rollout: first stacked step.
+    let mut stacked_at = vec![0usize; steps + 1];
+    let mut first: Vec<Option<usize>> = Vec::new();
+    let mut ends = std::collections::BTreeMap::<&str, usize>::new();
+    let mut grip_end = Vec::new();
+    for k in 0..n {
+        let r = env.record(ilg::run::EVAL_SEED + k, steps, |t, _, obs, act| {
+            policy.act(t, obs, act)
+        });
+        for (t, s) in r.truth.iter().enumerate() {
+            stacked_at[t] += usize::from(s.stacked(0));
+        }
+        first.push(r.truth.iter().position(|s| s.stacked(0)));
+        let s = r.truth[h];
+        let on_b = s.touching && s.cube[0][2] > ilg::env::cubes::TABLE_TOP + 0.04;
+        let why = match (
+            s.stacked(0),
+            s.grasped[0],
+            on_b,
+            s.lifted(0, GraspRule::Bottom),
+        ) {
+            (true, ..) => "stacked",
+            (false, true, true, _) => "A gripped, resting on B",
+            (false, true, false, true) => "A gripped in the air",
+            (false, true, false, false) => "A gripped, low",
+            (false, false, _, true) => "A free, up but not on B",
+            (false, false, _, false) => "A free, on the table",
+        };
+        *ends.entry(why).or_default() += 1;
+        grip_end.push(r.qpos[h][7] - r.qpos[h][8]);
+    }
+    let nf = n as f64;
+    let reached = first.iter().flatten().count();
+    println!(
+        "stacked at the horizon ({h}): {:.3}; any time by {h}: {:.3}; any time by {eval_h}: {:.3}",
+        stacked_at[h] as f64 / nf,
+        first.iter().filter(|f| f.is_some_and(|t| t <= h)).count() as f64 / nf,
+        reached as f64 / nf
+    );
+    let mut f: Vec<usize> = first.iter().flatten().copied().collect();
+    f.sort_unstable();
+    if !f.is_empty() {
+        println!(
+            "first stacked step: min {} median {} max {}",
+            f[0],
+            f[f.len() / 2],
+            f[f.len() - 1]
+        );
+    }
+    println!("at the horizon: {ends:?}");
+    let fr: Vec<String> = (0..=steps)
+        .step_by(10)
+        .map(|t| format!("{t}:{:.2}", stacked_at[t] as f64 / nf))
+        .collect();
+    println!("stacked by step: {}", fr.join(" "));
+    let lost = first
+        .iter()
+        .enumerate()
+        .filter(|(_, f)| f.is_some_and(|t| t <= h))
+        .count()
+        - stacked_at[h];
+    println!("reached by the horizon but not stacked at it: {lost} of {n}");
+    grip_end.sort_by(f64::total_cmp);
+    println!(
+        "finger opening at the horizon (qpos 7 - 8): min {:.3} median {:.3} max {:.3}",
+        grip_end[0],
+        grip_end[grip_end.len() / 2],
+        grip_end[grip_end.len() - 1]
+    );
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     match args.get(1).map(String::as_str) {
@@ -196,12 +340,17 @@ fn main() {
                 Demonstrator::Varied
             },
         ),
+        Some("shots") => shots(args.get(2).and_then(|s| s.parse().ok()).unwrap_or(20)),
+        Some("hold") => hold(
+            args.get(2).map_or(".", String::as_str),
+            args.get(3).and_then(|s| s.parse().ok()).unwrap_or(100),
+        ),
         Some("visible") => visible(
             args.get(2).and_then(|s| s.parse().ok()).unwrap_or(10),
             args.get(3).map_or("visible.json", String::as_str),
         ),
         _ => eprintln!(
-            "usage: stack_steps speed STEPS [--outward] | demo EPISODES | visible EPISODES OUT.json"
+            "usage: stack_steps speed STEPS [--outward] | demo EPISODES | hold RUN [EPISODES] | visible EPISODES OUT.json"
         ),
     }
 }

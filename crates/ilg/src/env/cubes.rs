@@ -10,6 +10,14 @@ pub const HALF: f64 = 0.02;
 /// Where a Stack observation holds the end effector's position (robosuite's `robot0_eef_pos`):
 /// (start, length).
 pub const EEF_POS: (usize, usize) = (21, 3);
+/// Where a Stack observation holds the fingers' joint positions (`robot0_gripper_qpos`):
+/// (start, length); their difference is the gap between the fingers (0.08 m wide open).
+pub const GRIPPER_QPOS: (usize, usize) = (28, 2);
+
+/// The gap between the fingers, metres, of a Stack observation.
+pub fn finger_gap(obs: &[f64]) -> f64 {
+    obs[GRIPPER_QPOS.0] - obs[GRIPPER_QPOS.0 + 1]
+}
 
 /// The true state a simulated Stack teacher judges (not shown to the learner).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

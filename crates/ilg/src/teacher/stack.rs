@@ -4,7 +4,10 @@
 //! An illustration of a grasp landmark is the observation at the first step the demonstrator
 //! has lifted the cube's bottom ≥ 0.021 m off the table (~2 cm: with either reading of the
 //! rule, a held and lifted cube); of a stack landmark, the first step the cubes are stacked
-//! in the order the path asks (StackChoice's `stack` after `grasp A` is A on B). Each comes
+//! in the order the path asks (StackChoice's `stack` after `grasp A` is A on B) with the
+//! gripper open, its fingers [`RELEASED_GAP`] apart: a released tower, not the instant the
+//! finger pads part (at the first stacked step the fingers are 4–6 cm apart around the 4 cm
+//! cube, the eef at its centre, a state hard to tell from the cube still held). Each comes
 //! from its own demonstration, reset from its own seed; a demonstration that never gets there
 //! in [`DEMO_STEPS`] steps is skipped.
 
@@ -15,7 +18,7 @@ use super::maze::{judge_entered, request_seed};
 use super::region::{Region, region_of};
 use super::{Rollout, Teacher, TeacherError, Verdict};
 use crate::env::Env;
-use crate::env::cubes::{GraspRule, Truth};
+use crate::env::cubes::{GraspRule, Truth, finger_gap};
 use crate::env::stack::StackEnv;
 use crate::env::stack::demo::{self, noisy};
 use crate::graph::VertexId;
@@ -24,6 +27,9 @@ use crate::graph::VertexId;
 pub const DEMO_STEPS: usize = 200;
 /// The demonstrator's action noise (uniform ±, on the arm components).
 pub const DEMO_NOISE: f64 = 0.1;
+/// The finger gap (metres; 0.08 wide open, 0.04 around a cube) from which a stacked
+/// demonstration's gripper counts as open, for a stack illustration.
+pub const RELEASED_GAP: f64 = 0.07;
 /// Demonstrations tried per illustration asked before the teacher gives up.
 const TRIES_PER_ILLUSTRATION: usize = 10;
 
@@ -57,6 +63,11 @@ impl Goal {
             Goal::Lift(c) => t.lifted(c, GraspRule::Bottom),
             Goal::Stack(c) => t.stacked(c),
         }
+    }
+    /// Is observation `obs` (true state `t`) an illustration of the goal: there, and for a
+    /// stack with the gripper open ([`RELEASED_GAP`])?
+    pub fn illustrated(self, obs: &[f64], t: &Truth) -> bool {
+        self.reached(t) && (matches!(self, Goal::Lift(_)) || finger_gap(obs) >= RELEASED_GAP)
     }
 }
 
@@ -152,7 +163,7 @@ impl Teacher for StackTeacher {
             let seed = seeds.next_u64();
             let mut shot: Option<Vec<f64>> = None;
             demonstrate(&mut self.env, goal, seed, DEMO_STEPS, |obs, truth, _| {
-                if shot.is_none() && goal.reached(truth) {
+                if shot.is_none() && goal.illustrated(obs, truth) {
                     shot = Some(obs.to_vec());
                 }
             });

@@ -367,6 +367,12 @@ fn stackchoice_illustrations_follow_the_path() {
                 hi > lo + 0.03,
                 "path {path:?}: the grasped cube is on top ({za}, {zb})"
             );
+            // A released tower: the gripper open, not the instant the finger pads part.
+            let gap = ilg::env::cubes::finger_gap(o);
+            assert!(
+                gap >= ilg::teacher::stack::RELEASED_GAP,
+                "path {path:?}: the fingers {gap} m apart"
+            );
         }
         // The same request, the same answer.
         assert_eq!(t.request_illustration(3, &path, 4).unwrap(), ill);
