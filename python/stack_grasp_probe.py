@@ -158,6 +158,14 @@ def main():
     )
     age = (head - 1 - np.arange(filled)) % capacity
     print(f"{args.checkpoint}: {written:,} edge steps written, replay holds {filled:,}; actor {h_actor}, critic {h_critic} units")
+    if filled == 0:
+        # A settled edge (learned or abandoned) is never trained again; its replay is dropped.
+        print("the replay is empty (the planner settled this edge and its transitions were dropped, or it never stepped)")
+        print(f"critic C(s, pi(s)): illustrations {critic(ex).mean():.3f}")
+        if args.held_out:
+            _, other = load(args.held_out + "/learner.safetensors", args.edge)
+            held_out(critic, ex, other["examples"].reshape(-1, OBS))
+        return
     print(f"collected episodes that grasped cube {args.cube} and lifted it >= {LIFT} m:")
     for lo in range(0, filled, 100_000):
         m = (age >= lo) & (age < lo + 100_000)

@@ -117,6 +117,21 @@ impl RceEdgeLearner {
         }
     }
 
+    /// Drops the transitions of `edge`, which the planner has settled (learned or abandoned:
+    /// it is never trained again), keeping its networks, examples and counters; returns
+    /// whether it held any. A Stack edge's full buffer is ~0.48 GB of memory and of every
+    /// checkpoint.
+    pub fn release_replay(&mut self, edge: EdgeId) -> bool {
+        match self.edges.get_mut(&edge) {
+            Some(st) if !st.replay.is_empty() => {
+                let r = &st.replay;
+                st.replay = Replay::new(r.obs_dim, r.act_dim, r.capacity);
+                true
+            }
+            _ => false,
+        }
+    }
+
     fn state(&mut self, edge: EdgeId, od: usize, ad: usize) -> &mut EdgeState {
         let (cfg, seed) = (&self.cfg, self.seed);
         self.edges.entry(edge).or_insert_with(|| {

@@ -25,6 +25,7 @@ pub use dir::{RunError, RunHeader, RunKind, write_atomic};
 
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -630,6 +631,12 @@ impl Run {
         let Some(rec) = self.planner.step(g, cfg, &mut self.runner)?.cloned() else {
             return Ok(None);
         };
+        // A settled edge is never trained again: its replay, the bulk of a checkpoint, goes.
+        for e in 0..g.edges.len() {
+            if self.planner.state.learned[e] || self.planner.state.abandoned[e] {
+                self.runner.learner.release_replay(e);
+            }
+        }
         let episodes = self.info.header.eval_episodes;
         let key = self.eval_key(episodes);
         if key.is_none() || key != self.evaluated {
@@ -796,6 +803,17 @@ impl Run {
         Some(env.record(EVAL_SEED, policy.horizon(), |t, _, obs, act| {
             policy.act(t, obs, act)
         }))
+    }
+
+    /// Transitions each trained edge's learner holds (none once the planner has settled the
+    /// edge, learned or abandoned: it is never trained again).
+    pub fn replay_sizes(&self) -> BTreeMap<EdgeId, usize> {
+        self.runner
+            .learner
+            .edges
+            .iter()
+            .map(|(&e, st)| (e, st.replay.len()))
+            .collect()
     }
 
     /// The run's world: its env, landmark regions, route and horizons.

@@ -642,14 +642,12 @@ fn peeking_at_a_run_reads_its_record_without_its_learner() {
 /// row's whole-task success equals a fresh evaluation of the run's final policy then. NEAR
 /// with success_threshold 1 goes on after its final is reached (an estimate never exceeds 1),
 /// so it has intervals in which the final policy did not change, where the reuse happens.
-#[test]
-fn an_unchanged_final_policy_is_not_evaluated_again_and_its_success_is_the_same() {
-    let d = tmp("eval-reuse");
-    // NEAR's corridor made longer, with a landmark C beyond B: after A -> B is learned the
-    // path policy to C is adopted with its first estimate above 0, and intervals that do not
-    // beat it keep it; success_threshold 1 keeps the run going (an estimate never exceeds 1).
-    let src = NEAR
-        .replace("\"#....#\"", "\"#......#\"")
+/// NEAR's corridor made longer, with a landmark C beyond B: after A -> B is frozen (at its
+/// interval limit) the path policy to C is adopted with its first estimate above 0, and
+/// intervals that do not beat it keep it; success_threshold 1 keeps the run going (an estimate
+/// never exceeds 1).
+fn near_abc() -> String {
+    NEAR.replace("\"#....#\"", "\"#......#\"")
         .replace("\"######\"", "\"########\"")
         .replace(
             "[[ilg.edge]]",
@@ -660,7 +658,67 @@ fn an_unchanged_final_policy_is_not_evaluated_again_and_its_success_is_the_same(
             "[planner]\n",
             "[planner]\nsuccess_threshold = 1.0\nestimation_queries = 30\nintervals_limit = 6\n",
         )
-        .replace("budget_steps = 24000", "budget_steps = 60000");
+        .replace("budget_steps = 24000", "budget_steps = 60000")
+}
+
+/// Once the planner settles an edge it is never trained again: its learner drops the edge's
+/// transitions (networks kept), the checkpoint no longer carries them, and a run killed after
+/// that and resumed still equals the uninterrupted run.
+#[test]
+fn a_settled_edge_drops_its_replay_and_the_run_resumes_the_same() {
+    let (a, b) = (tmp("release-a"), tmp("release-b"));
+    let src = near_abc();
+    let make = |d: &Path| {
+        let task = Task::parse(Path::new("near.toml"), &src).unwrap();
+        let info = start_info(&task);
+        Run::create(task, &src, info, d).unwrap()
+    };
+    let mut whole = make(&a);
+    let g = whole.task.ilg.clone();
+    let edge = |from: &str| {
+        (0..g.edges.len())
+            .find(|&e| g.name(g.edges[e].from) == from)
+            .unwrap()
+    };
+    let (ab, bc) = (edge("A"), edge("B"));
+    let mut released_at = None;
+    while let Some(row) = whole.step().unwrap() {
+        let sizes = whole.replay_sizes();
+        let settled = whole.planner.state.learned[ab] || whole.planner.state.abandoned[ab];
+        assert_eq!(
+            sizes[&ab] == 0,
+            settled,
+            "interval {}: A -> B settled {settled}, its replay {sizes:?}",
+            row.interval
+        );
+        if settled {
+            // The edge keeps the networks its policy came from.
+            assert!(whole.shown_policy(Some(ab)).is_ok());
+            assert!(sizes.get(&bc).is_some_and(|&n| n > 0), "{sizes:?}");
+            released_at.get_or_insert(row.interval);
+        }
+    }
+    let released_at = released_at.expect("A -> B was settled during the run");
+    let whole_metrics: Vec<_> = whole.metrics.iter().map(|m| m.without_time()).collect();
+    assert!(whole_metrics.len() > released_at + 1);
+    // Killed one interval after the release; resumed from that checkpoint.
+    {
+        let mut killed = make(&b);
+        while killed.step().unwrap().unwrap().interval <= released_at {}
+    }
+    let mut resumed = Run::open(&b).unwrap();
+    assert_eq!(resumed.replay_sizes()[&ab], 0);
+    while resumed.step().unwrap().is_some() {}
+    let resumed_metrics: Vec<_> = resumed.metrics.iter().map(|m| m.without_time()).collect();
+    assert_eq!(whole_metrics, resumed_metrics);
+    std::fs::remove_dir_all(&a).ok();
+    std::fs::remove_dir_all(&b).ok();
+}
+
+#[test]
+fn an_unchanged_final_policy_is_not_evaluated_again_and_its_success_is_the_same() {
+    let d = tmp("eval-reuse");
+    let src = near_abc();
     let task = Task::parse(Path::new("near.toml"), &src).unwrap();
     let info = start_info(&task);
     let mut run = Run::create(task, &src, info, &d).unwrap();
