@@ -243,6 +243,7 @@ fn hold(dir: &str, n: u64) {
     let mut first: Vec<Option<usize>> = Vec::new();
     let mut ends = std::collections::BTreeMap::<&str, usize>::new();
     let mut grip_end = Vec::new();
+    let (mut never_lifted, mut dropped_first) = (0usize, 0usize);
     for k in 0..n {
         let r = env.record(ilg::run::EVAL_SEED + k, steps, |t, _, obs, act| {
             policy.act(t, obs, act)
@@ -251,6 +252,14 @@ fn hold(dir: &str, n: u64) {
             stacked_at[t] += usize::from(s.stacked(0));
         }
         first.push(r.truth.iter().position(|s| s.stacked(0)));
+        never_lifted += usize::from(!r.truth.iter().any(|s| s.lifted(0, GraspRule::Bottom)));
+        // Lifted during the first segment but down again when it hands over.
+        let h0 = horizons.first().copied().unwrap_or(0);
+        dropped_first += usize::from(
+            r.truth[..h0].iter().any(|s| s.lifted(0, GraspRule::Bottom))
+                && !r.truth[h0].lifted(0, GraspRule::Bottom)
+                && !r.truth[h0].stacked(0),
+        );
         let s = r.truth[h];
         let on_b = s.touching && s.cube[0][2] > ilg::env::cubes::TABLE_TOP + 0.04;
         let why = match (
@@ -287,7 +296,10 @@ fn hold(dir: &str, n: u64) {
             f[f.len() - 1]
         );
     }
-    println!("at the horizon: {ends:?}");
+    println!(
+        "at the horizon: {ends:?}; A never lifted 2.1 cm in {never_lifted}, lifted in the first \
+         segment but not at its end in {dropped_first}"
+    );
     let fr: Vec<String> = (0..=steps)
         .step_by(10)
         .map(|t| format!("{t}:{:.2}", stacked_at[t] as f64 / nf))
