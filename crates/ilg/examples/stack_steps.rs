@@ -220,6 +220,7 @@ fn shots(n: u64) {
 
 /// `hold`: see the module's doc.
 fn hold(dir: &str, n: u64) {
+    let n = n.max(1);
     let run = ilg::run::Run::open(std::path::Path::new(dir)).unwrap_or_else(|e| {
         eprintln!("{dir}: {e}");
         std::process::exit(2)

@@ -638,12 +638,8 @@ fn peeking_at_a_run_reads_its_record_without_its_learner() {
     std::fs::remove_dir_all(&d).ok();
 }
 
-/// An interval whose final path policy is the previous interval's reuses that evaluation: every
-/// row's whole-task success equals a fresh evaluation of the run's final policy then. NEAR
-/// with success_threshold 1 goes on after its final is reached (an estimate never exceeds 1),
-/// so it has intervals in which the final policy did not change, where the reuse happens.
-/// NEAR's corridor made longer, with a landmark C beyond B: after A -> B is frozen (at its
-/// interval limit) the path policy to C is adopted with its first estimate above 0, and
+/// NEAR's corridor made longer, with a landmark C beyond B: after A -> B is frozen (its
+/// interval limit, 6) the path policy to C is adopted with its first estimate above 0, and
 /// intervals that do not beat it keep it; success_threshold 1 keeps the run going (an estimate
 /// never exceeds 1).
 fn near_abc() -> String {
@@ -715,6 +711,10 @@ fn a_settled_edge_drops_its_replay_and_the_run_resumes_the_same() {
     std::fs::remove_dir_all(&b).ok();
 }
 
+/// An interval whose final path policy is the previous interval's reuses that evaluation: every
+/// row's whole-task success equals a fresh evaluation of the run's final policy then. NEAR
+/// with success_threshold 1 goes on after its final is reached (an estimate never exceeds 1),
+/// so it has intervals in which the final policy did not change, where the reuse happens.
 #[test]
 fn an_unchanged_final_policy_is_not_evaluated_again_and_its_success_is_the_same() {
     let d = tmp("eval-reuse");
