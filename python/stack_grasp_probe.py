@@ -162,28 +162,25 @@ def main():
         # A settled edge (learned or abandoned) is never trained again; its replay is dropped.
         print("the replay is empty (the planner settled this edge and its transitions were dropped, or it never stepped)")
         print(f"critic C(s, pi(s)): illustrations {critic(ex).mean():.3f}")
-        if args.held_out:
-            _, other = load(args.held_out + "/learner.safetensors", args.edge)
-            held_out(critic, ex, other["examples"].reshape(-1, OBS))
-        return
-    print(f"collected episodes that grasped cube {args.cube} and lifted it >= {LIFT} m:")
-    for lo in range(0, filled, 100_000):
-        m = (age >= lo) & (age < lo + 100_000)
-        eps = set(ep[m].tolist())
-        hit = set(ep[m & grasped].tolist())
-        print(f"  edge steps {written - lo - m.sum():>10,} - {written - lo:>10,}: {len(hit):4d} of {len(eps):5d} episodes ({100 * len(hit) / max(len(eps), 1):.2f}%)")
-    recent = obs[age < 100_000]
-    print("actor std on the newest 100k replay states (median per action dim):", [round(float(v), 3) for v in np.median(policy(recent)[1], 0)])
-    print(f"critic C(s, pi(s)): illustrations {critic(ex).mean():.3f}, newest replay {critic(recent[:20_000]).mean():.3f}", end="")
-    g = obs[grasped]
-    if len(g):
-        near = g[[int(np.argmin(np.linalg.norm(g - e, axis=1))) for e in ex]]
-        d = np.linalg.norm(near - ex, axis=1)
-        print(f", collected grasps {critic(g[:20_000]).mean():.3f} ({len(g):,} states), the collected grasp nearest each illustration {critic(near).mean():.3f} (L2 distance to it: median {np.median(d):.2f})")
-        gaps = [np.sort(np.linalg.norm(ex - e, axis=1))[1] for e in ex]
-        print(f"  for scale: an illustration's nearest other illustration, median L2 {np.median(gaps):.2f}")
     else:
-        print(", no collected grasps")
+        print(f"collected episodes that grasped cube {args.cube} and lifted it >= {LIFT} m:")
+        for lo in range(0, filled, 100_000):
+            m = (age >= lo) & (age < lo + 100_000)
+            eps = set(ep[m].tolist())
+            hit = set(ep[m & grasped].tolist())
+            print(f"  edge steps {written - lo - m.sum():>10,} - {written - lo:>10,}: {len(hit):4d} of {len(eps):5d} episodes ({100 * len(hit) / max(len(eps), 1):.2f}%)")
+        recent = obs[age < 100_000]
+        print("actor std on the newest 100k replay states (median per action dim):", [round(float(v), 3) for v in np.median(policy(recent)[1], 0)])
+        print(f"critic C(s, pi(s)): illustrations {critic(ex).mean():.3f}, newest replay {critic(recent[:20_000]).mean():.3f}", end="")
+        g = obs[grasped]
+        if len(g):
+            near = g[[int(np.argmin(np.linalg.norm(g - e, axis=1))) for e in ex]]
+            d = np.linalg.norm(near - ex, axis=1)
+            print(f", collected grasps {critic(g[:20_000]).mean():.3f} ({len(g):,} states), the collected grasp nearest each illustration {critic(near).mean():.3f} (L2 distance to it: median {np.median(d):.2f})")
+            gaps = [np.sort(np.linalg.norm(ex - e, axis=1))[1] for e in ex]
+            print(f"  for scale: an illustration's nearest other illustration, median L2 {np.median(gaps):.2f}")
+        else:
+            print(", no collected grasps")
     if args.held_out:
         _, other = load(args.held_out + "/learner.safetensors", args.edge)
         held_out(critic, ex, other["examples"].reshape(-1, OBS))

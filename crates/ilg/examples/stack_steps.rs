@@ -187,7 +187,7 @@ fn shots(n: u64) {
                     step,
                     truth.stacked(0),
                     truth.grasped[0],
-                    obs[28] - obs[29],
+                    ilg::env::cubes::finger_gap(obs),
                     obs[46..49].to_vec(),
                 ));
                 step += 1;
@@ -245,6 +245,7 @@ fn hold(dir: &str, n: u64) {
     let mut ends = std::collections::BTreeMap::<&str, usize>::new();
     let mut grip_end = Vec::new();
     let (mut never_lifted, mut dropped_first) = (0usize, 0usize);
+    let h0 = horizons.first().copied().unwrap_or(0);
     for k in 0..n {
         let r = env.record(ilg::run::EVAL_SEED + k, steps, |t, _, obs, act| {
             policy.act(t, obs, act)
@@ -255,7 +256,6 @@ fn hold(dir: &str, n: u64) {
         first.push(r.truth.iter().position(|s| s.stacked(0)));
         never_lifted += usize::from(!r.truth.iter().any(|s| s.lifted(0, GraspRule::Bottom)));
         // Lifted during the first segment but down again when it hands over.
-        let h0 = horizons.first().copied().unwrap_or(0);
         dropped_first += usize::from(
             r.truth[..h0].iter().any(|s| s.lifted(0, GraspRule::Bottom))
                 && !r.truth[h0].lifted(0, GraspRule::Bottom)
