@@ -561,6 +561,7 @@ pub fn hrm_curve(dir: &Path) -> Result<LabelledCurve, RunError> {
         curve,
         offline: false,
         unfinished: false,
+        seed: info.header.seed,
     })
 }
 

@@ -27,6 +27,26 @@ pub struct CurveGroup {
     /// Per run: not finished, so it ends at its last point (a finished run that stopped early
     /// is extended flat, the paper's convention). Missing entries count as finished.
     pub unfinished: Vec<bool>,
+    /// Per run: its seed. Missing entries count as distinct seeds.
+    pub seeds: Vec<u64>,
+}
+
+impl CurveGroup {
+    /// How the legend counts the group's runs: "3 seeds", or "2 runs of 1 seed" when runs share
+    /// a seed (a fork and its original, say), so that a band is not read as a spread of seeds.
+    fn count(&self) -> String {
+        let n = self.runs.len();
+        let mut distinct = self.seeds.clone();
+        distinct.sort_unstable();
+        distinct.dedup();
+        let seeds = distinct.len() + n.saturating_sub(self.seeds.len());
+        let plural = |k: usize| if k == 1 { "" } else { "s" };
+        if seeds >= n {
+            format!("{n} seed{}", plural(n))
+        } else {
+            format!("{n} runs of {seeds} seed{}", plural(seeds))
+        }
+    }
 }
 
 /// What the curves' y axis shows.
@@ -237,10 +257,9 @@ pub fn curves_svg_on(groups: &[CurveGroup], title: &str, y: &YAxis) -> Result<St
             }
             let running = g.unfinished.iter().filter(|&&u| u).count();
             let label = format!(
-                "{} ({} seed{}{}{})",
+                "{} ({}{}{})",
                 shown[k],
-                g.runs.len(),
-                if g.runs.len() == 1 { "" } else { "s" },
+                g.count(),
                 if g.runs.len() > 1 {
                     ", mean and min–max"
                 } else {
@@ -322,9 +341,9 @@ fn draw_level<'a, DB: DrawingBackend + 'a>(
         )))?;
     }
     let label = format!(
-        "{} (offline: final success, {n} seed{}{})",
+        "{} (offline: final success, {}{})",
         g.label,
-        if n == 1 { "" } else { "s" },
+        g.count(),
         if n > 1 { ", mean and min–max" } else { "" }
     );
     // Dashes of 1/80 of the width, drawn as separate segments.
@@ -548,6 +567,7 @@ pub fn run_curve(dir: &Path) -> Result<LabelledCurve, RunError> {
                 curve: vec![(0, success)],
                 offline: true,
                 unfinished: false,
+                seed: s.seed,
             });
         }
     };
@@ -612,12 +632,14 @@ pub fn group_curves(curves: Vec<LabelledCurve>) -> (Vec<CurveGroup>, Vec<String>
             Some(g) => {
                 g.runs.push(c.curve);
                 g.unfinished.push(c.unfinished);
+                g.seeds.push(c.seed);
             }
             None => groups.push(CurveGroup {
                 label: c.label,
                 runs: vec![c.curve],
                 offline: c.offline,
                 unfinished: vec![c.unfinished],
+                seeds: vec![c.seed],
             }),
         }
     }
@@ -634,6 +656,7 @@ mod tests {
             runs,
             offline,
             unfinished: Vec::new(),
+            seeds: Vec::new(),
         }
     }
 
@@ -730,5 +753,37 @@ mod tests {
         let only = group("BC", vec![vec![(0, 0.5)]], true);
         let e = curves_svg(&[only], "t").unwrap_err();
         assert!(e.reason.contains("trained offline"), "{}", e.reason);
+    }
+
+    /// Runs that share a seed (a fork and its original) are counted as runs, not as seeds.
+    #[test]
+    fn runs_of_one_seed_are_not_counted_as_seeds() {
+        let mut g = group("StackAB", vec![vec![(10, 0.1)], vec![(20, 0.3)]], false);
+        g.seeds = vec![0, 0];
+        assert_eq!(g.count(), "2 runs of 1 seed");
+        let svg = curves_svg(std::slice::from_ref(&g), "t").unwrap();
+        assert!(
+            svg.contains("StackAB (2 runs of 1 seed, mean and min–max)"),
+            "{svg}"
+        );
+        g.seeds = vec![0, 1];
+        assert_eq!(g.count(), "2 seeds");
+        g.runs.push(vec![(30, 0.5)]);
+        g.seeds.push(1);
+        assert_eq!(g.count(), "3 runs of 2 seeds");
+        // Seeds not given count as distinct.
+        g.seeds.clear();
+        assert_eq!(g.count(), "3 seeds");
+        // Curves grouped from runs carry their seeds.
+        let curve = |seed| LabelledCurve {
+            task: "T".into(),
+            label: "T x".into(),
+            curve: vec![(1, 0.0)],
+            offline: false,
+            unfinished: false,
+            seed,
+        };
+        let (groups, _) = group_curves(vec![curve(3), curve(3), curve(4)]);
+        assert_eq!(groups[0].count(), "3 runs of 2 seeds");
     }
 }

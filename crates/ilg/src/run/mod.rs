@@ -106,6 +106,9 @@ pub struct LabelledCurve {
     /// Not finished (no result.json): the curve ends at its last evaluation instead of being
     /// extended flat, since what comes after is not known yet.
     pub unfinished: bool,
+    /// The run's seed (two runs of one seed, say a fork and its original, are two runs, not
+    /// two seeds, in the legend).
+    pub seed: u64,
 }
 
 /// Seeds of evaluation rollouts start here (fixed, so every evaluation sees the same starts).
@@ -285,6 +288,7 @@ fn labelled_curve(task: &Task, info: &RunInfo, metrics: &[MetricsRow]) -> Labell
             .collect(),
         offline: false,
         unfinished: false,
+        seed: info.header.seed,
     }
 }
 
