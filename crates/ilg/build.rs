@@ -1,9 +1,17 @@
-// With the `stack` feature, the binaries find MuJoCo where `scripts/setup-stack` put it: the
-// link directory is baked in as an rpath and as `ILG_STACK_LIB_DIR`, so the built program
-// needs no environment variables at run time.
+// Two things baked in at build time:
+// - the git commit the source was built from (`ILG_GIT_COMMIT`, with " (modified)" when tracked
+//   files other than the documentation differ from it), so a run's run.json can say which build started it and which builds
+//   resumed it; absent when the source is not a git checkout;
+// - with the `stack` feature, where `scripts/setup-stack` put MuJoCo: the link directory as an
+//   rpath and as `ILG_STACK_LIB_DIR`, so the built program needs no environment variables at
+//   run time.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
 
 fn main() {
     println!("cargo:rerun-if-env-changed=MUJOCO_DYNAMIC_LINK_DIR");
+    git_commit();
     if std::env::var_os("CARGO_FEATURE_STACK").is_none() {
         return;
     }
@@ -15,4 +23,75 @@ fn main() {
     };
     println!("cargo:rustc-link-arg=-Wl,-rpath,{dir}");
     println!("cargo:rustc-env=ILG_STACK_LIB_DIR={dir}");
+}
+
+/// `git` in the crate's directory: its trimmed output, or None (no git, not a checkout).
+fn git(args: &[&str]) -> Option<String> {
+    let out = Command::new("git")
+        .args(args)
+        .current_dir(env_path("CARGO_MANIFEST_DIR"))
+        .output()
+        .ok()?;
+    out.status
+        .success()
+        .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+}
+
+fn env_path(key: &str) -> PathBuf {
+    PathBuf::from(std::env::var_os(key).expect("cargo sets it"))
+}
+
+/// Sets `ILG_GIT_COMMIT`, and asks cargo to run this again when the commit or the sources change
+/// (a commit moves HEAD or its branch and rewrites the index; an edit touches `src` or one of
+/// the workspace's files below).
+fn git_commit() {
+    println!("cargo:rerun-if-changed=src");
+    println!("cargo:rerun-if-changed=Cargo.toml");
+    let Some(commit) = git(&["rev-parse", "--short=12", "HEAD"]) else {
+        return;
+    };
+    // Files outside the crate that go into the build: the built-in tasks, the Python side of
+    // the bridges, the workspace's manifest and lock.
+    // Tracked files only (a directory would be rescanned for Python's caches).
+    let top = git(&["rev-parse", "--show-toplevel"]);
+    let files = git(&[
+        "ls-files",
+        "--full-name",
+        "--",
+        ":(top)tasks",
+        ":(top)python",
+    ]);
+    if let (Some(top), Some(files)) = (top, files) {
+        let rest = ["Cargo.toml", "Cargo.lock"];
+        for f in files.lines().chain(rest) {
+            let p = Path::new(&top).join(f);
+            if p.exists() {
+                println!("cargo:rerun-if-changed={}", p.display());
+            }
+        }
+    }
+    if let Some(dir) = git(&["rev-parse", "--absolute-git-dir"]) {
+        let dir = Path::new(&dir);
+        let mut watch = vec![dir.join("HEAD"), dir.join("index"), dir.join("packed-refs")];
+        if let Some(branch) = git(&["symbolic-ref", "-q", "HEAD"]) {
+            watch.push(dir.join(branch));
+        }
+        // Only existing files: cargo would run a script watching a missing one every build.
+        for p in watch.iter().filter(|p| p.exists()) {
+            println!("cargo:rerun-if-changed={}", p.display());
+        }
+    }
+    // Tracked files other than the documentation that differ from the commit.
+    let modified = git(&[
+        "status",
+        "--porcelain",
+        "--untracked-files=no",
+        "--",
+        ":(top)",
+        ":(top,exclude)docs",
+        ":(top,exclude)*.md",
+    ])
+    .is_some_and(|s| !s.is_empty());
+    let suffix = if modified { " (modified)" } else { "" };
+    println!("cargo:rustc-env=ILG_GIT_COMMIT={commit}{suffix}");
 }

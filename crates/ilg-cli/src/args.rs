@@ -10,10 +10,10 @@ use std::process::ExitCode;
 
 use crate::commands::train::train_seeds;
 
-/// `ilg --version`: the version, then which matrix-product kernels this machine runs.
+/// `ilg --version`: the version and git commit, then which matrix-product kernels this machine runs.
 fn long_version() -> &'static str {
     static TEXT: std::sync::OnceLock<String> = std::sync::OnceLock::new();
-    TEXT.get_or_init(|| format!("{}\n{}", env!("CARGO_PKG_VERSION"), kernel_report()))
+    TEXT.get_or_init(|| format!("{}\n{}", ilg::build(), kernel_report()))
 }
 
 /// Teach long-horizon tasks with Illustrated Landmark Graphs; learn them with ILG-Learn.

@@ -781,6 +781,39 @@ fn resume_can_raise_a_spent_budget() {
         info.contains("planner.budget_steps=20000 (resume)"),
         "{info}"
     );
+    // run.json says which build started the run and which resumed it, from where: this one,
+    // once (the refused resume above did not continue it), from the first budget's steps.
+    let mut v: serde_json::Value = serde_json::from_str(&info).unwrap();
+    let version = text(&ilg(&["--version"]).stdout);
+    let build = v["build"].as_str().unwrap().to_string();
+    assert!(
+        version.starts_with(&format!("ilg {build}\n")),
+        "{version} vs {build}"
+    );
+    let resumes = v["resumes"].as_array().unwrap();
+    assert_eq!(resumes.len(), 1, "{info}");
+    assert_eq!(resumes[0]["build"].as_str(), Some(build.as_str()));
+    assert_eq!(resumes[0]["env_steps"].as_u64(), Some(before));
+    let o = ilg(&["table", dir.to_str().unwrap()]);
+    assert!(
+        !text(&o.stdout).contains("another build"),
+        "{}",
+        text(&o.stdout)
+    );
+    // Had another build resumed it, `ilg table` says so beside how the run ended.
+    v["resumes"][0]["build"] = "0.0.9, git 0123456789ab".into();
+    std::fs::write(dir.join("run.json"), v.to_string()).unwrap();
+    let o = ilg(&["table", dir.to_str().unwrap()]);
+    let want = format!(
+        "budget spent; continued by another build (0.0.9, git 0123456789ab) from {} env steps",
+        if before >= 1000 {
+            format!("{},{:03}", before / 1000, before % 1000)
+        } else {
+            before.to_string()
+        }
+    );
+    assert!(text(&o.stdout).contains(&want), "{}", text(&o.stdout));
+    std::fs::write(dir.join("run.json"), &info).unwrap();
     // A picture never overwrites the run's own record; zero evaluation rollouts are refused.
     let metrics = dir.join("metrics.csv");
     let kept = std::fs::read(&metrics).unwrap();

@@ -208,6 +208,7 @@ fn make_run(dir: &Path) {
         learner: task.learner.clone(),
         kernels: String::new(),
         teacher: "simulated".into(),
+        resumes: Vec::new(),
     };
     let mut run = Run::create(task, NEAR, info, dir).expect("a run directory");
     let r = run.run(5, |_| {}).expect("the fuzzer's run trains");

@@ -17,3 +17,14 @@ pub mod run;
 pub mod spec;
 pub mod sweep;
 pub mod teacher;
+
+/// This build: ilg's version and, for a build from a git checkout, the commit it was built
+/// from, marked "(modified)" when tracked files other than the documentation differed from it
+/// (`0.1.0, git 88d795e1a2b3`). Run directories record it (`run.json`'s `build`, and each
+/// resume's), so a run says which code made which part of it.
+pub fn build() -> String {
+    match option_env!("ILG_GIT_COMMIT") {
+        Some(commit) => format!("{}, git {commit}", env!("CARGO_PKG_VERSION")),
+        None => env!("CARGO_PKG_VERSION").to_string(),
+    }
+}

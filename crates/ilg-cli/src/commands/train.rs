@@ -104,6 +104,7 @@ pub fn resume(a: ResumeArgs) -> Result<ExitCode> {
             a.run.display()
         );
     }
+    r.record_resume()?;
     drive(r, a.quiet, a.final_episodes, desk)
 }
 
@@ -251,6 +252,7 @@ pub(crate) fn train_one(path: &Path, text: &str, job: TrainJob) -> Result<ExitCo
         learner: t.learner.clone(),
         kernels: kernel_report(),
         teacher: teacher.name(),
+        resumes: Vec::new(),
     };
     let mut run = Run::create(t, text, info, &dir)?;
     let desk = attach(&mut run, &teacher, &listen)?;

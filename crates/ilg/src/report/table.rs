@@ -196,6 +196,13 @@ fn summarise_kind(dir: &Path) -> Result<RunSummary, RunError> {
             );
         }
     }
+    // Code other than the starting build's made part of the run: say so beside how it ended.
+    for (build, steps) in info.other_builds() {
+        s.stop += &format!(
+            "; continued by another build ({build}) from {} env steps",
+            thousands(steps)
+        );
+    }
     Ok(s)
 }
 
@@ -535,6 +542,7 @@ mod tests {
                 learner: task.learner.clone(),
                 kernels: String::new(),
                 teacher: "simulated".into(),
+                resumes: Vec::new(),
             };
             std::fs::remove_dir_all(&dir).ok();
             crate::run::dir::create(&dir, RunKind::Ilg, task_text, &info, &[]).unwrap();

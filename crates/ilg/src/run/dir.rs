@@ -118,6 +118,10 @@ impl RunKind {
 pub struct RunHeader {
     /// ilg's version.
     pub version: String,
+    /// The build that started the run ([`crate::build`]: version and git commit); empty in
+    /// runs from before it was recorded.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub build: String,
     /// The command line.
     pub command: Vec<String>,
     /// The run's seed.
@@ -139,6 +143,7 @@ impl RunHeader {
     pub fn now(seed: u64, task: &Task, eval_episodes: usize) -> Self {
         RunHeader {
             version: env!("CARGO_PKG_VERSION").to_string(),
+            build: crate::build(),
             command: std::env::args().collect(),
             seed,
             task: task.name.clone(),

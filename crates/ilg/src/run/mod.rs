@@ -135,6 +135,39 @@ pub struct RunInfo {
     /// the recorded answers in FILE, an absolute path).
     #[serde(default = "simulated")]
     pub teacher: String,
+    /// Each `ilg resume` of the run, in order: which build continued it, from how many env
+    /// steps (empty in runs never resumed, and in runs from before it was recorded).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub resumes: Vec<Resume>,
+}
+
+/// One `ilg resume` of a run (`run.json`'s `resumes`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Resume {
+    /// The build that continued the run ([`crate::build`]).
+    pub build: String,
+    /// The env steps the run had spent when it was resumed (those of its latest checkpoint).
+    pub env_steps: u64,
+    /// When, in seconds since 1970 (UTC).
+    pub unix_s: u64,
+}
+
+impl RunInfo {
+    /// The builds other than the starting one that resumed the run, each once, in order of
+    /// their first resume, with the env steps from which it first ran. Empty when the run
+    /// records no build (from before builds were recorded): nothing to compare with.
+    pub fn other_builds(&self) -> Vec<(&str, u64)> {
+        let mut out: Vec<(&str, u64)> = Vec::new();
+        if self.header.build.is_empty() {
+            return out;
+        }
+        for r in &self.resumes {
+            if r.build != self.header.build && !out.iter().any(|(b, _)| *b == r.build) {
+                out.push((&r.build, r.env_steps));
+            }
+        }
+        out
+    }
 }
 
 fn simulated() -> String {
@@ -583,9 +616,27 @@ impl Run {
         self.record_resume_override(format!("planner.budget_steps={steps}"))
     }
 
+    /// Records in run.json that this build resumes the run now, from its latest checkpoint's
+    /// env steps (`ilg resume` calls it once the run is locked).
+    pub fn record_resume(&mut self) -> Result<(), RunError> {
+        let unix_s = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs());
+        self.info.resumes.push(Resume {
+            build: crate::build(),
+            env_steps: self.planner.budget.used.total(),
+            unix_s,
+        });
+        self.write_info()
+    }
+
     /// Records `set` in run.json's overrides as a change made on resuming, and writes run.json.
     fn record_resume_override(&mut self, set: String) -> Result<(), RunError> {
         self.info.overrides.push(format!("{set} (resume)"));
+        self.write_info()
+    }
+
+    fn write_info(&self) -> Result<(), RunError> {
         let json = serde_json::to_vec_pretty(&self.info).expect("invariant: plain data serialises");
         write_atomic(&self.dir.join("run.json"), &json)
     }

@@ -186,6 +186,7 @@ fn tiny_run(
         learner: task.learner.clone(),
         kernels: String::new(),
         teacher: "simulated".into(),
+        resumes: Vec::new(),
     };
     Run::create(task, text, info, dir).unwrap()
 }

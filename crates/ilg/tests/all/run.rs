@@ -59,7 +59,35 @@ fn start_info(task: &Task) -> RunInfo {
         learner: task.learner.clone(),
         kernels: String::new(),
         teacher: "simulated".into(),
+        resumes: Vec::new(),
     }
+}
+
+#[test]
+fn a_runs_other_builds_are_those_that_resumed_it_besides_its_own() {
+    let task = Task::parse(Path::new("tiny.toml"), TINY).unwrap();
+    let mut info = start_info(&task);
+    assert_eq!(info.header.build, ilg::build());
+    info.header.build = "0.1.0, git a".into();
+    let at = |build: &str, env_steps| ilg::run::Resume {
+        build: build.into(),
+        env_steps,
+        unix_s: 0,
+    };
+    info.resumes = vec![
+        at("0.1.0, git a", 10),
+        at("0.1.0, git b (modified)", 20),
+        at("0.1.0, git a", 30),
+        at("0.1.0, git b (modified)", 40),
+        at("0.1.0, git c", 50),
+    ];
+    assert_eq!(
+        info.other_builds(),
+        [("0.1.0, git b (modified)", 20), ("0.1.0, git c", 50)]
+    );
+    // A run from before builds were recorded has nothing to compare with.
+    info.header.build.clear();
+    assert!(info.other_builds().is_empty());
 }
 
 #[test]
@@ -143,6 +171,7 @@ fn a_new_run_refuses_a_directory_that_holds_a_run() {
         learner: task.learner.clone(),
         kernels: String::new(),
         teacher: "simulated".into(),
+        resumes: Vec::new(),
     };
     let err = Run::create(task, TINY, info, &d)
         .err()
@@ -171,6 +200,7 @@ fn a_tiny_two_room_task_trains_to_90_percent_success_within_its_budget() {
             learner: task.learner.clone(),
             kernels: String::new(),
             teacher: "simulated".into(),
+            resumes: Vec::new(),
         };
         let d = tmp(&format!("two-rooms-{seed}"));
         let mut run = Run::create(task, &text, info, &d).unwrap();
