@@ -27,7 +27,10 @@ fn main() {
 
 /// `git` in the crate's directory: its trimmed output, or None (no git, not a checkout).
 fn git(args: &[&str]) -> Option<String> {
+    // `--no-optional-locks`: `git status` would otherwise refresh and rewrite the index, which
+    // this script watches, so every build would run it again.
     let out = Command::new("git")
+        .arg("--no-optional-locks")
         .args(args)
         .current_dir(env_path("CARGO_MANIFEST_DIR"))
         .output()
