@@ -1,7 +1,7 @@
 // Two things baked in at build time:
-// - the git commit the source was built from (`ILG_GIT_COMMIT`, with " (modified)" when tracked
-//   files other than the documentation differ from it), so a run's run.json can say which build started it and which builds
-//   resumed it; absent when the source is not a git checkout;
+// - the git commit the source was built from (`ILG_GIT_COMMIT`, with " (modified)" when
+//   tracked files other than the documentation differ from it), so a run's run.json can say
+//   which build started it and which builds resumed it; absent outside a git checkout;
 // - with the `stack` feature, where `scripts/setup-stack` put MuJoCo: the link directory as an
 //   rpath and as `ILG_STACK_LIB_DIR`, so the built program needs no environment variables at
 //   run time.
@@ -54,8 +54,8 @@ fn git_commit() {
         return;
     };
     // Files outside the crate that go into the build: the built-in tasks, the Python side of
-    // the bridges, the workspace's manifest and lock.
-    // Tracked files only (a directory would be rescanned for Python's caches).
+    // the bridges, the workspace's manifest and lock; the tracked ones only (a watched
+    // directory would be rescanned, Python's caches included).
     let top = git(&["rev-parse", "--show-toplevel"]);
     let files = git(&[
         "ls-files",
