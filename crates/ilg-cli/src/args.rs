@@ -10,7 +10,8 @@ use std::process::ExitCode;
 
 use crate::commands::train::train_seeds;
 
-/// `ilg --version`: the version and git commit, then which matrix-product kernels this machine runs.
+/// `ilg --version`: the version and git commit, then which matrix-product kernels this machine
+/// runs.
 fn long_version() -> &'static str {
     static TEXT: std::sync::OnceLock<String> = std::sync::OnceLock::new();
     TEXT.get_or_init(|| format!("{}\n{}", ilg::build(), kernel_report()))
