@@ -1,3 +1,4 @@
-// The same build script as the library's: the git commit of the source (`ILG_GIT_COMMIT`) and,
-// with the `stack` feature, where `scripts/setup-stack` put MuJoCo (rpath and ILG_STACK_LIB_DIR).
+// The same build script as the library's, for its MuJoCo part: with the `stack` feature, bake in
+// where `scripts/setup-stack` put MuJoCo (rpath and ILG_STACK_LIB_DIR). The git commit it bakes
+// into the library only (`ilg::build()`).
 include!("../ilg/build.rs");

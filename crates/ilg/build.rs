@@ -6,12 +6,16 @@
 //   rpath and as `ILG_STACK_LIB_DIR`, so the built program needs no environment variables at
 //   run time.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 fn main() {
     println!("cargo:rerun-if-env-changed=MUJOCO_DYNAMIC_LINK_DIR");
-    git_commit();
+    // The commit is read by `ilg::build()`, in the library only; ilg-cli includes this script
+    // for the MuJoCo part.
+    if std::env::var("CARGO_PKG_NAME").as_deref() == Ok("ilg") {
+        git_commit();
+    }
     if std::env::var_os("CARGO_FEATURE_STACK").is_none() {
         return;
     }
@@ -32,16 +36,12 @@ fn git(args: &[&str]) -> Option<String> {
     let out = Command::new("git")
         .arg("--no-optional-locks")
         .args(args)
-        .current_dir(env_path("CARGO_MANIFEST_DIR"))
+        .current_dir(std::env::var_os("CARGO_MANIFEST_DIR").expect("cargo sets it"))
         .output()
         .ok()?;
     out.status
         .success()
         .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
-}
-
-fn env_path(key: &str) -> PathBuf {
-    PathBuf::from(std::env::var_os(key).expect("cargo sets it"))
 }
 
 /// Sets `ILG_GIT_COMMIT`, and asks cargo to run this again when the commit or the sources change
