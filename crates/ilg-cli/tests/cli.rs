@@ -1935,32 +1935,45 @@ fn sweep_on_a_local_ray_cluster() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// The same seed with fixed and with sequential estimation: the sequential run takes the same
+/// env steps (an estimate's rollouts all run; it only stops asking once the answer is sure),
+/// reaches the same success, and asks far fewer questions.
 #[test]
 fn sequential_estimation_asks_fewer_questions_for_the_same_run() {
     let dir = std::env::temp_dir().join(format!("ilg-cli-seq-{}", std::process::id()));
     std::fs::remove_dir_all(&dir).ok();
-    let out = dir.to_str().unwrap();
-    let o = ilg(&[
-        "train",
-        "examples/two-rooms.toml",
-        "--set",
-        "planner.estimation=sequential",
-        "--quiet",
-        "--final-episodes",
-        "100",
-        "--out",
-        out,
-    ]);
-    let s = text(&o.stdout);
-    assert!(o.status.success(), "{s}{}", text(&o.stderr));
-    // The fixed estimate's run of this seed: 4 intervals, 98,000 env steps, 120 queries, 1.000.
-    assert!(s.contains("whole-task success 1.000"), "{s}");
-    assert!(s.contains("98000 env steps"), "the same env steps: {s}");
-    let log = std::fs::read_to_string(dir.join("teacher.jsonl")).unwrap();
-    let queries = log.lines().filter(|l| l.contains("\"query\"")).count();
+    let run = |estimation: &str| {
+        let out = dir.join(estimation);
+        let o = ilg(&[
+            "train",
+            "examples/two-rooms.toml",
+            "--set",
+            &format!("planner.estimation={estimation}"),
+            "--quiet",
+            "--final-episodes",
+            "100",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let s = text(&o.stdout);
+        assert!(o.status.success(), "{s}{}", text(&o.stderr));
+        assert!(s.contains("whole-task success 1.000"), "{estimation}: {s}");
+        let steps = s
+            .split(" env steps")
+            .next()
+            .and_then(|x| x.rsplit(' ').next())
+            .and_then(|x| x.parse::<u64>().ok())
+            .unwrap_or_else(|| panic!("no env steps in {s}"));
+        let log = std::fs::read_to_string(out.join("teacher.jsonl")).unwrap();
+        let queries = log.lines().filter(|l| l.contains("\"query\"")).count();
+        (steps, queries)
+    };
+    let (fixed_steps, fixed_queries) = run("fixed");
+    let (steps, queries) = run("sequential");
+    assert_eq!(steps, fixed_steps, "the same env steps");
     assert!(
-        (4..=48).contains(&queries),
-        "{queries} queries (fixed: 120)"
+        queries >= 4 && 5 * queries <= 2 * fixed_queries,
+        "{queries} queries (fixed: {fixed_queries})"
     );
     std::fs::remove_dir_all(&dir).ok();
 }

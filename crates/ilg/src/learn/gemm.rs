@@ -216,8 +216,9 @@ fn gemm_impl<const ISA: u8>(
     // Long products in K blocks, so that a packed B panel (KC × NR floats) stays in L1; the
     // epilogue applies once, after the last block. A loop, not a recursion: a recursive
     // `gemm_impl` is not inlined into the `target_feature` wrappers, and its outlined copy
-    // (packing, stores, thin paths) would be compiled for the baseline ISA only.
-    if k > KC && n >= 8 && m >= MR {
+    // (packing, stores, thin paths) would be compiled for the baseline ISA only. Blocked
+    // whatever m is, so that a row's sums do not depend on how many rows come with it.
+    if k > KC && n >= 8 {
         let mut kb = 0;
         while kb < k {
             let kc = KC.min(k - kb);
@@ -259,10 +260,10 @@ fn gemm_block<const ISA: u8>(
     if n < 8 || k == 0 {
         return skinny(m, n, k, a, b, c, accumulate, epi);
     }
-    // A single k step (the backward pass through a one-unit output layer) is an outer product:
-    // row by row, bit-identical to the tiled kernel (one rounding per element either way).
+    // One or two rows, or a single k step (the backward pass through a one-unit output layer,
+    // an outer product): row by row, bit-identical to the tiled kernel.
     if (m <= 2 || k == 1) && b.cs == 1 {
-        return short(m, n, k, a, b, c, accumulate, epi);
+        return short::<ISA>(m, n, k, a, b, c, accumulate, epi);
     }
     let (mp, np) = (m.div_ceil(MR), n.div_ceil(NR));
     // Full panels are read in place when their layout allows (A always: any strides; B when its
@@ -760,11 +761,14 @@ enum DirectEpi {
     MaskBy(*const f32),
 }
 
-/// m < 8 with row-major B (one-observation inference): rows of C as sums of scaled rows of B,
-/// with no packing of B.
+/// m ≤ 2 with row-major B (one-observation inference): each row of C in blocks of NR columns,
+/// scaled rows of B summed with no packing. Every element is the tiled kernel's sum (one chain
+/// from zero over k in order, fused multiply-adds on the x86 paths, plain ones on the portable
+/// path, as `kernel_generic`), then the same store: so one observation's row is bit-identical
+/// to its row in a batch (`ilg eval` batches rollouts that `ilg render` runs one by one).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn short(
+fn short<const ISA: u8>(
     m: usize,
     n: usize,
     k: usize,
@@ -774,27 +778,80 @@ fn short(
     accumulate: bool,
     epi: Epilogue,
 ) {
+    #[inline(always)]
+    fn step<const ISA: u8>(acc: &mut [f32], av: f32, brow: &[f32]) {
+        if ISA == GENERIC {
+            acc.iter_mut().zip(brow).for_each(|(x, &bv)| *x += av * bv);
+        } else {
+            acc.iter_mut()
+                .zip(brow)
+                .for_each(|(x, &bv)| *x = av.mul_add(bv, *x));
+        }
+    }
     for i in 0..m {
-        let row = &mut c[i * n..(i + 1) * n];
-        if !accumulate {
-            row.fill(0.0);
+        for j0 in (0..n).step_by(NR) {
+            let cols = NR.min(n - j0);
+            let mut acc = [0.0f32; NR];
+            if cols == NR && ISA != GENERIC {
+                // A whole block: the sums in vector registers.
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: ISA is AVX2 or AVX-512 only when the CPU has it (`f32_isa`); the
+                // block's k rows of NR columns lie inside B (row-major, cols == NR).
+                unsafe {
+                    row_block_x86::<ISA>(k, a, i, &b.data[j0..], b.rs, &mut acc)
+                };
+            } else {
+                for kk in 0..k {
+                    let brow = &b.data[kk * b.rs + j0..kk * b.rs + j0 + cols];
+                    step::<ISA>(&mut acc[..cols], a.at(i, kk), brow);
+                }
+            }
+            store_tile(&acc, NR, i, j0, 1, cols, n, 0, c, accumulate, epi);
         }
-        for kk in 0..k {
-            let av = a.at(i, kk);
-            let brow = &b.data[kk * b.rs..kk * b.rs + n];
-            row.iter_mut().zip(brow).for_each(|(x, &bv)| *x += av * bv);
+    }
+}
+
+/// One row's sums over k of NR columns of B (row stride `b_rs`, from `b[0]`), as fused
+/// multiply-add chains from zero in k order: the micro-kernels' arithmetic.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn row_block_x86<const ISA: u8>(
+    k: usize,
+    a: MatRef,
+    i: usize,
+    b: &[f32],
+    b_rs: usize,
+    acc: &mut [f32; NR],
+) {
+    use std::arch::x86_64::*;
+    debug_assert!(k == 0 || b.len() >= (k - 1) * b_rs + NR);
+    let bp = b.as_ptr();
+    // SAFETY (all blocks below): the caller's ISA is available and B's extent is asserted.
+    if ISA == AVX512 {
+        unsafe {
+            let (mut c0, mut c1) = (_mm512_setzero_ps(), _mm512_setzero_ps());
+            for kk in 0..k {
+                let av = _mm512_set1_ps(a.at(i, kk));
+                let row = bp.add(kk * b_rs);
+                c0 = _mm512_fmadd_ps(av, _mm512_loadu_ps(row), c0);
+                c1 = _mm512_fmadd_ps(av, _mm512_loadu_ps(row.add(16)), c1);
+            }
+            _mm512_storeu_ps(acc.as_mut_ptr(), c0);
+            _mm512_storeu_ps(acc.as_mut_ptr().add(16), c1);
         }
-        match epi {
-            Epilogue::None => {}
-            Epilogue::Bias(bias) => row.iter_mut().zip(bias).for_each(|(x, b)| *x += b),
-            Epilogue::BiasRelu(bias) => row
-                .iter_mut()
-                .zip(bias)
-                .for_each(|(x, b)| *x = (*x + b).max(0.0)),
-            Epilogue::MaskBy(mask) => row
-                .iter_mut()
-                .zip(&mask[i * n..(i + 1) * n])
-                .for_each(|(x, mm)| *x = if *mm > 0.0 { *x } else { 0.0 }),
+    } else {
+        unsafe {
+            let mut c = [_mm256_setzero_ps(); 4];
+            for kk in 0..k {
+                let av = _mm256_set1_ps(a.at(i, kk));
+                let row = bp.add(kk * b_rs);
+                for (q, cq) in c.iter_mut().enumerate() {
+                    *cq = _mm256_fmadd_ps(av, _mm256_loadu_ps(row.add(8 * q)), *cq);
+                }
+            }
+            for (q, cq) in c.iter().enumerate() {
+                _mm256_storeu_ps(acc.as_mut_ptr().add(8 * q), *cq);
+            }
         }
     }
 }
@@ -934,6 +991,77 @@ mod tests {
         let want = naive(m, n, k, MatRef::rows(&a, k), MatRef::rows(&b, n));
         for i in 0..m * n {
             assert!((one[i] as f64 - (want[i] + 0.1).max(0.0)).abs() < 1e-4);
+        }
+    }
+
+    /// A row of C is the same bits whether it is computed alone, with a few rows or in a
+    /// large batch (one observation's action equals its row of a batched evaluation), for
+    /// every layout, both kinds of store and products longer than a K block.
+    #[test]
+    fn a_row_does_not_depend_on_the_rows_beside_it() {
+        let mut seed = 7u32;
+        let mut rnd = || {
+            seed = seed.wrapping_mul(1664525).wrapping_add(1013904223);
+            (seed >> 8) as f32 / (1u32 << 24) as f32 - 0.5
+        };
+        let mut ws = Workspace::default();
+        for &(m, n, k) in &[
+            (37, 64, 55),
+            (20, 14, 64),
+            (19, 256, 256),
+            (11, 40, 600),
+            (9, 8, 1),
+        ] {
+            let a: Vec<f32> = (0..m * k).map(|_| rnd()).collect();
+            let b: Vec<f32> = (0..k * n).map(|_| rnd()).collect();
+            let bias: Vec<f32> = (0..n).map(|_| rnd()).collect();
+            let c0: Vec<f32> = (0..m * n).map(|_| rnd()).collect();
+            for (ta, tb) in [(false, false), (true, false), (false, true), (true, true)] {
+                // Rows 0..rows of A in the layout asked for (a transposed A is k × rows).
+                let a_of = |rows: usize| -> Vec<f32> {
+                    if ta {
+                        (0..k * rows)
+                            .map(|x| a[(x % rows) * k + x / rows])
+                            .collect()
+                    } else {
+                        a[..rows * k].to_vec()
+                    }
+                };
+                let bm = if tb {
+                    MatRef::t(&b, k)
+                } else {
+                    MatRef::rows(&b, n)
+                };
+                for (accumulate, epi) in [
+                    (false, Epilogue::BiasRelu(&bias)),
+                    (true, Epilogue::Bias(&bias)),
+                    (false, Epilogue::None),
+                ] {
+                    let mut run = |rows: usize| {
+                        let ar = a_of(rows);
+                        let am = if ta {
+                            MatRef::t(&ar, rows)
+                        } else {
+                            MatRef::rows(&ar, k)
+                        };
+                        let mut c = c0[..rows * n].to_vec();
+                        gemm(rows, n, k, am, bm, &mut c, accumulate, epi, &mut ws);
+                        c
+                    };
+                    let all = run(m);
+                    for rows in [1, 2, 3, 8, 9] {
+                        let some = run(rows);
+                        for (x, (p, q)) in some.iter().zip(&all).enumerate() {
+                            assert_eq!(
+                                p.to_bits(),
+                                q.to_bits(),
+                                "{m}x{n}x{k} {ta} {tb} {accumulate}: {rows} rows, element {x}: \
+                                 {p} alone vs {q} in the batch"
+                            );
+                        }
+                    }
+                }
+            }
         }
     }
 

@@ -220,21 +220,26 @@ mod checkpoint {
 fn a_batched_policy_acts_like_one_row_at_a_time() {
     use ilg::learn::edge::RcePolicy;
     use ilg::planner::Policy;
-    let ac = small(4, 2, 8);
-    let policy = RcePolicy::new(ac.actor.clone());
-    let mut rng = ChaCha8Rng::seed_from_u64(1);
-    let n = 37;
-    let obs: Vec<f64> = (0..n * 4).map(|_| rng.random_range(-3.0..3.0)).collect();
-    let mut batch = vec![0.0; n * 2];
-    policy.act_batch(&obs, n, &mut batch);
-    for k in 0..n {
-        let mut one = [0.0; 2];
-        policy.act(&obs[4 * k..4 * k + 4], &mut one);
-        for i in 0..2 {
-            assert!(
-                (one[i] - batch[2 * k + i]).abs() < 1e-5,
-                "row {k}: {one:?} vs {:?}",
-                &batch[2 * k..2 * k + 2]
+    // A maze-sized actor (16 units) and a Stack-sized one (55 observations, 7 actions, 64
+    // units: every layer takes the tiled product in a batch and the row path alone).
+    for (od, ad, hidden) in [(4, 2, 16), (55, 7, 64)] {
+        let mut cfg = small(od, ad, 8).cfg;
+        cfg.hidden = hidden;
+        let ac = ActorCritic::new(cfg, 8);
+        let policy = RcePolicy::new(ac.actor.clone());
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let n = 37;
+        let obs: Vec<f64> = (0..n * od).map(|_| rng.random_range(-3.0..3.0)).collect();
+        let mut batch = vec![0.0; n * ad];
+        policy.act_batch(&obs, n, &mut batch);
+        for k in 0..n {
+            let mut one = vec![0.0; ad];
+            policy.act(&obs[od * k..od * (k + 1)], &mut one);
+            // Bit for bit (f32 products): one rollout run alone acts as it does in a batch.
+            assert_eq!(
+                one,
+                batch[ad * k..ad * (k + 1)],
+                "{od}x{ad}x{hidden}: row {k}"
             );
         }
     }

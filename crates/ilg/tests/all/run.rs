@@ -743,15 +743,12 @@ fn a_settled_edge_drops_its_replay_and_the_run_resumes_the_same() {
 
 /// An interval whose final path policy is the previous interval's reuses that evaluation: every
 /// row's whole-task success equals a fresh evaluation of the run's final policy then. NEAR
-/// with success_threshold 1 goes on after its final is reached (an estimate never exceeds 1),
-/// so it has intervals in which the final policy did not change, where the reuse happens.
+/// with success_threshold 1 can go on after its final is reached (an estimate never exceeds 1),
+/// so it can have intervals in which the final policy did not change, where the reuse happens.
 #[test]
 fn an_unchanged_final_policy_is_not_evaluated_again_and_its_success_is_the_same() {
     let d = tmp("eval-reuse");
     let src = near_abc();
-    let task = Task::parse(Path::new("near.toml"), &src).unwrap();
-    let info = start_info(&task);
-    let mut run = Run::create(task, &src, info, &d).unwrap();
     let params = |r: &Run| {
         r.shown_policy(None).ok().and_then(|(p, what)| {
             (what == "the final path policy").then(|| {
@@ -762,16 +759,37 @@ fn an_unchanged_final_policy_is_not_evaluated_again_and_its_success_is_the_same(
             })
         })
     };
-    let (mut before, mut unchanged) = (None, 0);
-    while let Some(row) = run.step().unwrap() {
-        let now = params(&run);
-        if now.is_some() && now == before {
-            unchanged += 1;
+    // A run stops early when its final is estimated as well as B (nothing left to improve),
+    // so whether one goes on with its final policy unchanged depends on the seed: the first
+    // seeds are tried until one does, every row of each checked.
+    let mut unchanged = 0;
+    for seed in 11..17 {
+        std::fs::remove_dir_all(&d).ok();
+        let task = Task::parse(Path::new("near.toml"), &src).unwrap();
+        let mut info = start_info(&task);
+        info.header.seed = seed;
+        let mut run = Run::create(task, &src, info, &d).unwrap();
+        let mut before = None;
+        while let Some(row) = run.step().unwrap() {
+            let now = params(&run);
+            if now.is_some() && now == before {
+                unchanged += 1;
+            }
+            let fresh = run.evaluate(5).map_or(0.0, |e| e.success_rate);
+            assert_eq!(
+                row.success_rate, fresh,
+                "seed {seed}, interval {}",
+                row.interval
+            );
+            before = now;
         }
-        let fresh = run.evaluate(5).map_or(0.0, |e| e.success_rate);
-        assert_eq!(row.success_rate, fresh, "interval {}", row.interval);
-        before = now;
+        if unchanged > 0 {
+            break;
+        }
     }
-    assert!(unchanged >= 1, "no interval kept the previous final policy");
+    assert!(
+        unchanged >= 1,
+        "no interval of seeds 11-16 kept the previous final policy"
+    );
     std::fs::remove_dir_all(&d).ok();
 }
