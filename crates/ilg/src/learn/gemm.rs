@@ -824,7 +824,11 @@ unsafe fn row_block_x86<const ISA: u8>(
     acc: &mut [f32; NR],
 ) {
     use std::arch::x86_64::*;
-    debug_assert!(k == 0 || b.len() >= (k - 1) * b_rs + NR);
+    // Checked in release builds too: the loads below read B through raw pointers.
+    assert!(
+        k == 0 || b.len() >= (k - 1) * b_rs + NR,
+        "B too short for its k rows"
+    );
     let bp = b.as_ptr();
     // SAFETY (all blocks below): the caller's ISA is available and B's extent is asserted.
     if ISA == AVX512 {
