@@ -231,6 +231,12 @@ pub(crate) fn eval(dir: &Path, episodes: usize) -> Result<ExitCode> {
     for (v, r) in &result.reach {
         println!("  reach {:>10} {r:.3}", g.name(*v));
     }
+    if let Some(a) = result.at_horizon {
+        println!(
+            "  in a final landmark at the path policy's horizon (step {}, what an estimate asks): {:.3}",
+            a.step, a.in_final
+        );
+    }
     let json = serde_json::to_vec_pretty(&result)?;
     ilg::run::write_atomic(&dir.join("eval.json"), &json)?;
     Ok(ExitCode::SUCCESS)

@@ -20,6 +20,22 @@ pub struct EvalResult {
     pub success_rate: f64,
     /// Per landmark on the path: the fraction of rollouts that reached it at some step.
     pub reach: Vec<(VertexId, f64)>,
+    /// Where the rollouts are at the path policy's own horizon, the one step an estimate's
+    /// query asks about (planner.md §5), when that horizon ends before the evaluation's.
+    /// Absent in results written before it was measured and for baselines (no horizon of
+    /// their own).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub at_horizon: Option<AtHorizon>,
+}
+
+/// The rollouts at the path policy's horizon.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct AtHorizon {
+    /// The path policy's horizon (steps from the start).
+    pub step: usize,
+    /// Fraction of rollouts in a final landmark after that many steps (a rollout that
+    /// terminated sooner is judged at its last state).
+    pub in_final: f64,
 }
 
 impl EvalResult {
@@ -42,6 +58,7 @@ impl EvalResult {
                 .zip(reached)
                 .map(|(&v, &r)| (v, r as f64 / n))
                 .collect(),
+            at_horizon: None,
         }
     }
 }
@@ -83,9 +100,15 @@ pub fn evaluate_path<E: Env + Clone, P: Policy>(
     let mut success = 0usize;
     let mut reached = vec![0usize; path.len()];
     let p = path.len();
-    // What a rollout leaves behind: whether it reached a final, and each path landmark.
-    let mut tally = |done: bool, hit: &[bool]| {
+    // The step an estimate's query asks about, if it comes before the evaluation's last (a
+    // baseline's policy, given the evaluation's horizon as its own, asks no other question).
+    let ph = Some(policy.horizon()).filter(|&h| h < horizon);
+    let mut held_count = 0usize;
+    // What a rollout leaves behind: whether it reached a final, each path landmark, and
+    // whether it was in a final at the path's horizon.
+    let mut tally = |done: bool, hit: &[bool], held: bool| {
         success += done as usize;
+        held_count += held as usize;
         for (r, &h) in reached.iter_mut().zip(hit) {
             *r += h as usize;
         }
@@ -105,33 +128,52 @@ pub fn evaluate_path<E: Env + Clone, P: Policy>(
         let mut hit = vec![false; n * p];
         let mut done = vec![false; n];
         let mut stopped = vec![false; n];
-        let look =
-            |obs: &[f64], truth: &[f64], stopped: &[bool], hit: &mut [bool], done: &mut [bool]| {
-                for (k, o) in obs.chunks_exact(od).enumerate() {
-                    if stopped[k] {
-                        continue;
-                    }
-                    let s = &truth[k * td..(k + 1) * td];
-                    for (h, &v) in hit[k * p..(k + 1) * p].iter_mut().zip(path) {
-                        *h |= inside(v, o, s);
-                    }
-                    done[k] |= finals.iter().any(|&f| inside(f, o, s));
+        // In a final at the last state looked at (a terminated rollout's: its last), and that
+        // value frozen at the path's horizon.
+        let mut now_in = vec![false; n];
+        let mut held = vec![false; n];
+        let look = |obs: &[f64],
+                    truth: &[f64],
+                    stopped: &[bool],
+                    hit: &mut [bool],
+                    done: &mut [bool],
+                    now_in: &mut [bool]| {
+            for (k, o) in obs.chunks_exact(od).enumerate() {
+                if stopped[k] {
+                    continue;
                 }
-            };
+                let s = &truth[k * td..(k + 1) * td];
+                for (h, &v) in hit[k * p..(k + 1) * p].iter_mut().zip(path) {
+                    *h |= inside(v, o, s);
+                }
+                now_in[k] = finals.iter().any(|&f| inside(f, o, s));
+                done[k] |= now_in[k];
+            }
+        };
         envs.truth(&mut truth);
-        look(&obs, &truth, &stopped, &mut hit, &mut done);
+        look(&obs, &truth, &stopped, &mut hit, &mut done, &mut now_in);
+        if ph == Some(0) {
+            held.copy_from_slice(&now_in);
+        }
         // Nothing can change any more for a rollout that has terminated, or that has reached a
-        // final and every landmark of the path: it leaves the batch (its tally is final), and
-        // the others go on without it; the result is exactly that of running it to the end
-        // (for a policy whose actions for one row do not depend on the other rows).
+        // final and every landmark of the path and has been looked at at the path's horizon:
+        // it leaves the batch (its tally is final), and the others go on without it; the
+        // result is exactly that of running it to the end (for a policy whose actions for one
+        // row do not depend on the other rows).
         let mut m = n;
         for t in 0..horizon {
+            // States after 0..=t steps have been looked at.
+            let past_ph = ph.is_none_or(|h| t >= h);
             let keep: Vec<bool> = (0..m)
-                .map(|k| !(stopped[k] || (done[k] && hit[k * p..(k + 1) * p].iter().all(|&h| h))))
+                .map(|k| {
+                    !(stopped[k]
+                        || (past_ph && done[k] && hit[k * p..(k + 1) * p].iter().all(|&h| h)))
+                })
                 .collect();
             if keep.contains(&false) {
                 for k in (0..m).filter(|&k| !keep[k]) {
-                    tally(done[k], &hit[k * p..(k + 1) * p]);
+                    let at_ph = ph.is_some() && if past_ph { held[k] } else { now_in[k] };
+                    tally(done[k], &hit[k * p..(k + 1) * p], at_ph);
                 }
                 m = keep.iter().filter(|&&k| k).count();
                 if m == 0 {
@@ -143,6 +185,8 @@ pub fn evaluate_path<E: Env + Clone, P: Policy>(
                 retain_rows(&mut hit, &keep, p);
                 retain_rows(&mut done, &keep, 1);
                 retain_rows(&mut stopped, &keep, 1);
+                retain_rows(&mut now_in, &keep, 1);
+                retain_rows(&mut held, &keep, 1);
                 act.truncate(m * ad);
                 truth.truncate(m * td);
                 out.truncate(m);
@@ -150,17 +194,25 @@ pub fn evaluate_path<E: Env + Clone, P: Policy>(
             policy.act_batch(t, &obs, m, &mut act);
             envs.step(&act, &mut obs, &mut out);
             envs.truth(&mut truth);
-            look(&obs, &truth, &stopped, &mut hit, &mut done);
+            look(&obs, &truth, &stopped, &mut hit, &mut done, &mut now_in);
+            if ph == Some(t + 1) {
+                held.copy_from_slice(&now_in);
+            }
             for (s, o) in stopped.iter_mut().zip(&out) {
                 *s |= o.terminated;
             }
         }
         for k in 0..m {
-            tally(done[k], &hit[k * p..(k + 1) * p]);
+            tally(done[k], &hit[k * p..(k + 1) * p], ph.is_some() && held[k]);
         }
         start += n;
     }
-    EvalResult::of_counts(episodes, horizon, success, path, &reached)
+    let mut result = EvalResult::of_counts(episodes, horizon, success, path, &reached);
+    result.at_horizon = ph.map(|step| AtHorizon {
+        step,
+        in_final: held_count as f64 / episodes.max(1) as f64,
+    });
+    result
 }
 
 /// The (x, y) positions of one rollout.

@@ -493,6 +493,10 @@ fn an_evaluation_drops_each_settled_rollout_and_gives_the_full_result() {
     let mut env = mt.env.clone();
     let (mut obs, mut a) = (vec![0.0; env.obs_dim()], vec![0.0; env.act_dim()]);
     let (mut wins, mut reach) = (0, vec![0usize; mt.route.len()]);
+    // Rollouts in G, and in the middle landmark M, after t steps, per t.
+    let mut in_g = vec![0usize; horizon + 1];
+    let mut in_m = vec![0usize; horizon + 1];
+    let m = mt.route[1];
     for k in 0..episodes {
         env.reset(3 + k as u64, &mut obs);
         let mut hit: Vec<bool> = mt.route.iter().map(|&v| inside(v, &obs, &[])).collect();
@@ -503,7 +507,10 @@ fn an_evaluation_drops_each_settled_rollout_and_gives_the_full_result() {
             for (h, &v) in hit.iter_mut().zip(&mt.route) {
                 *h |= inside(v, &obs, &[]);
             }
-            won |= task.ilg.finals.iter().any(|&f| inside(f, &obs, &[]));
+            let now = task.ilg.finals.iter().any(|&f| inside(f, &obs, &[]));
+            won |= now;
+            in_g[t + 1] += usize::from(now);
+            in_m[t + 1] += usize::from(inside(m, &obs, &[]));
         }
         wins += won as usize;
         for (r, h) in reach.iter_mut().zip(&hit) {
@@ -523,6 +530,12 @@ fn an_evaluation_drops_each_settled_rollout_and_gives_the_full_result() {
         .collect();
     assert_eq!(got.reach, want);
     assert_eq!(got.horizon, horizon);
+    // In G after the path policy's 50 steps: what an estimate would ask.
+    assert!(in_g[50] > 0, "some rollouts are in G at step 50");
+    assert_eq!(
+        got.at_horizon.map(|a| (a.step, a.in_final)),
+        Some((50, in_g[50] as f64 / episodes as f64))
+    );
     // Every rollout that reached G left the batch early: the batch acted for fewer rows than
     // the one-by-one reference, by at least 100 steps per winner (the winners reach G at steps 46–50 of 300).
     assert_eq!(calls.get(), episodes * horizon);
@@ -530,6 +543,47 @@ fn an_evaluation_drops_each_settled_rollout_and_gives_the_full_result() {
         batched + 100 * wins <= episodes * horizon,
         "{batched} rows acted for in the batch, {} one by one",
         episodes * horizon
+    );
+    // The same rollouts asked about after 47 steps (a shorter path horizon; the last segment
+    // acts on): the winners that reach G at steps 48-50 count as not there yet.
+    let short = PathPolicy::default().then(
+        RightBelow {
+            inner: RcePolicy::new(Mlp::new(
+                &[4, 32, 32, 4],
+                &mut rand_chacha::ChaCha8Rng::seed_from_u64(5),
+            )),
+            calls: calls.clone(),
+        },
+        47,
+    );
+    let early = evaluate_path(
+        &mut mt.env.clone(),
+        &short,
+        &mt.route,
+        &task.ilg.finals,
+        &inside,
+        plan,
+    );
+    assert_eq!(early.success_rate, got.success_rate);
+    assert!(
+        in_g[47] < in_g[50],
+        "{} in G at 47, {} at 50",
+        in_g[47],
+        in_g[50]
+    );
+    assert_eq!(
+        early.at_horizon.map(|a| (a.step, a.in_final)),
+        Some((47, in_g[47] as f64 / episodes as f64))
+    );
+    // M as the final: rollouts pass through it on their way to G, so fewer are in it after
+    // 50 steps than ever reached it: the question is where a rollout is then, not whether it
+    // got there (and a rollout that left the batch early is judged where it was at step 50).
+    let through = evaluate_path(&mut mt.env.clone(), &policy, &mt.route, &[m], &inside, plan);
+    assert_eq!(through.reach, got.reach);
+    assert!(in_m[50] as f64 / (episodes as f64) < through.success_rate);
+    assert_eq!(
+        through.at_horizon.map(|a| a.in_final),
+        Some(in_m[50] as f64 / episodes as f64)
     );
 }
 
