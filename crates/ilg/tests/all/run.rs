@@ -466,14 +466,18 @@ fn an_evaluation_drops_each_settled_rollout_and_gives_the_full_result() {
     // actor network, run to the horizon, and are batched in shrinking batches: their actions
     // must not depend on which other rows share the batch.
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
-    let net = RcePolicy::new(Mlp::new(&[4, 32, 32, 4], &mut rng));
-    let policy = PathPolicy::default().then(
-        RightBelow {
-            inner: net,
-            calls: calls.clone(),
-        },
-        50,
-    );
+    let net = Mlp::new(&[4, 32, 32, 4], &mut rng);
+    // The policy as a path policy of horizon h (the same actions whatever h: one segment).
+    let right_below = |h: usize| {
+        PathPolicy::default().then(
+            RightBelow {
+                inner: RcePolicy::new(net.clone()),
+                calls: calls.clone(),
+            },
+            h,
+        )
+    };
+    let policy = right_below(50);
     let (episodes, horizon) = (24, 300);
     let plan = EvalPlan {
         episodes,
@@ -546,16 +550,7 @@ fn an_evaluation_drops_each_settled_rollout_and_gives_the_full_result() {
     );
     // The same rollouts asked about after 47 steps (a shorter path horizon; the last segment
     // acts on): the winners that reach G at steps 48-50 count as not there yet.
-    let short = PathPolicy::default().then(
-        RightBelow {
-            inner: RcePolicy::new(Mlp::new(
-                &[4, 32, 32, 4],
-                &mut rand_chacha::ChaCha8Rng::seed_from_u64(5),
-            )),
-            calls: calls.clone(),
-        },
-        47,
-    );
+    let short = right_below(47);
     let early = evaluate_path(
         &mut mt.env.clone(),
         &short,
