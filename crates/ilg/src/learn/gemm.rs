@@ -945,6 +945,14 @@ fn dot(x: &[f32], y: &[f32]) -> f32 {
 mod tests {
     use super::*;
 
+    /// A linear congruential stream of values in [-0.5, 0.5).
+    fn uniform(mut seed: u32) -> impl FnMut() -> f32 {
+        move || {
+            seed = seed.wrapping_mul(1664525).wrapping_add(1013904223);
+            (seed >> 8) as f32 / (1u32 << 24) as f32 - 0.5
+        }
+    }
+
     fn naive(m: usize, n: usize, k: usize, a: MatRef, b: MatRef) -> Vec<f64> {
         let mut c = vec![0.0; m * n];
         for i in 0..m {
@@ -1003,11 +1011,7 @@ mod tests {
     /// every layout, both kinds of store and products longer than a K block.
     #[test]
     fn a_row_does_not_depend_on_the_rows_beside_it() {
-        let mut seed = 7u32;
-        let mut rnd = || {
-            seed = seed.wrapping_mul(1664525).wrapping_add(1013904223);
-            (seed >> 8) as f32 / (1u32 << 24) as f32 - 0.5
-        };
+        let mut rnd = uniform(7);
         let mut ws = Workspace::default();
         for &(m, n, k) in &[
             (37, 64, 55),
@@ -1071,11 +1075,7 @@ mod tests {
 
     #[test]
     fn matches_a_naive_product_for_every_layout_and_odd_shapes() {
-        let mut seed = 1u32;
-        let mut rnd = || {
-            seed = seed.wrapping_mul(1664525).wrapping_add(1013904223);
-            (seed >> 8) as f32 / (1u32 << 24) as f32 - 0.5
-        };
+        let mut rnd = uniform(1);
         let mut ws = Workspace::default();
         for &(m, n, k) in &[
             (1, 1, 1),
