@@ -12,7 +12,8 @@
 //! `stack_steps hold RUN [EPISODES]` — where a StackAB run's path policy through its last
 //! trained edge ends: per rollout (from the evaluation's reset seeds) the step `stack` is
 //! first reached and whether it still holds at the path's horizon (what the estimate's query
-//! asks) and later; of the rollouts that do not hold, what the cubes and the gripper are doing.
+//! asks) and later; of the rollouts that do not hold, what the cubes and the gripper are doing;
+//! and how often A is lifted and the tower stacked by the start's cube spacing and A's yaw.
 //!
 //! `stack_steps visible EPISODES OUT.json` — qpos and the outward camera's verdict (cube A /
 //! cube B visible) after every step of Outwardview demonstrations, for the occlusion test.
@@ -246,9 +247,35 @@ fn hold(dir: &str, n: u64) {
     let mut grip_end = Vec::new();
     let (mut never_lifted, mut dropped_first) = (0usize, 0usize);
     let h0 = horizons.first().copied().unwrap_or(0);
+    // Per rollout: the start (B's x minus A's, A's yaw folded into [0, pi/4]: 0 = square to
+    // the table's axes, pi/4 = diagonal), whether A was ever lifted, whether it stacked.
+    struct Start {
+        gap: f64,
+        yaw: f64,
+        lifted: bool,
+        stacked: bool,
+    }
+    let mut starts = Vec::new();
     for k in 0..n {
+        let mut start = (0.0, 0.0);
         let r = env.record(ilg::run::EVAL_SEED + k, steps, |t, _, obs, act| {
+            if t == 0 {
+                let [x, y, z, w] = [obs[35], obs[36], obs[37], obs[38]];
+                let yaw = (2.0 * (w * z + x * y))
+                    .atan2(1.0 - 2.0 * (y * y + z * z))
+                    .rem_euclid(std::f64::consts::FRAC_PI_2);
+                start = (
+                    obs[39] - obs[32],
+                    yaw.min(std::f64::consts::FRAC_PI_2 - yaw),
+                );
+            }
             policy.act(t, obs, act)
+        });
+        starts.push(Start {
+            gap: start.0,
+            yaw: start.1,
+            lifted: r.truth.iter().any(|s| s.lifted(0, GraspRule::Bottom)),
+            stacked: r.truth.iter().any(|s| s.stacked(0)),
         });
         for (t, s) in r.truth.iter().enumerate() {
             stacked_at[t] += usize::from(s.stacked(0));
@@ -313,6 +340,37 @@ fn hold(dir: &str, n: u64) {
         .count()
         - stacked_at[h];
     println!("reached by the horizon but not stacked at it: {lost} of {n}");
+    let bins = |name: &str, edges: &[f64], key: &dyn Fn(&Start) -> f64| {
+        let cells: Vec<String> = edges
+            .windows(2)
+            .map(|w| {
+                let inside: Vec<_> = starts
+                    .iter()
+                    .filter(|s| (w[0]..w[1]).contains(&key(s)))
+                    .collect();
+                let lifted = inside.iter().filter(|s| s.lifted).count();
+                let stacked = inside.iter().filter(|s| s.stacked).count();
+                format!(
+                    "[{:.3}, {:.3}): {} starts, A lifted {lifted}, stacked {stacked}",
+                    w[0],
+                    w[1],
+                    inside.len()
+                )
+            })
+            .collect();
+        println!("by {name}: {}", cells.join("; "));
+    };
+    bins(
+        "B's x minus A's (m)",
+        &[0.05, 0.08, 0.12, 0.2, 0.41],
+        &|s| s.gap,
+    );
+    let q = std::f64::consts::FRAC_PI_4;
+    bins(
+        "A's yaw off square (rad)",
+        &[0.0, q / 4.0, q / 2.0, 3.0 * q / 4.0, q + 1e-9],
+        &|s| s.yaw,
+    );
     grip_end.sort_by(f64::total_cmp);
     println!(
         "finger opening at the horizon (qpos 7 - 8): min {:.3} median {:.3} max {:.3}",
