@@ -9,11 +9,13 @@
 //! StackBA (B on A) and StackChoice (either), and the step each reading of the grasp rule
 //! first fires on its pick-ups; JSON.
 //!
-//! `stack_steps hold RUN [EPISODES]` — where a StackAB run's path policy through its last
+//! `stack_steps hold RUN [EPISODES] [--first]` — where a StackAB run's path policy through its last
 //! trained edge ends: per rollout (from the evaluation's reset seeds) the step `stack` is
 //! first reached and whether it still holds at the path's horizon (what the estimate's query
 //! asks) and later; of the rollouts that do not hold, what the cubes and the gripper are doing;
-//! and how often A is lifted and the tower stacked by the start's cube spacing and A's yaw.
+//! and how often A is lifted (at some step; still up at the first segment's end) and the tower
+//! stacked, by the start's cube spacing and A's yaw. `--first`: the first edge's policy alone,
+//! acting on past its horizon (what the grasp edge's estimates asked).
 //!
 //! `stack_steps visible EPISODES OUT.json` — qpos and the outward camera's verdict (cube A /
 //! cube B visible) after every step of Outwardview demonstrations, for the occlusion test.
@@ -220,16 +222,20 @@ fn shots(n: u64) {
 }
 
 /// `hold`: see the module's doc.
-fn hold(dir: &str, n: u64) {
+fn hold(dir: &str, n: u64, first_only: bool) {
     let n = n.max(1);
     let run = ilg::run::Run::open(std::path::Path::new(dir)).unwrap_or_else(|e| {
         eprintln!("{dir}: {e}");
         std::process::exit(2)
     });
-    let (policy, what) = run.shown_policy(None).unwrap_or_else(|e| {
+    let (mut policy, what) = run.shown_policy(None).unwrap_or_else(|e| {
         eprintln!("{dir}: {e}");
         std::process::exit(2)
     });
+    if first_only {
+        // The first edge's policy alone, acting on past its horizon.
+        policy.segments.truncate(1);
+    }
     let ilg::env::any::AnyEnv::Stack(env) = &run.world().env else {
         eprintln!("{dir}: not a Stack run");
         std::process::exit(2)
@@ -242,6 +248,7 @@ fn hold(dir: &str, n: u64) {
     println!("{dir}: {what}; segment horizons {horizons:?} (sum {h}), evaluation horizon {eval_h}");
     // Per step: rollouts stacked then; per rollout: first stacked step.
     let mut stacked_at = vec![0usize; steps + 1];
+    let mut up_at = vec![0usize; steps + 1];
     let mut first: Vec<Option<usize>> = Vec::new();
     let mut ends = std::collections::BTreeMap::<&str, usize>::new();
     let mut grip_end = Vec::new();
@@ -253,6 +260,7 @@ fn hold(dir: &str, n: u64) {
         gap: f64,
         yaw: f64,
         lifted: bool,
+        held: bool,
         stacked: bool,
     }
     let mut starts = Vec::new();
@@ -275,10 +283,12 @@ fn hold(dir: &str, n: u64) {
             gap: start.0,
             yaw: start.1,
             lifted: r.truth.iter().any(|s| s.lifted(0, GraspRule::Bottom)),
+            held: r.truth[h0].lifted(0, GraspRule::Bottom) || r.truth[h0].stacked(0),
             stacked: r.truth.iter().any(|s| s.stacked(0)),
         });
         for (t, s) in r.truth.iter().enumerate() {
             stacked_at[t] += usize::from(s.stacked(0));
+            up_at[t] += usize::from(s.lifted(0, GraspRule::Bottom));
         }
         first.push(r.truth.iter().position(|s| s.stacked(0)));
         never_lifted += usize::from(!r.truth.iter().any(|s| s.lifted(0, GraspRule::Bottom)));
@@ -333,6 +343,14 @@ fn hold(dir: &str, n: u64) {
         .map(|t| format!("{t}:{:.2}", stacked_at[t] as f64 / nf))
         .collect();
     println!("stacked by step: {}", fr.join(" "));
+    let fr: Vec<String> = (0..=steps)
+        .step_by(10)
+        .map(|t| format!("{t}:{:.2}", up_at[t] as f64 / nf))
+        .collect();
+    println!(
+        "A up (bottom 2.1 cm above the table) by step: {}",
+        fr.join(" ")
+    );
     let lost = first
         .iter()
         .enumerate()
@@ -349,9 +367,11 @@ fn hold(dir: &str, n: u64) {
                     .filter(|s| (w[0]..w[1]).contains(&key(s)))
                     .collect();
                 let lifted = inside.iter().filter(|s| s.lifted).count();
+                let held = inside.iter().filter(|s| s.held).count();
                 let stacked = inside.iter().filter(|s| s.stacked).count();
                 format!(
-                    "[{:.3}, {:.3}): {} starts, A lifted {lifted}, stacked {stacked}",
+                    "[{:.3}, {:.3}): {} starts, A lifted {lifted}, up at the hand-over {held}, \
+                     stacked {stacked}",
                     w[0],
                     w[1],
                     inside.len()
@@ -415,6 +435,7 @@ fn main() {
         Some("hold") => hold(
             args.get(2).map_or(".", String::as_str),
             args.get(3).and_then(|s| s.parse().ok()).unwrap_or(100),
+            args.iter().any(|a| a == "--first"),
         ),
         Some("visible") => visible(
             args.get(2).and_then(|s| s.parse().ok()).unwrap_or(10),
