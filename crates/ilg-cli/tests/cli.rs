@@ -1526,6 +1526,13 @@ fn stack_ab_bc_trains_and_evaluates() {
     assert_eq!(r["eval"]["episodes"], 5);
     // The evaluation horizon of every method on StackAB: 2 route edges × (80 + 15).
     assert_eq!(r["eval"]["horizon"], 190);
+    // The source has no landmark of its own (the reset distribution): every rollout is in it.
+    assert_eq!(
+        r["eval"]["reach"][0],
+        serde_json::json!([0, 1.0]),
+        "{}",
+        r["eval"]
+    );
     assert!(r["train_pairs"].as_u64().unwrap() >= 3 * 200);
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -231,6 +231,14 @@ pub(crate) fn eval(dir: &Path, episodes: usize) -> Result<ExitCode> {
     for (v, r) in &result.reach {
         println!("  reach {:>10} {r:.3}", g.name(*v));
     }
+    for e in &result.segment_ends {
+        println!(
+            "  in {:>10} at the end of its segment (step {}): {:.3}",
+            g.name(e.vertex),
+            e.step,
+            e.in_it
+        );
+    }
     if let Some(a) = result.at_horizon {
         println!(
             "  in a final landmark at the path policy's horizon (step {}, what an estimate asks): {:.3}",

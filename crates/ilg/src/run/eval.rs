@@ -26,6 +26,24 @@ pub struct EvalResult {
     /// their own).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub at_horizon: Option<AtHorizon>,
+    /// Per segment of the path policy that ends before the evaluation does: where the
+    /// rollouts are when it hands over (the step its edge's estimates asked about, frozen with
+    /// the edge). Shows which edge of the chain loses the rollouts. Empty for baselines and in
+    /// results written before it was measured.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub segment_ends: Vec<SegmentEnd>,
+}
+
+/// The rollouts at the end of one segment of the path policy.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SegmentEnd {
+    /// The landmark the segment's edge leads to.
+    pub vertex: VertexId,
+    /// The segment's last step, from the start (the sum of the horizons up to it).
+    pub step: usize,
+    /// Fraction of rollouts in that landmark after that many steps (a rollout that
+    /// terminated sooner is judged at its last state).
+    pub in_it: f64,
 }
 
 /// The rollouts at the path policy's horizon.
@@ -59,6 +77,7 @@ impl EvalResult {
                 .map(|(&v, &r)| (v, r as f64 / n))
                 .collect(),
             at_horizon: None,
+            segment_ends: Vec::new(),
         }
     }
 }
@@ -103,14 +122,37 @@ pub fn evaluate_path<E: Env + Clone, P: Policy>(
     // The step an estimate's query asks about, if it comes before the evaluation's last (a
     // baseline's policy, given the evaluation's horizon as its own, asks no other question).
     let ph = Some(policy.horizon()).filter(|&h| h < horizon);
+    // Segment i leads to path[i + 1] and ends after `ends[i]` steps; only those ending before
+    // the evaluation does (all of them end by `ph`), and only when the segments are the path's
+    // edges.
+    let ends: Vec<(usize, usize)> = if policy.segments.len() + 1 == p {
+        policy
+            .segments
+            .iter()
+            .scan(0, |sum, (_, h)| {
+                *sum += h;
+                Some(*sum)
+            })
+            .enumerate()
+            .map(|(i, step)| (i + 1, step))
+            .filter(|&(_, step)| step < horizon)
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let e = ends.len();
     let mut held_count = 0usize;
-    // What a rollout leaves behind: whether it reached a final, each path landmark, and
-    // whether it was in a final at the path's horizon.
-    let mut tally = |done: bool, hit: &[bool], held: bool| {
+    let mut in_at_end = vec![0usize; e];
+    // What a rollout leaves behind: whether it reached a final, each path landmark, whether it
+    // was in a final at the path's horizon, and in each segment's landmark at its end.
+    let mut tally = |done: bool, hit: &[bool], held: bool, at_end: &[bool]| {
         success += done as usize;
         held_count += held as usize;
         for (r, &h) in reached.iter_mut().zip(hit) {
             *r += h as usize;
+        }
+        for (c, &a) in in_at_end.iter_mut().zip(at_end) {
+            *c += a as usize;
         }
     };
     let mut start = 0;
@@ -126,6 +168,10 @@ pub fn evaluate_path<E: Env + Clone, P: Policy>(
         envs.reset(&seeds, &mut obs);
         policy.begin(n);
         let mut hit = vec![false; n * p];
+        // In each path landmark at the last state looked at, and in segment i's landmark at its
+        // end.
+        let mut now_at = vec![false; n * p];
+        let mut at_end = vec![false; n * e];
         let mut done = vec![false; n];
         let mut stopped = vec![false; n];
         // In a final at the last state looked at (a terminated rollout's: its last), and that
@@ -136,6 +182,7 @@ pub fn evaluate_path<E: Env + Clone, P: Policy>(
                     truth: &[f64],
                     stopped: &[bool],
                     hit: &mut [bool],
+                    now_at: &mut [bool],
                     done: &mut [bool],
                     now_in: &mut [bool]| {
             for (k, o) in obs.chunks_exact(od).enumerate() {
@@ -143,18 +190,42 @@ pub fn evaluate_path<E: Env + Clone, P: Policy>(
                     continue;
                 }
                 let s = &truth[k * td..(k + 1) * td];
-                for (h, &v) in hit[k * p..(k + 1) * p].iter_mut().zip(path) {
-                    *h |= inside(v, o, s);
+                let row = k * p..(k + 1) * p;
+                for ((h, a), &v) in hit[row.clone()].iter_mut().zip(&mut now_at[row]).zip(path) {
+                    *a = inside(v, o, s);
+                    *h |= *a;
                 }
                 now_in[k] = finals.iter().any(|&f| inside(f, o, s));
                 done[k] |= now_in[k];
             }
         };
+        // After `steps` steps: freeze what the path's horizon and the segment ends ask.
+        let mark = |steps: usize,
+                    m: usize,
+                    now_in: &[bool],
+                    now_at: &[bool],
+                    held: &mut [bool],
+                    at_end: &mut [bool]| {
+            if ph == Some(steps) {
+                held.copy_from_slice(now_in);
+            }
+            for (i, &(v, _)) in ends.iter().enumerate().filter(|(_, (_, s))| *s == steps) {
+                for k in 0..m {
+                    at_end[k * e + i] = now_at[k * p + v];
+                }
+            }
+        };
         envs.truth(&mut truth);
-        look(&obs, &truth, &stopped, &mut hit, &mut done, &mut now_in);
-        if ph == Some(0) {
-            held.copy_from_slice(&now_in);
-        }
+        look(
+            &obs,
+            &truth,
+            &stopped,
+            &mut hit,
+            &mut now_at,
+            &mut done,
+            &mut now_in,
+        );
+        mark(0, n, &now_in, &now_at, &mut held, &mut at_end);
         // Nothing can change any more for a rollout that has terminated, or that has reached a
         // final and every landmark of the path and has been looked at at the path's horizon:
         // it leaves the batch (its tally is final), and the others go on without it; the
@@ -173,7 +244,19 @@ pub fn evaluate_path<E: Env + Clone, P: Policy>(
             if keep.contains(&false) {
                 for k in (0..m).filter(|&k| !keep[k]) {
                     let at_ph = ph.is_some() && if past_ph { held[k] } else { now_in[k] };
-                    tally(done[k], &hit[k * p..(k + 1) * p], at_ph);
+                    // A terminated rollout judged at its last state for the ends still ahead.
+                    let row_end: Vec<bool> = ends
+                        .iter()
+                        .enumerate()
+                        .map(|(i, &(v, s))| {
+                            if t >= s {
+                                at_end[k * e + i]
+                            } else {
+                                now_at[k * p + v]
+                            }
+                        })
+                        .collect();
+                    tally(done[k], &hit[k * p..(k + 1) * p], at_ph, &row_end);
                 }
                 m = keep.iter().filter(|&&k| k).count();
                 if m == 0 {
@@ -183,6 +266,8 @@ pub fn evaluate_path<E: Env + Clone, P: Policy>(
                 policy.retain(&keep);
                 retain_rows(&mut obs, &keep, od);
                 retain_rows(&mut hit, &keep, p);
+                retain_rows(&mut now_at, &keep, p);
+                retain_rows(&mut at_end, &keep, e);
                 retain_rows(&mut done, &keep, 1);
                 retain_rows(&mut stopped, &keep, 1);
                 retain_rows(&mut now_in, &keep, 1);
@@ -194,24 +279,46 @@ pub fn evaluate_path<E: Env + Clone, P: Policy>(
             policy.act_batch(t, &obs, m, &mut act);
             envs.step(&act, &mut obs, &mut out);
             envs.truth(&mut truth);
-            look(&obs, &truth, &stopped, &mut hit, &mut done, &mut now_in);
-            if ph == Some(t + 1) {
-                held.copy_from_slice(&now_in);
-            }
+            look(
+                &obs,
+                &truth,
+                &stopped,
+                &mut hit,
+                &mut now_at,
+                &mut done,
+                &mut now_in,
+            );
+            mark(t + 1, m, &now_in, &now_at, &mut held, &mut at_end);
             for (s, o) in stopped.iter_mut().zip(&out) {
                 *s |= o.terminated;
             }
         }
         for k in 0..m {
-            tally(done[k], &hit[k * p..(k + 1) * p], ph.is_some() && held[k]);
+            let row_end = &at_end[k * e..(k + 1) * e];
+            tally(
+                done[k],
+                &hit[k * p..(k + 1) * p],
+                ph.is_some() && held[k],
+                row_end,
+            );
         }
         start += n;
     }
     let mut result = EvalResult::of_counts(episodes, horizon, success, path, &reached);
+    let n = episodes.max(1) as f64;
     result.at_horizon = ph.map(|step| AtHorizon {
         step,
-        in_final: held_count as f64 / episodes.max(1) as f64,
+        in_final: held_count as f64 / n,
     });
+    result.segment_ends = ends
+        .iter()
+        .zip(&in_at_end)
+        .map(|(&(v, step), &c)| SegmentEnd {
+            vertex: path[v],
+            step,
+            in_it: c as f64 / n,
+        })
+        .collect();
     result
 }
 

@@ -397,10 +397,13 @@ impl World {
     }
 
     /// Is the step with observation `obs` and true state `truth` in vertex `v`'s landmark
-    /// (the simulated teacher's definition)?
+    /// (the simulated teacher's definition)? A source without a landmark of its own (Stack,
+    /// Gymnasium: the env's reset distribution) holds everywhere, so its reach reads 1, not 0;
+    /// any other vertex without one holds nowhere.
     pub fn inside(&self, v: VertexId, obs: &[f64], truth: &[f64]) -> bool {
-        self.regions[v]
-            .as_ref()
-            .is_some_and(|r| r.contains(obs, truth))
+        match &self.regions[v] {
+            Some(r) => r.contains(obs, truth),
+            None => self.route.first() == Some(&v),
+        }
     }
 }

@@ -500,6 +500,8 @@ fn an_evaluation_drops_each_settled_rollout_and_gives_the_full_result() {
     // Rollouts in G, and in the middle landmark M, after t steps, per t.
     let mut in_g = vec![0usize; horizon + 1];
     let mut in_m = vec![0usize; horizon + 1];
+    // Rollouts that have reached M by step t.
+    let mut m_by = vec![0usize; horizon + 1];
     let m = mt.route[1];
     for k in 0..episodes {
         env.reset(3 + k as u64, &mut obs);
@@ -515,6 +517,7 @@ fn an_evaluation_drops_each_settled_rollout_and_gives_the_full_result() {
             won |= now;
             in_g[t + 1] += usize::from(now);
             in_m[t + 1] += usize::from(inside(m, &obs, &[]));
+            m_by[t + 1] += usize::from(hit[1]);
         }
         wins += won as usize;
         for (r, h) in reach.iter_mut().zip(&hit) {
@@ -580,6 +583,58 @@ fn an_evaluation_drops_each_settled_rollout_and_gives_the_full_result() {
         through.at_horizon.map(|a| a.in_final),
         Some(in_m[50] as f64 / episodes as f64)
     );
+    // One segment for a path of two edges: no segment ends to report.
+    assert!(got.segment_ends.is_empty());
+    // The same actions as two segments, S -> M for s steps and M -> G for 50 - s, with s a
+    // step at which some rollouts are in M and some that reached it have left it again: each
+    // segment's end is judged where the rollouts are then.
+    let s = (1..50)
+        .find(|&t| 0 < in_m[t] && in_m[t] < m_by[t])
+        .expect("a step with rollouts in M and rollouts past it");
+    let two = {
+        let one = right_below(s);
+        let (p, _) = right_below(50 - s).segments.pop().unwrap();
+        one.then(p, 50 - s)
+    };
+    let split = evaluate_path(
+        &mut mt.env.clone(),
+        &two,
+        &mt.route,
+        &task.ilg.finals,
+        &inside,
+        plan,
+    );
+    assert_eq!(split.success_rate, got.success_rate);
+    assert_eq!(split.at_horizon, got.at_horizon);
+    let n = episodes as f64;
+    let ends: Vec<_> = split
+        .segment_ends
+        .iter()
+        .map(|e| (e.vertex, e.step, e.in_it))
+        .collect();
+    assert_eq!(
+        ends,
+        [
+            (m, s, in_m[s] as f64 / n),
+            (mt.route[2], 50, in_g[50] as f64 / n)
+        ]
+    );
+    // A segment that ends at or after the evaluation's last step is not reported.
+    let long = {
+        let one = right_below(s);
+        let (p, _) = right_below(horizon).segments.pop().unwrap();
+        one.then(p, horizon)
+    };
+    let late = evaluate_path(
+        &mut mt.env.clone(),
+        &long,
+        &mt.route,
+        &task.ilg.finals,
+        &inside,
+        plan,
+    );
+    assert_eq!(late.segment_ends.len(), 1);
+    assert_eq!(late.at_horizon, None);
 }
 
 /// The quick profile scales the planner's interval counts with its shorter intervals, so that
