@@ -100,6 +100,146 @@ pub struct EvalPlan {
     pub seed0: u64,
 }
 
+/// Where each rollout of a batch stands, row by row: what it has reached, where it is now,
+/// and what it was at the checkpoints an evaluation reports (the path policy's horizon, each
+/// segment's end).
+struct Rows<'a> {
+    path: &'a [VertexId],
+    finals: &'a [VertexId],
+    /// (index in `path` of segment i's landmark, the step segment i ends after).
+    ends: &'a [(usize, usize)],
+    /// The path policy's horizon, when it ends before the evaluation does.
+    ph: Option<usize>,
+    /// Per row and path landmark: reached at some step; in it at the last state looked at.
+    hit: Vec<bool>,
+    now_at: Vec<bool>,
+    /// Per row and segment end: in that segment's landmark after its last step.
+    at_end: Vec<bool>,
+    /// Per row: reached a final; terminated; in a final at the last state looked at; in one
+    /// after `ph` steps.
+    done: Vec<bool>,
+    stopped: Vec<bool>,
+    now_in: Vec<bool>,
+    held: Vec<bool>,
+}
+
+impl Rows<'_> {
+    fn p(&self) -> usize {
+        self.path.len()
+    }
+
+    fn e(&self) -> usize {
+        self.ends.len()
+    }
+
+    /// Looks at the states after `steps` steps (`obs`, `truth`: rows of `od`, `td`) of the
+    /// rollouts still running, and freezes the checkpoints that fall on that step.
+    fn look(
+        &mut self,
+        steps: usize,
+        obs: &[f64],
+        truth: &[f64],
+        dims: (usize, usize),
+        inside: &Judge<'_>,
+    ) {
+        let (od, td, p) = (dims.0, dims.1, self.p());
+        for (k, o) in obs.chunks_exact(od).enumerate() {
+            if self.stopped[k] {
+                continue;
+            }
+            let s = &truth[k * td..(k + 1) * td];
+            let row = k * p..(k + 1) * p;
+            for ((h, a), &v) in self.hit[row.clone()]
+                .iter_mut()
+                .zip(&mut self.now_at[row])
+                .zip(self.path)
+            {
+                *a = inside(v, o, s);
+                *h |= *a;
+            }
+            self.now_in[k] = self.finals.iter().any(|&f| inside(f, o, s));
+            self.done[k] |= self.now_in[k];
+        }
+        let rows = self.done.len();
+        self.freeze(0..rows, |at| at == steps);
+    }
+
+    /// For rows `rows`: the checkpoints whose step `due` accepts take the row's last state.
+    fn freeze(&mut self, rows: std::ops::Range<usize>, due: impl Fn(usize) -> bool) {
+        let (p, e) = (self.p(), self.e());
+        for k in rows {
+            if self.ph.is_some_and(&due) {
+                self.held[k] = self.now_in[k];
+            }
+            for (i, &(v, at)) in self.ends.iter().enumerate() {
+                if due(at) {
+                    self.at_end[k * e + i] = self.now_at[k * p + v];
+                }
+            }
+        }
+    }
+
+    /// After the step that made `steps` steps: rows whose rollout terminated then are judged at
+    /// that last state for every checkpoint still ahead.
+    fn stop(&mut self, steps: usize, out: &[Outcome]) {
+        for (k, o) in out.iter().enumerate() {
+            if o.terminated && !self.stopped[k] {
+                self.stopped[k] = true;
+                self.freeze(k..k + 1, |at| at > steps);
+            }
+        }
+    }
+
+    /// Nothing can change any more for row `k` once states after 0..=`t` steps have been
+    /// looked at: its rollout terminated, or it has reached a final and every landmark of the
+    /// path and every checkpoint is behind it.
+    fn settled(&self, k: usize, t: usize) -> bool {
+        let p = self.p();
+        self.stopped[k]
+            || (self.ph.is_none_or(|h| t >= h)
+                && self.done[k]
+                && self.hit[k * p..(k + 1) * p].iter().all(|&h| h))
+    }
+
+    fn retain(&mut self, keep: &[bool]) {
+        let (p, e) = (self.p(), self.e());
+        retain_rows(&mut self.hit, keep, p);
+        retain_rows(&mut self.now_at, keep, p);
+        retain_rows(&mut self.at_end, keep, e);
+        for v in [
+            &mut self.done,
+            &mut self.stopped,
+            &mut self.now_in,
+            &mut self.held,
+        ] {
+            retain_rows(v, keep, 1);
+        }
+    }
+}
+
+/// What the rollouts that have left their batches add up to.
+struct Tally {
+    success: usize,
+    reached: Vec<usize>,
+    held: usize,
+    at_end: Vec<usize>,
+}
+
+impl Tally {
+    /// Adds row `k` of `rows`, whose every checkpoint is behind it or frozen.
+    fn add(&mut self, rows: &Rows<'_>, k: usize) {
+        let (p, e) = (rows.p(), rows.e());
+        self.success += rows.done[k] as usize;
+        self.held += (rows.ph.is_some() && rows.held[k]) as usize;
+        for (r, &h) in self.reached.iter_mut().zip(&rows.hit[k * p..(k + 1) * p]) {
+            *r += h as usize;
+        }
+        for (c, &a) in self.at_end.iter_mut().zip(&rows.at_end[k * e..(k + 1) * e]) {
+            *c += a as usize;
+        }
+    }
+}
+
 /// Runs the rollouts of `plan` with `policy`, in lockstep batches. `inside(v, obs, truth)`
 /// judges landmarks (the simulated teacher's definition, not counted as queries).
 pub fn evaluate_path<E: Env + Clone, P: Policy>(
@@ -116,8 +256,6 @@ pub fn evaluate_path<E: Env + Clone, P: Policy>(
         horizon,
         seed0,
     } = plan;
-    let mut success = 0usize;
-    let mut reached = vec![0usize; path.len()];
     let p = path.len();
     // The step an estimate's query asks about, if it comes before the evaluation's last (a
     // baseline's policy, given the evaluation's horizon as its own, asks no other question).
@@ -141,19 +279,11 @@ pub fn evaluate_path<E: Env + Clone, P: Policy>(
         Vec::new()
     };
     let e = ends.len();
-    let mut held_count = 0usize;
-    let mut in_at_end = vec![0usize; e];
-    // What a rollout leaves behind: whether it reached a final, each path landmark, whether it
-    // was in a final at the path's horizon, and in each segment's landmark at its end.
-    let mut tally = |done: bool, hit: &[bool], held: bool, at_end: &[bool]| {
-        success += done as usize;
-        held_count += held as usize;
-        for (r, &h) in reached.iter_mut().zip(hit) {
-            *r += h as usize;
-        }
-        for (c, &a) in in_at_end.iter_mut().zip(at_end) {
-            *c += a as usize;
-        }
+    let mut tally = Tally {
+        success: 0,
+        reached: vec![0; p],
+        held: 0,
+        at_end: vec![0; e],
     };
     let mut start = 0;
     while start < episodes {
@@ -167,96 +297,31 @@ pub fn evaluate_path<E: Env + Clone, P: Policy>(
         let mut out = vec![Outcome::default(); n];
         envs.reset(&seeds, &mut obs);
         policy.begin(n);
-        let mut hit = vec![false; n * p];
-        // In each path landmark at the last state looked at, and in segment i's landmark at its
-        // end.
-        let mut now_at = vec![false; n * p];
-        let mut at_end = vec![false; n * e];
-        let mut done = vec![false; n];
-        let mut stopped = vec![false; n];
-        // In a final at the last state looked at (a terminated rollout's: its last), and that
-        // value frozen at the path's horizon.
-        let mut now_in = vec![false; n];
-        let mut held = vec![false; n];
-        let look = |obs: &[f64],
-                    truth: &[f64],
-                    stopped: &[bool],
-                    hit: &mut [bool],
-                    now_at: &mut [bool],
-                    done: &mut [bool],
-                    now_in: &mut [bool]| {
-            for (k, o) in obs.chunks_exact(od).enumerate() {
-                if stopped[k] {
-                    continue;
-                }
-                let s = &truth[k * td..(k + 1) * td];
-                let row = k * p..(k + 1) * p;
-                for ((h, a), &v) in hit[row.clone()].iter_mut().zip(&mut now_at[row]).zip(path) {
-                    *a = inside(v, o, s);
-                    *h |= *a;
-                }
-                now_in[k] = finals.iter().any(|&f| inside(f, o, s));
-                done[k] |= now_in[k];
-            }
-        };
-        // After `steps` steps: freeze what the path's horizon and the segment ends ask.
-        let mark = |steps: usize,
-                    m: usize,
-                    now_in: &[bool],
-                    now_at: &[bool],
-                    held: &mut [bool],
-                    at_end: &mut [bool]| {
-            if ph == Some(steps) {
-                held.copy_from_slice(now_in);
-            }
-            for (i, &(v, _)) in ends.iter().enumerate().filter(|(_, (_, s))| *s == steps) {
-                for k in 0..m {
-                    at_end[k * e + i] = now_at[k * p + v];
-                }
-            }
+        let mut rows = Rows {
+            path,
+            finals,
+            ends: &ends,
+            ph,
+            hit: vec![false; n * p],
+            now_at: vec![false; n * p],
+            at_end: vec![false; n * e],
+            done: vec![false; n],
+            stopped: vec![false; n],
+            now_in: vec![false; n],
+            held: vec![false; n],
         };
         envs.truth(&mut truth);
-        look(
-            &obs,
-            &truth,
-            &stopped,
-            &mut hit,
-            &mut now_at,
-            &mut done,
-            &mut now_in,
-        );
-        mark(0, n, &now_in, &now_at, &mut held, &mut at_end);
-        // Nothing can change any more for a rollout that has terminated, or that has reached a
-        // final and every landmark of the path and has been looked at at the path's horizon:
-        // it leaves the batch (its tally is final), and the others go on without it; the
-        // result is exactly that of running it to the end (for a policy whose actions for one
-        // row do not depend on the other rows).
+        rows.look(0, &obs, &truth, (od, td), inside);
+        // A settled rollout leaves the batch (its tally is final), and the others go on
+        // without it; the result is exactly that of running it to the end (for a policy whose
+        // actions for one row do not depend on the other rows).
         let mut m = n;
         for t in 0..horizon {
             // States after 0..=t steps have been looked at.
-            let past_ph = ph.is_none_or(|h| t >= h);
-            let keep: Vec<bool> = (0..m)
-                .map(|k| {
-                    !(stopped[k]
-                        || (past_ph && done[k] && hit[k * p..(k + 1) * p].iter().all(|&h| h)))
-                })
-                .collect();
+            let keep: Vec<bool> = (0..m).map(|k| !rows.settled(k, t)).collect();
             if keep.contains(&false) {
                 for k in (0..m).filter(|&k| !keep[k]) {
-                    let at_ph = ph.is_some() && if past_ph { held[k] } else { now_in[k] };
-                    // A terminated rollout judged at its last state for the ends still ahead.
-                    let row_end: Vec<bool> = ends
-                        .iter()
-                        .enumerate()
-                        .map(|(i, &(v, s))| {
-                            if t >= s {
-                                at_end[k * e + i]
-                            } else {
-                                now_at[k * p + v]
-                            }
-                        })
-                        .collect();
-                    tally(done[k], &hit[k * p..(k + 1) * p], at_ph, &row_end);
+                    tally.add(&rows, k);
                 }
                 m = keep.iter().filter(|&&k| k).count();
                 if m == 0 {
@@ -265,13 +330,7 @@ pub fn evaluate_path<E: Env + Clone, P: Policy>(
                 envs.retain(&keep);
                 policy.retain(&keep);
                 retain_rows(&mut obs, &keep, od);
-                retain_rows(&mut hit, &keep, p);
-                retain_rows(&mut now_at, &keep, p);
-                retain_rows(&mut at_end, &keep, e);
-                retain_rows(&mut done, &keep, 1);
-                retain_rows(&mut stopped, &keep, 1);
-                retain_rows(&mut now_in, &keep, 1);
-                retain_rows(&mut held, &keep, 1);
+                rows.retain(&keep);
                 act.truncate(m * ad);
                 truth.truncate(m * td);
                 out.truncate(m);
@@ -279,40 +338,23 @@ pub fn evaluate_path<E: Env + Clone, P: Policy>(
             policy.act_batch(t, &obs, m, &mut act);
             envs.step(&act, &mut obs, &mut out);
             envs.truth(&mut truth);
-            look(
-                &obs,
-                &truth,
-                &stopped,
-                &mut hit,
-                &mut now_at,
-                &mut done,
-                &mut now_in,
-            );
-            mark(t + 1, m, &now_in, &now_at, &mut held, &mut at_end);
-            for (s, o) in stopped.iter_mut().zip(&out) {
-                *s |= o.terminated;
-            }
+            rows.look(t + 1, &obs, &truth, (od, td), inside);
+            rows.stop(t + 1, &out);
         }
         for k in 0..m {
-            let row_end = &at_end[k * e..(k + 1) * e];
-            tally(
-                done[k],
-                &hit[k * p..(k + 1) * p],
-                ph.is_some() && held[k],
-                row_end,
-            );
+            tally.add(&rows, k);
         }
         start += n;
     }
-    let mut result = EvalResult::of_counts(episodes, horizon, success, path, &reached);
+    let mut result = EvalResult::of_counts(episodes, horizon, tally.success, path, &tally.reached);
     let n = episodes.max(1) as f64;
     result.at_horizon = ph.map(|step| AtHorizon {
         step,
-        in_final: held_count as f64 / n,
+        in_final: tally.held as f64 / n,
     });
     result.segment_ends = ends
         .iter()
-        .zip(&in_at_end)
+        .zip(&tally.at_end)
         .map(|(&(v, step), &c)| SegmentEnd {
             vertex: path[v],
             step,
@@ -348,4 +390,84 @@ pub fn rollout_positions<E: Env, P: Policy>(
             path
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// x = 0 at reset, one more each step whatever the action; the episode reset with seed T
+    /// terminates after T steps.
+    #[derive(Clone)]
+    struct Walk {
+        x: u64,
+        stop: u64,
+    }
+
+    impl Env for Walk {
+        fn obs_dim(&self) -> usize {
+            1
+        }
+        fn act_dim(&self) -> usize {
+            1
+        }
+        fn reset(&mut self, seed: u64, obs: &mut [f64]) {
+            (self.x, self.stop) = (0, seed);
+            obs[0] = 0.0;
+        }
+        fn step(&mut self, _: &[f64], obs: &mut [f64]) -> Outcome {
+            self.x += 1;
+            obs[0] = self.x as f64;
+            Outcome {
+                terminated: self.x >= self.stop,
+                ..Outcome::default()
+            }
+        }
+    }
+
+    #[derive(Clone)]
+    struct Still;
+
+    impl Policy for Still {
+        fn act(&self, _: &[f64], action: &mut [f64]) {
+            action.fill(0.0);
+        }
+    }
+
+    /// A rollout that terminates is judged at its last state for every checkpoint still
+    /// ahead: the one that stops in M at step 2 counts as in M when the first segment ends
+    /// at step 3, and the ones that stop short of G as not in G at the path's horizon.
+    #[test]
+    fn a_terminated_rollout_is_judged_at_its_last_state_at_later_checkpoints() {
+        // S: x = 0; M: x in {2, 3}; G: x ≥ 5.
+        let inside = |v: VertexId, o: &[f64], _: &[f64]| match v {
+            0 => o[0] == 0.0,
+            1 => (2.0..=3.0).contains(&o[0]),
+            _ => o[0] >= 5.0,
+        };
+        let policy = PathPolicy::default().then(Still, 3).then(Still, 3);
+        let plan = EvalPlan {
+            episodes: 8,
+            horizon: 10,
+            seed0: 1,
+        };
+        // Rollouts stop after 1, 2, ..., 8 steps.
+        let mut env = Walk { x: 0, stop: 0 };
+        let r = evaluate_path(&mut env, &policy, &[0, 1, 2], &[2], &inside, plan);
+        assert_eq!(r.success_rate, 4.0 / 8.0);
+        assert_eq!(r.reach, [(0, 1.0), (1, 7.0 / 8.0), (2, 4.0 / 8.0)]);
+        let ends: Vec<_> = r
+            .segment_ends
+            .iter()
+            .map(|e| (e.vertex, e.step, e.in_it))
+            .collect();
+        assert_eq!(ends, [(1, 3, 7.0 / 8.0), (2, 6, 4.0 / 8.0)]);
+        assert_eq!(
+            r.at_horizon,
+            Some(AtHorizon {
+                step: 6,
+                in_final: 4.0 / 8.0
+            })
+        );
+    }
 }
