@@ -279,10 +279,11 @@ fn hold(dir: &str, n: u64, first_only: bool) {
             }
             policy.act(t, obs, act)
         });
+        let lifted = r.truth.iter().any(|s| s.lifted(0, GraspRule::Bottom));
         starts.push(Start {
             gap: start.0,
             yaw: start.1,
-            lifted: r.truth.iter().any(|s| s.lifted(0, GraspRule::Bottom)),
+            lifted,
             held: r.truth[h0].lifted(0, GraspRule::Bottom) || r.truth[h0].stacked(0),
             stacked: r.truth.iter().any(|s| s.stacked(0)),
         });
@@ -291,7 +292,7 @@ fn hold(dir: &str, n: u64, first_only: bool) {
             up_at[t] += usize::from(s.lifted(0, GraspRule::Bottom));
         }
         first.push(r.truth.iter().position(|s| s.stacked(0)));
-        never_lifted += usize::from(!r.truth.iter().any(|s| s.lifted(0, GraspRule::Bottom)));
+        never_lifted += usize::from(!lifted);
         // Lifted during the first segment but down again when it hands over.
         dropped_first += usize::from(
             r.truth[..h0].iter().any(|s| s.lifted(0, GraspRule::Bottom))

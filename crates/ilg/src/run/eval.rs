@@ -167,14 +167,20 @@ impl Rows<'_> {
     /// For rows `rows`: the checkpoints whose step `due` accepts take the row's last state.
     fn freeze(&mut self, rows: std::ops::Range<usize>, due: impl Fn(usize) -> bool) {
         let (p, e) = (self.p(), self.e());
+        let held_due = self.ph.is_some_and(&due);
+        let ends_due: Vec<(usize, usize)> = (self.ends.iter().enumerate())
+            .filter(|(_, (_, at))| due(*at))
+            .map(|(i, &(v, _))| (i, v))
+            .collect();
+        if !held_due && ends_due.is_empty() {
+            return;
+        }
         for k in rows {
-            if self.ph.is_some_and(&due) {
+            if held_due {
                 self.held[k] = self.now_in[k];
             }
-            for (i, &(v, at)) in self.ends.iter().enumerate() {
-                if due(at) {
-                    self.at_end[k * e + i] = self.now_at[k * p + v];
-                }
+            for &(i, v) in &ends_due {
+                self.at_end[k * e + i] = self.now_at[k * p + v];
             }
         }
     }
@@ -230,7 +236,8 @@ impl Tally {
     fn add(&mut self, rows: &Rows<'_>, k: usize) {
         let (p, e) = (rows.p(), rows.e());
         self.success += rows.done[k] as usize;
-        self.held += (rows.ph.is_some() && rows.held[k]) as usize;
+        // Set only when the path policy has a horizon of its own.
+        self.held += rows.held[k] as usize;
         for (r, &h) in self.reached.iter_mut().zip(&rows.hit[k * p..(k + 1) * p]) {
             *r += h as usize;
         }

@@ -484,14 +484,11 @@ fn an_evaluation_drops_each_settled_rollout_and_gives_the_full_result() {
         horizon,
         seed0: 3,
     };
-    let got = evaluate_path(
-        &mut mt.env.clone(),
-        &policy,
-        &mt.route,
-        &task.ilg.finals,
-        &inside,
-        plan,
-    );
+    // The rollouts of `plan` with policy `p` and final landmarks `finals`.
+    let eval = |p: &PathPolicy<RightBelow<RcePolicy>>, finals: &[usize]| {
+        evaluate_path(&mut mt.env.clone(), p, &mt.route, finals, &inside, plan)
+    };
+    let got = eval(&policy, &task.ilg.finals);
     let batched = calls.replace(0);
     // The same rollouts one by one over the whole horizon.
     let mut env = mt.env.clone();
@@ -551,17 +548,15 @@ fn an_evaluation_drops_each_settled_rollout_and_gives_the_full_result() {
         "{batched} rows acted for in the batch, {} one by one",
         episodes * horizon
     );
+    // The policy as two segments of s and rest steps (the same actions).
+    let two_segments = |s: usize, rest: usize| {
+        let (p, _) = right_below(rest).segments.pop().unwrap();
+        right_below(s).then(p, rest)
+    };
     // The same rollouts asked about after 47 steps (a shorter path horizon; the last segment
     // acts on): the winners that reach G at steps 48-50 count as not there yet.
     let short = right_below(47);
-    let early = evaluate_path(
-        &mut mt.env.clone(),
-        &short,
-        &mt.route,
-        &task.ilg.finals,
-        &inside,
-        plan,
-    );
+    let early = eval(&short, &task.ilg.finals);
     assert_eq!(early.success_rate, got.success_rate);
     assert!(
         in_g[47] < in_g[50],
@@ -576,7 +571,7 @@ fn an_evaluation_drops_each_settled_rollout_and_gives_the_full_result() {
     // M as the final: rollouts pass through it on their way to G, so fewer are in it after
     // 50 steps than ever reached it: the question is where a rollout is then, not whether it
     // got there (and a rollout that left the batch early is judged where it was at step 50).
-    let through = evaluate_path(&mut mt.env.clone(), &policy, &mt.route, &[m], &inside, plan);
+    let through = eval(&policy, &[m]);
     assert_eq!(through.reach, got.reach);
     assert!(in_m[50] as f64 / (episodes as f64) < through.success_rate);
     assert_eq!(
@@ -591,19 +586,8 @@ fn an_evaluation_drops_each_settled_rollout_and_gives_the_full_result() {
     let s = (1..50)
         .find(|&t| 0 < in_m[t] && in_m[t] < m_by[t])
         .expect("a step with rollouts in M and rollouts past it");
-    let two = {
-        let one = right_below(s);
-        let (p, _) = right_below(50 - s).segments.pop().unwrap();
-        one.then(p, 50 - s)
-    };
-    let split = evaluate_path(
-        &mut mt.env.clone(),
-        &two,
-        &mt.route,
-        &task.ilg.finals,
-        &inside,
-        plan,
-    );
+    let two = two_segments(s, 50 - s);
+    let split = eval(&two, &task.ilg.finals);
     assert_eq!(split.success_rate, got.success_rate);
     assert_eq!(split.at_horizon, got.at_horizon);
     let n = episodes as f64;
@@ -620,19 +604,8 @@ fn an_evaluation_drops_each_settled_rollout_and_gives_the_full_result() {
         ]
     );
     // A segment that ends at or after the evaluation's last step is not reported.
-    let long = {
-        let one = right_below(s);
-        let (p, _) = right_below(horizon).segments.pop().unwrap();
-        one.then(p, horizon)
-    };
-    let late = evaluate_path(
-        &mut mt.env.clone(),
-        &long,
-        &mt.route,
-        &task.ilg.finals,
-        &inside,
-        plan,
-    );
+    let long = two_segments(s, horizon);
+    let late = eval(&long, &task.ilg.finals);
     assert_eq!(late.segment_ends.len(), 1);
     assert_eq!(late.at_horizon, None);
 }
