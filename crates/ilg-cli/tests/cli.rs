@@ -1663,6 +1663,14 @@ fn a_finished_run_is_evaluated_from_its_saved_policy_and_never_retrained_over() 
         "the saved policy's success is result.json's ({success}): {}",
         text(&o.stdout)
     );
+    // The line carries the 95% interval of its 20 rollouts.
+    let (lo, hi) = ilg::run::eval::wilson95(success, 20);
+    let line = format!("(95% interval {lo:.3}–{hi:.3})");
+    assert!(
+        text(&o.stdout).contains(&line),
+        "{line}: {}",
+        text(&o.stdout)
+    );
     for args in [
         vec!["resume", r, "--quiet"],
         vec!["graph", r, "-o", dir.join("g.svg").to_str().unwrap()],

@@ -193,13 +193,7 @@ pub(crate) fn eval(dir: &Path, episodes: usize) -> Result<ExitCode> {
     anyhow::ensure!(episodes >= 1, "--episodes must be at least 1, got 0");
     // A baseline run (BC, Diffusion Policy, HRM): its saved policy.
     if let Some((task, r)) = ilg::baseline::evaluate_saved_baseline(dir, episodes)? {
-        println!(
-            "{}: whole-task any-time success {:.3} over {} rollouts of {} steps",
-            dir.display(),
-            r.success_rate,
-            r.episodes,
-            r.horizon
-        );
+        print_success(dir, &r);
         for (v, x) in &r.reach {
             println!("  reach {:>10} {x:.3}", task.ilg.name(*v));
         }
@@ -221,13 +215,7 @@ pub(crate) fn eval(dir: &Path, episodes: usize) -> Result<ExitCode> {
         );
         return Ok(ExitCode::SUCCESS);
     };
-    println!(
-        "{}: whole-task any-time success {:.3} over {} rollouts of {} steps",
-        dir.display(),
-        result.success_rate,
-        result.episodes,
-        result.horizon
-    );
+    print_success(dir, &result);
     for (v, r) in &result.reach {
         println!("  reach {:>10} {r:.3}", g.name(*v));
     }
@@ -248,6 +236,19 @@ pub(crate) fn eval(dir: &Path, episodes: usize) -> Result<ExitCode> {
     let json = serde_json::to_vec_pretty(&result)?;
     ilg::run::write_atomic(&dir.join("eval.json"), &json)?;
     Ok(ExitCode::SUCCESS)
+}
+
+/// `ilg eval`'s first line: the success rate, over how many rollouts of how many steps, and
+/// the 95% interval those rollouts leave for the policy's true rate.
+fn print_success(dir: &Path, r: &ilg::run::eval::EvalResult) {
+    let (lo, hi) = r.success_interval();
+    println!(
+        "{}: whole-task any-time success {:.3} over {} rollouts of {} steps (95% interval {lo:.3}–{hi:.3})",
+        dir.display(),
+        r.success_rate,
+        r.episodes,
+        r.horizon
+    );
 }
 
 /// `ilg plot`: learning curves of runs of any kind, grouped by configuration.

@@ -80,6 +80,27 @@ impl EvalResult {
             segment_ends: Vec::new(),
         }
     }
+
+    /// The 95% Wilson score interval of the success rate over these rollouts: where the
+    /// policy's true rate lies, given how many rollouts measured it (1000 rollouts at 0.891:
+    /// 0.870–0.909, so such a run cannot be told from 0.9).
+    pub fn success_interval(&self) -> (f64, f64) {
+        wilson95(self.success_rate, self.episodes)
+    }
+}
+
+/// The 95% Wilson score interval of a fraction `p` measured over `n` trials (z = 1.96); the
+/// whole of [0, 1] when there were none.
+pub fn wilson95(p: f64, n: usize) -> (f64, f64) {
+    if n == 0 {
+        return (0.0, 1.0);
+    }
+    const Z: f64 = 1.959_963_984_540_054;
+    let n = n as f64;
+    let z2 = Z * Z / n;
+    let centre = (p + z2 / 2.0) / (1.0 + z2);
+    let half = Z / (1.0 + z2) * (p * (1.0 - p) / n + z2 / (4.0 * n)).sqrt();
+    ((centre - half).max(0.0), (centre + half).min(1.0))
 }
 
 /// Judges landmarks: `inside(v, obs, truth)`.
@@ -402,6 +423,24 @@ pub fn rollout_positions<E: Env, P: Policy>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Wilson intervals worked by hand: with z = 1.96, p = k/n, z2 = z²/n, the centre is
+    /// (p + z2/2)/(1 + z2) and the half-width z/(1 + z2)·sqrt(p(1 − p)/n + z2/(4n)).
+    /// 891 of 1000: z2 = 0.0038415, centre 0.889504, half 0.019336 → 0.87017–0.90884.
+    /// 30 of 30: z2 = 0.128049, centre 0.943243, half 0.056757 → 0.88649–1.
+    /// 0 of 30: centre 0.056757, the same half → 0–0.11351.
+    #[test]
+    fn wilson_intervals_match_the_hand_worked_values() {
+        let close = |(lo, hi): (f64, f64), (a, b): (f64, f64)| {
+            assert!((lo - a).abs() < 5e-5 && (hi - b).abs() < 5e-5, "{lo} {hi}")
+        };
+        close(wilson95(0.891, 1000), (0.87017, 0.90884));
+        close(wilson95(1.0, 30), (0.88649, 1.0));
+        close(wilson95(0.0, 30), (0.0, 0.11351));
+        assert_eq!(wilson95(0.5, 0), (0.0, 1.0));
+        let r = EvalResult::of_counts(1000, 190, 891, &[], &[]);
+        close(r.success_interval(), (0.87017, 0.90884));
+    }
 
     /// x = 0 at reset, one more each step whatever the action; the episode reset with seed T
     /// terminates after T steps.
