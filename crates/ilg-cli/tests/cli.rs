@@ -1639,6 +1639,15 @@ fn a_finished_run_is_evaluated_from_its_saved_policy_and_never_retrained_over() 
         serde_json::from_str(&std::fs::read_to_string(run.join("result.json")).unwrap()).unwrap();
     assert!(result["path"].is_array(), "the final is reached: {result}");
     let success = result["eval"]["success_rate"].as_f64().unwrap();
+    // The summary says how many rollouts measured it and the interval they leave.
+    let (lo, hi) = ilg::run::eval::wilson95(success, 20);
+    let line =
+        format!("whole-task success {success:.3} (20 rollouts, 95% interval {lo:.3}–{hi:.3})");
+    assert!(
+        text(&o.stdout).contains(&line),
+        "{line}: {}",
+        text(&o.stdout)
+    );
     // A result older than the latest checkpoint (the run was resumed to train on since): eval
     // evaluates the checkpoint, not the saved policy (removed here to show it).
     let resumed = dir.join("resumed");

@@ -356,9 +356,13 @@ pub(crate) fn drive(
         .as_ref()
         .map_or("none".to_string(), |p| p.join(" -> "));
     let success = summary.eval.as_ref().map_or(0.0, |e| e.success_rate);
-    let n = summary.eval.as_ref().map_or(0, |e| e.episodes);
+    // How many rollouts measured it, and the 95% interval they leave for the true rate.
+    let measured = summary.eval.as_ref().map_or("0 rollouts".to_string(), |e| {
+        let (lo, hi) = e.success_interval();
+        format!("{} rollouts, 95% interval {lo:.3}–{hi:.3}", e.episodes)
+    });
     println!(
-        "{} seed {}: whole-task success {success:.3} ({n} rollouts); path {path}; {} intervals, {} env steps, {} teacher queries, {:.0} s",
+        "{} seed {}: whole-task success {success:.3} ({measured}); path {path}; {} intervals, {} env steps, {} teacher queries, {:.0} s",
         summary.task,
         summary.seed,
         summary.outcome.intervals,
