@@ -870,6 +870,12 @@ fn baseline_bc_trains_and_rejects_bad_input() {
         out.contains("DiagonalMaze3x3 BC seed 0: whole-task success") && out.contains("over 20"),
         "{out}"
     );
+    // The summary's measurement carries the 95% interval of result.json's success.
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("result.json")).unwrap()).unwrap();
+    let (lo, hi) = ilg::run::eval::wilson95(r["eval"]["success_rate"].as_f64().unwrap(), 20);
+    let line = format!("over 20 rollouts (horizon 830; 95% interval {lo:.3}–{hi:.3})");
+    assert!(out.contains(&line), "{line}: {out}");
     let metrics = std::fs::read_to_string(dir.join("metrics.csv")).unwrap();
     assert_eq!(metrics.lines().count(), 3, "a header and two measurements");
     for f in ["run.json", "task.toml", "result.json", "policy.safetensors"] {

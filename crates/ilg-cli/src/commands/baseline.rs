@@ -134,14 +134,12 @@ pub(crate) fn baseline_diffusion(
         .expect("invariant: the progress callback never stops the run");
     bar.finish_and_clear();
     println!(
-        "{} Diffusion Policy seed {}: whole-task success {:.3} over {} rollouts (horizon {}); {} \
+        "{} Diffusion Policy seed {}: {}; {} \
          demonstrations ({} windows), {} parameters, kept the EMA network of epoch {} of {} \
          (validation action error {}); {:.0} s; run directory {}",
         r.task,
         r.seed,
-        r.eval.success_rate,
-        r.eval.episodes,
-        r.eval.horizon,
+        success_line(r.eval.success_rate, r.eval.episodes, r.eval.horizon),
         r.demos,
         r.windows,
         r.params,
@@ -268,14 +266,12 @@ pub(crate) fn baseline_hrm(
         .expect("invariant: the progress callback never stops the run");
     bar.finish_and_clear();
     println!(
-        "{} HRM seed {}: whole-task success {:.3} over {} rollouts (horizon {}) of the final \
+        "{} HRM seed {}: {} of the final \
          hierarchy after {} env steps (best evaluation during training {:.2} at {} steps, not \
          reported); {:.0} s; run directory {}",
         r.task,
         r.seed,
-        r.success_rate,
-        r.episodes,
-        r.horizon,
+        success_line(r.success_rate, r.episodes, r.horizon),
         r.env_steps,
         r.best_success,
         r.best_step,
@@ -341,14 +337,12 @@ pub(crate) fn baseline_bc(
     };
     bar.finish_and_clear();
     println!(
-        "{} BC seed {}: whole-task success {:.3} over {} rollouts (horizon {}); {} demonstrations \
+        "{} BC seed {}: {}; {} demonstrations \
          ({} pairs, {} validation pairs), kept the network of step {} of {} (validation loss \
          {:.5}); {:.0} s; run directory {}",
         r.task,
         r.seed,
-        r.eval.success_rate,
-        r.eval.episodes,
-        r.eval.horizon,
+        success_line(r.eval.success_rate, r.eval.episodes, r.eval.horizon),
         r.demos,
         r.train_pairs,
         r.val_pairs,
@@ -359,4 +353,14 @@ pub(crate) fn baseline_bc(
         dir.display()
     );
     Ok(ExitCode::SUCCESS)
+}
+
+/// A baseline summary's measurement: the success rate, over how many rollouts of how many
+/// steps, and the 95% interval those rollouts leave for the true rate.
+fn success_line(rate: f64, episodes: usize, horizon: usize) -> String {
+    let (lo, hi) = ilg::run::eval::wilson95(rate, episodes);
+    format!(
+        "whole-task success {rate:.3} over {episodes} rollouts (horizon {horizon}; 95% interval \
+         {lo:.3}–{hi:.3})"
+    )
 }
