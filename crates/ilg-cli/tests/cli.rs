@@ -1647,8 +1647,8 @@ fn a_finished_run_is_evaluated_from_its_saved_policy_and_never_retrained_over() 
     let success = result["eval"]["success_rate"].as_f64().unwrap();
     // The summary says how many rollouts measured it and the interval they leave.
     let (lo, hi) = ilg::run::eval::wilson95(success, 20);
-    let line =
-        format!("whole-task success {success:.3} (20 rollouts, 95% interval {lo:.3}–{hi:.3})");
+    let interval = format!("95% interval {lo:.3}–{hi:.3}");
+    let line = format!("whole-task success {success:.3} (20 rollouts, {interval})");
     assert!(
         text(&o.stdout).contains(&line),
         "{line}: {}",
@@ -1678,12 +1678,10 @@ fn a_finished_run_is_evaluated_from_its_saved_policy_and_never_retrained_over() 
         "the saved policy's success is result.json's ({success}): {}",
         text(&o.stdout)
     );
-    // The line carries the 95% interval of its 20 rollouts.
-    let (lo, hi) = ilg::run::eval::wilson95(success, 20);
-    let line = format!("(95% interval {lo:.3}–{hi:.3})");
+    // The line carries the same interval.
     assert!(
-        text(&o.stdout).contains(&line),
-        "{line}: {}",
+        text(&o.stdout).contains(&format!("({interval})")),
+        "{interval}: {}",
         text(&o.stdout)
     );
     for args in [
