@@ -358,9 +358,6 @@ pub(crate) fn baseline_bc(
 /// A baseline summary's measurement: the success rate, over how many rollouts of how many
 /// steps, and the 95% interval those rollouts leave for the true rate.
 fn success_line(rate: f64, episodes: usize, horizon: usize) -> String {
-    let (lo, hi) = ilg::run::eval::wilson95(rate, episodes);
-    format!(
-        "whole-task success {rate:.3} over {episodes} rollouts (horizon {horizon}; 95% interval \
-         {lo:.3}–{hi:.3})"
-    )
+    let interval = super::interval95(rate, episodes);
+    format!("whole-task success {rate:.3} over {episodes} rollouts (horizon {horizon}; {interval})")
 }

@@ -241,13 +241,13 @@ pub(crate) fn eval(dir: &Path, episodes: usize) -> Result<ExitCode> {
 /// `ilg eval`'s first line: the success rate, over how many rollouts of how many steps, and
 /// the 95% interval those rollouts leave for the policy's true rate.
 fn print_success(dir: &Path, r: &ilg::run::eval::EvalResult) {
-    let (lo, hi) = r.success_interval();
     println!(
-        "{}: whole-task any-time success {:.3} over {} rollouts of {} steps (95% interval {lo:.3}–{hi:.3})",
+        "{}: whole-task any-time success {:.3} over {} rollouts of {} steps ({})",
         dir.display(),
         r.success_rate,
         r.episodes,
-        r.horizon
+        r.horizon,
+        super::interval95(r.success_rate, r.episodes)
     );
 }
 

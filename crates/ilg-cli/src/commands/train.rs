@@ -358,8 +358,8 @@ pub(crate) fn drive(
     let success = summary.eval.as_ref().map_or(0.0, |e| e.success_rate);
     // How many rollouts measured it, and the 95% interval they leave for the true rate.
     let measured = summary.eval.as_ref().map_or("0 rollouts".to_string(), |e| {
-        let (lo, hi) = e.success_interval();
-        format!("{} rollouts, 95% interval {lo:.3}–{hi:.3}", e.episodes)
+        let interval = super::interval95(e.success_rate, e.episodes);
+        format!("{} rollouts, {interval}", e.episodes)
     });
     println!(
         "{} seed {}: whole-task success {success:.3} ({measured}); path {path}; {} intervals, {} env steps, {} teacher queries, {:.0} s",
