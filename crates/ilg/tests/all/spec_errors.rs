@@ -366,6 +366,34 @@ fn every_builtin_task_is_valid() {
     assert_eq!(fine.ilg.source_final_paths(1000).0.len(), 184);
 }
 
+/// The sweep files that docs/results.md names as the commands of its tables still plan: a
+/// renamed setting, method or task would otherwise surface only when a long sweep is resumed.
+#[test]
+fn every_committed_sweep_file_plans() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let mut planned = Vec::new();
+    for dir in ["bench/protocol", "examples"] {
+        for entry in std::fs::read_dir(root.join(dir)).unwrap() {
+            let path = entry.unwrap().path();
+            let text = std::fs::read_to_string(&path).unwrap_or_default();
+            if path.extension().is_none_or(|e| e != "toml") || !text.contains("[sweep]") {
+                continue; // a task file beside the sweeps
+            }
+            let plan = ilg::sweep::Plan::from_file(&path)
+                .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            assert!(!plan.runs.is_empty(), "{}", path.display());
+            planned.push((path.file_name().unwrap().to_owned(), plan.runs.len()));
+        }
+    }
+    planned.sort();
+    let count = |name: &str| planned.iter().find(|(f, _)| f == name).map(|(_, n)| *n);
+    // The sizes docs/results.md states for them.
+    assert_eq!(count("baselines.toml"), Some(27), "{planned:?}");
+    assert_eq!(count("stack-baselines.toml"), Some(9), "{planned:?}");
+    assert_eq!(count("ilg-paper.toml"), Some(10), "{planned:?}");
+    assert_eq!(count("stack-ilg.toml"), Some(3), "{planned:?}");
+}
+
 /// Sizes that allocate have limits; each is refused once, naming the limit, before anything is
 /// built (these used to panic or try to allocate hundreds of GB).
 #[test]
