@@ -889,6 +889,10 @@ fn baseline_bc_trains_and_rejects_bad_input() {
         t.contains("| DiagonalMaze3x3 | BC (MLP), 5 demos | bc.eval_every=250 bc.hidden=32 bc.max_steps=500 | 0 | **"),
         "{t}"
     );
+    // Its success cell: the rate, the rollouts and the same 95% interval as the summary.
+    let p = r["eval"]["success_rate"].as_f64().unwrap();
+    let cell = format!("| **{p:.3}** (20; 95% {lo:.3}–{hi:.3}) |");
+    assert!(t.contains(&cell), "{cell}: {t}");
     // Its kept network's rollouts drawn over the maze.
     let svg = dir.join("rollouts.svg");
     let o = ilg(&[

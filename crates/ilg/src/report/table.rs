@@ -413,7 +413,8 @@ pub fn markdown(rows: &[RunSummary]) -> String {
             opt(r.success, |(s, n)| if n == 0 {
                 format!("**{s:.3}** (no final path)")
             } else {
-                format!("**{s:.3}** ({n})")
+                let (lo, hi) = crate::run::eval::wilson95(s, n);
+                format!("**{s:.3}** ({n}; 95% {lo:.3}–{hi:.3})")
             }),
             opt(r.env_steps, thousands),
             opt(r.grad_steps, |(a, b)| format!(

@@ -392,6 +392,7 @@ fn every_committed_sweep_file_plans() {
     assert_eq!(count("stack-baselines.toml"), Some(9), "{planned:?}");
     assert_eq!(count("ilg-paper.toml"), Some(10), "{planned:?}");
     assert_eq!(count("stack-ilg.toml"), Some(3), "{planned:?}");
+    assert_eq!(count("stack-ilg-3m.toml"), Some(3), "{planned:?}");
 }
 
 /// Sizes that allocate have limits; each is refused once, naming the limit, before anything is
