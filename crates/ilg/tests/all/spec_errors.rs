@@ -375,8 +375,12 @@ fn every_committed_sweep_file_plans() {
     for dir in ["bench/protocol", "examples"] {
         for entry in std::fs::read_dir(root.join(dir)).unwrap() {
             let path = entry.unwrap().path();
-            let text = std::fs::read_to_string(&path).unwrap_or_default();
-            if path.extension().is_none_or(|e| e != "toml") || !text.contains("[sweep]") {
+            if path.extension().is_none_or(|e| e != "toml") {
+                continue;
+            }
+            let text = std::fs::read_to_string(&path)
+                .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            if !text.contains("[sweep]") {
                 continue; // a task file beside the sweeps
             }
             let plan = ilg::sweep::Plan::from_file(&path)
