@@ -529,6 +529,10 @@ fn train_seeds_runs_one_child_per_seed() {
         "legend names the seeds"
     );
     assert!(
+        svg.contains("TwoRooms ILG-Learn "),
+        "legend names the method"
+    );
+    assert!(
         svg.contains("Whole-task success: TwoRooms"),
         "the default title"
     );
@@ -1060,6 +1064,22 @@ fn baseline_rce_runs_the_one_edge_task_as_a_resumable_run() {
     assert!(
         t.contains("| DiagonalMaze3x3 | RCE, 50 examples | learner.hidden=64 "),
         "{t}"
+    );
+    // Its curve is named as the table names it, under the task it was derived from.
+    let svg_path = dir.with_extension("svg");
+    let o = ilg(&[
+        "plot",
+        dir.to_str().unwrap(),
+        "-o",
+        svg_path.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let svg = std::fs::read_to_string(&svg_path).unwrap();
+    std::fs::remove_file(&svg_path).ok();
+    assert!(
+        svg.contains("DiagonalMaze3x3 RCE, 50 examples learner.hidden=64")
+            && svg.contains("Whole-task success: DiagonalMaze3x3\n"),
+        "{svg}"
     );
     // A finished baseline run opens like any run.
     let o = ilg(&[

@@ -17,6 +17,7 @@
 //! task as `eval_horizon`), the protocol of every method (`docs/baselines.md`).
 
 use super::BaselineError;
+use crate::run::end_to_end_name;
 use crate::spec::Task;
 
 /// `ilg baseline rce --profile quick`: 64 hidden units, as `ilg train`'s quick profile; the
@@ -144,15 +145,4 @@ pub fn end_to_end_task(
         task.name,
         toml::to_string(&doc).map_err(|e| err(e.to_string()))?
     ))
-}
-
-/// The task name [`end_to_end_task`] gives: `<task>-RCE<examples>`.
-pub fn end_to_end_name(task: &str, examples: usize) -> String {
-    format!("{task}-RCE{examples}")
-}
-
-/// The base task and example count of a name made by [`end_to_end_name`].
-pub fn parse_end_to_end_name(name: &str) -> Option<(&str, usize)> {
-    let (base, n) = name.rsplit_once("-RCE")?;
-    Some((base, n.parse().ok()?))
 }

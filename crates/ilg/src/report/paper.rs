@@ -114,7 +114,7 @@ mod tests {
     #[test]
     fn configurations_find_the_papers_numbers() {
         // RCE's method names as `ilg table` writes them.
-        let rce = crate::report::table::rce_method;
+        let rce = crate::run::rce_method;
         assert_eq!(
             reported("DiagonalMaze3x3", "BC (DiffP), 1000 demos", "profile cpu"),
             Some(0.91)

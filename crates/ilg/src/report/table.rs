@@ -8,11 +8,11 @@ use std::fmt::Write;
 use std::path::{Path, PathBuf};
 
 use crate::baseline::diffusion_run::{DiffusionInfo, DiffusionResult};
-use crate::baseline::rce::parse_end_to_end_name;
 use crate::baseline::{BcInfo, BcResult, HrmInfo, HrmResult, HrmRow};
 use crate::env::config::EnvSpec;
 use crate::planner::StopReason;
 use crate::run::dir::Writer;
+use crate::run::planner_run_method;
 use crate::run::{RunError, RunInfo, RunKind, RunResult};
 use crate::spec::overrides::changed_settings;
 
@@ -122,16 +122,6 @@ pub fn summarise(dir: &Path) -> Result<RunSummary, RunError> {
     Ok(s)
 }
 
-/// The method column of an RCE-end-to-end run with `examples` final-goal examples: the plain
-/// baseline (the paper's), or the variant estimated with success queries.
-pub(crate) fn rce_method(examples: impl std::fmt::Display, estimated: bool) -> String {
-    if estimated {
-        format!("RCE end to end, {examples} examples, estimated with queries")
-    } else {
-        format!("RCE, {examples} examples")
-    }
-}
-
 fn summarise_kind(dir: &Path) -> Result<RunSummary, RunError> {
     let (kind, info_text) = RunKind::read(dir)?;
     match kind {
@@ -143,13 +133,7 @@ fn summarise_kind(dir: &Path) -> Result<RunSummary, RunError> {
         RunKind::Ilg => {}
     }
     let info: RunInfo = parse(dir, "run.json", &info_text)?;
-    let (task, method) = match parse_end_to_end_name(&info.header.task) {
-        Some((base, examples)) => (
-            base.to_string(),
-            rce_method(examples, info.planner.estimation.asks()),
-        ),
-        None => (info.header.task.clone(), "ILG-Learn".to_string()),
-    };
+    let (task, method) = planner_run_method(&info);
     let mut s = RunSummary::new(
         dir,
         &task,

@@ -300,20 +300,55 @@ pub struct RunView {
 impl RunView {
     /// The run's learning curve, as [`Run::curve`].
     pub fn curve(&self) -> LabelledCurve {
-        labelled_curve(&self.task, &self.info, &self.metrics)
+        labelled_curve(&self.info, &self.metrics)
     }
 }
 
-/// A learning curve of whole-task success over env steps, labelled by task and overrides
-/// (`ilg plot`'s legend).
-fn labelled_curve(task: &Task, info: &RunInfo, metrics: &[MetricsRow]) -> LabelledCurve {
-    let label = if info.overrides.is_empty() {
-        format!("{} (the task file's settings)", task.name)
+/// The task name `ilg baseline rce` gives the one-edge task it derives from `task`
+/// (`baseline::rce::end_to_end_task`): `<task>-RCE<examples>`.
+pub fn end_to_end_name(task: &str, examples: usize) -> String {
+    format!("{task}-RCE{examples}")
+}
+
+/// The base task and example count of a name made by [`end_to_end_name`].
+pub fn parse_end_to_end_name(name: &str) -> Option<(&str, usize)> {
+    let (base, n) = name.rsplit_once("-RCE")?;
+    Some((base, n.parse().ok()?))
+}
+
+/// The method column of an RCE-end-to-end run with `examples` final-goal examples: the plain
+/// baseline (the paper's), or the variant estimated with success queries.
+pub fn rce_method(examples: impl std::fmt::Display, estimated: bool) -> String {
+    if estimated {
+        format!("RCE end to end, {examples} examples, estimated with queries")
     } else {
-        format!("{} {}", task.name, info.overrides.join(" "))
+        format!("RCE, {examples} examples")
+    }
+}
+
+/// The task of a planner run (for RCE end to end, the task its own was derived from) and its
+/// method, as `ilg table` and `ilg plot` name them: "ILG-Learn" or [`rce_method`]'s name.
+pub fn planner_run_method(info: &RunInfo) -> (String, String) {
+    match parse_end_to_end_name(&info.header.task) {
+        Some((base, examples)) => (
+            base.to_string(),
+            rce_method(examples, info.planner.estimation.asks()),
+        ),
+        None => (info.header.task.clone(), "ILG-Learn".to_string()),
+    }
+}
+
+/// A learning curve of whole-task success over env steps, labelled by task, method and
+/// overrides as `ilg table` names them (`ilg plot`'s legend).
+fn labelled_curve(info: &RunInfo, metrics: &[MetricsRow]) -> LabelledCurve {
+    let (task, method) = planner_run_method(info);
+    let label = if info.overrides.is_empty() {
+        format!("{task} {method} (the task file's settings)")
+    } else {
+        format!("{task} {method} {}", info.overrides.join(" "))
     };
     LabelledCurve {
-        task: task.name.clone(),
+        task,
         label,
         curve: metrics
             .iter()
@@ -493,7 +528,7 @@ impl Run {
 
     /// The run's learning curve, labelled by task and overrides (`ilg plot`'s legend).
     pub fn curve(&self) -> LabelledCurve {
-        labelled_curve(&self.task, &self.info, &self.metrics)
+        labelled_curve(&self.info, &self.metrics)
     }
 
     /// Opens the run in `dir` at its latest checkpoint (or at the start, if it has none and
