@@ -526,7 +526,7 @@ impl Run {
         Ok(())
     }
 
-    /// The run's learning curve, labelled by task and overrides (`ilg plot`'s legend).
+    /// The run's learning curve, labelled by task, method and overrides (`ilg plot`'s legend).
     pub fn curve(&self) -> LabelledCurve {
         labelled_curve(&self.info, &self.metrics)
     }
